@@ -1,0 +1,18 @@
+# §2.2, eq. (1), Figure 2: four identical cells; arrow type k names, for each cell, the cell
+# whose state is argument k+2 of F (argument 1 is the cell itself).
+#   ẋ1 = F(x1, x2, x3, x4)   ẋ2 = F(x2, x1, x4, x3)   ẋ3 = F(x3, x4, x1, x2)   ẋ4 = F(x4, x3, x2, x1)
+# Cells 1..4 are assigned to legs LF, RF, LR, RR, so ρ = (1 2)(3 4) swaps left and right and
+# τ = (1 3)(2 4) swaps front and rear.
+name: quadruped
+cells: [LF, RF, LR, RR]
+arrows:
+  lateral: [RF, LF, RR, LR]
+  longitudinal: [LR, RR, LF, RF]
+  diagonal: [RR, LR, RF, LF]
+legs: [LF, RF, LR, RR]
+# Table 1: the phase (fraction of a period) of each cell in each gait.
+patterns:
+  pronk: [0.0, 0.0, 0.0, 0.0]
+  pace: [0.0, 0.5, 0.0, 0.5]
+  bound: [0.0, 0.0, 0.5, 0.5]
+  trot: [0.0, 0.5, 0.5, 0.0]

@@ -1,0 +1,34 @@
+# mjxevo's root config. Override on the command line, e.g.
+#   mjxevo train experiment=flat controller=nonmodular seeds=[0,1,2] generations=100
+defaults:
+  - _self_
+  - robot: quadruped
+  - terrain: flat
+  - sim: default
+  - controller: modular
+  - evolution: paper
+  - cell_system: quadruped
+  - experiment: flat
+  - preset: paper
+
+experiment: flat
+# Shorthands: when set they replace run.seeds, evolution.generations, evolution.population.
+seeds: null
+generations: null
+population: null
+
+run:
+  seeds: [0]
+  generations_per_call: 1
+  progress: true
+  tensorboard: false
+  log_every: 1
+
+hydra:
+  run:
+    dir: runs/${experiment}-${controller.kind}/${now:%Y%m%d-%H%M%S}
+  sweep:
+    dir: multirun/${now:%Y%m%d-%H%M%S}
+    subdir: ${hydra.job.num}-${experiment}-${controller.kind}
+  job:
+    chdir: false

@@ -1,0 +1,14 @@
+# §4.1: 60 s episodes at 0.01 s; MJX solver settings (see benchmarks/NOTES.md).
+backend: mjx
+dt: 0.01
+episode_s: 60.0
+solver: newton
+iterations: 4
+ls_iterations: 8
+integrator: implicitfast
+cone: pyramidal
+fitness: final
+diverge_speed: 100.0
+diverge_height: 10.0
+unroll: 1
+threads: 0

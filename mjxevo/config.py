@@ -1,0 +1,384 @@
+"""Frozen configuration: the single source of truth inside the package.
+
+Hydra (``configs/``) is used only at the command line; its output is converted here by
+:func:`from_dict`, validated at once, and never reaches jitted code. Every user mistake
+raises :class:`ConfigError` with one line naming the key, the value and what is allowed.
+
+Defaults follow §4.1 of the paper (population 200, tournament 2, σ = 0.2, p = 0.5,
+500 generations, 60 s episodes at 0.01 s); robot dimensions are ours (the paper gives
+none) and are documented in README.md.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Mapping
+
+
+class ConfigError(ValueError):
+  """A user's configuration mistake; its message is one line meant for the user."""
+
+
+# ---------------------------------------------------------------------------- sections
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+  """The table robot of §3.1 (Figure 3); sizes in metres, masses in kg."""
+
+  legs: int = 4  # 4 (quadruped) or 6 (hexapod, §4.4): rows of two legs along the body
+  hip: str = 'hinge'  # 'hinge' (tilted, full rotation, §3.1) or 'universal' (§4.5)
+  body_length: float = 1.0
+  body_width: float = 0.6
+  body_height: float = 0.1
+  body_mass: float = 4.0
+  leg_length: float = 0.45
+  leg_radius: float = 0.04
+  leg_mass: float = 0.25
+  tilt_deg: float = 22.5  # hinge axis tilted sideways from vertical: the leg traces a cone
+  pitch_range_deg: float = 30.0  # universal hip: forward-backward limit, ± (§4.5)
+  roll_range_deg: float = 45.0  # universal hip: sideways, vertical to outward (§4.5)
+  servo_kv: float = 8.0  # velocity-servo gain, N·m·s/rad
+  torque_limit: float = 12.0  # N·m
+  max_speed: float = 6.283185307179586  # rad/s: the networks' output range is ±max_speed
+  hand_kp: float = 10.0  # 1/s: the hand-designed angle servo, ω + kp·wrap(θ* − θ)
+  joint_damping: float = 0.05
+  armature: float = 0.01
+  friction: float = 1.0
+
+
+@dataclass(frozen=True)
+class TerrainConfig:
+  """Flat ground, or the concentric square bumps of §4.3 (Figure 7)."""
+
+  kind: str = 'flat'  # 'flat' | 'bumps'
+  bump_first: float = 10.0  # distance of the first bump from the centre, m
+  bump_spacing: float = 5.0
+  bump_count: int = 5
+  bump_height: float = 0.1
+  bump_width: float = 0.2
+
+
+@dataclass(frozen=True)
+class SimConfig:
+  """Physics and episode settings (§4.1: one minute at 0.01 s)."""
+
+  backend: str = 'mjx'  # 'mjx' (JAX: GPU or CPU) | 'mujoco' (CPU MuJoCo, mujoco.batch)
+  dt: float = 0.01
+  episode_s: float = 60.0
+  solver: str = 'newton'  # 'newton' | 'cg'
+  iterations: int = 4
+  ls_iterations: int = 8
+  integrator: str = 'implicitfast'  # 'euler' | 'implicitfast'
+  cone: str = 'pyramidal'
+  fitness: str = 'final'  # 'final': Chebyshev distance at the end; 'max': over the episode
+  diverge_speed: float = 100.0  # |qvel| beyond this (or NaN/inf) marks a robot diverged
+  diverge_height: float = 10.0  # |z| of the body beyond this marks it diverged
+  unroll: int = 1  # lax.scan unroll of the step loop (speed only)
+  threads: int = 0  # backend=mujoco: worker threads (0: all cores)
+
+  @property
+  def steps(self) -> int:
+    return int(round(self.episode_s / self.dt))
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+  """§3.2–3.4: hand-designed trot, non-modular and modular networks."""
+
+  kind: str = 'modular'  # 'modular' | 'nonmodular' | 'hand'
+  hidden_per_output: int = 2  # Figure 5: each output reads its own two hidden units
+  hand_period: float = 1.5  # s, hand-designed gait period (§3.2), calibrated: README
+  hand_pattern: str = 'trot'  # a named phase pattern of the cell system (see symmetry.py)
+
+
+@dataclass(frozen=True)
+class EvolutionConfig:
+  """§4.1."""
+
+  population: int = 200
+  generations: int = 500
+  tournament: int = 2
+  sigma: float = 0.2
+  mutation_prob: float = 0.5
+  init_weight: float = 2.0  # weights uniform in [−init_weight, init_weight]; biases 0, slopes 1
+  elitism: int = 1
+
+
+@dataclass(frozen=True)
+class RunConfig:
+  """What to run and how to report it; nothing here changes results but the seeds."""
+
+  seeds: tuple[int, ...] = (0,)
+  generations_per_call: int = 1  # generations scanned inside one compiled call
+  progress: bool = True
+  tensorboard: bool = False
+  log_every: int = 1
+
+
+@dataclass(frozen=True)
+class CellSystemConfig:
+  """A coupled cell system as data (§2.2, eq. 1, Figure 2); see mjxevo.symmetry."""
+
+  name: str = 'quadruped'
+  cells: tuple[str, ...] = ('LF', 'RF', 'LR', 'RR')
+  # arrow type → for each cell (in `cells` order) the cell whose state is that argument of F
+  arrows: tuple[tuple[str, tuple[str, ...]], ...] = (
+      ('lateral', ('RF', 'LF', 'RR', 'LR')),
+      ('longitudinal', ('LR', 'RR', 'LF', 'RF')),
+      ('diagonal', ('RR', 'LR', 'RF', 'LF')),
+  )
+  legs: tuple[str, ...] = ('LF', 'RF', 'LR', 'RR')  # the leg each cell controls
+  # named gaits: pattern → phase of each cell in fractions of a period (Table 1)
+  patterns: tuple[tuple[str, tuple[float, ...]], ...] = (
+      ('pronk', (0.0, 0.0, 0.0, 0.0)),
+      ('pace', (0.0, 0.5, 0.0, 0.5)),
+      ('bound', (0.0, 0.0, 0.5, 0.5)),
+      ('trot', (0.0, 0.5, 0.5, 0.0)),
+  )
+
+
+@dataclass(frozen=True)
+class Config:
+  experiment: str = 'flat'
+  robot: RobotConfig = field(default_factory=RobotConfig)
+  terrain: TerrainConfig = field(default_factory=TerrainConfig)
+  sim: SimConfig = field(default_factory=SimConfig)
+  controller: ControllerConfig = field(default_factory=ControllerConfig)
+  evolution: EvolutionConfig = field(default_factory=EvolutionConfig)
+  run: RunConfig = field(default_factory=RunConfig)
+  cell_system: CellSystemConfig = field(default_factory=CellSystemConfig)
+
+  def replace(self, **kw) -> 'Config':
+    return dataclasses.replace(self, **kw)
+
+  def to_dict(self) -> dict[str, Any]:
+    return _plain(dataclasses.asdict(self))
+
+  def results_hash(self) -> str:
+    """Hash of everything that changes results (all but `run`, except the seeds)."""
+    d = self.to_dict()
+    d['run'] = {'seeds': d['run']['seeds']}
+    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+_SECTIONS = {
+    'robot': RobotConfig,
+    'terrain': TerrainConfig,
+    'sim': SimConfig,
+    'controller': ControllerConfig,
+    'evolution': EvolutionConfig,
+    'run': RunConfig,
+    'cell_system': CellSystemConfig,
+}
+
+# Top-level shorthands of the command line: `seeds=[0,1] generations=100 population=64`.
+_SHORTHANDS = {
+    'seeds': ('run', 'seeds'),
+    'generations': ('evolution', 'generations'),
+    'population': ('evolution', 'population'),
+}
+
+# ---------------------------------------------------------------------------- conversion
+
+
+def _plain(x):
+  if isinstance(x, (list, tuple)):
+    return [_plain(v) for v in x]
+  if isinstance(x, dict):
+    return {k: _plain(v) for k, v in x.items()}
+  return x
+
+
+def _coerce(key: str, value: Any, default: Any) -> Any:
+  """Converts `value` to the type of `default`, or raises a one-line ConfigError."""
+  if isinstance(default, bool):
+    if isinstance(value, bool):
+      return value
+    raise ConfigError(f'{key}={value!r}: expected true or false')
+  if isinstance(default, int):
+    if isinstance(value, bool) or not isinstance(value, int):
+      if isinstance(value, float) and value.is_integer():
+        return int(value)
+      raise ConfigError(f'{key}={value!r}: expected an integer')
+    return value
+  if isinstance(default, float):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+      raise ConfigError(f'{key}={value!r}: expected a number')
+    if not math.isfinite(value):
+      raise ConfigError(f'{key}={value!r}: expected a finite number')
+    return float(value)
+  if isinstance(default, str):
+    if not isinstance(value, str):
+      raise ConfigError(f'{key}={value!r}: expected a string')
+    return value
+  return value  # tuples: checked by the section's own parser
+
+
+def _section(cls, key: str, raw: Any):
+  if raw is None:
+    return cls()
+  if isinstance(raw, cls):
+    return raw
+  if not isinstance(raw, Mapping):
+    raise ConfigError(f'{key}={raw!r}: expected a mapping of settings')
+  names = {f.name for f in fields(cls)}
+  unknown = sorted(set(raw) - names)
+  if unknown:
+    raise ConfigError(f'{key}.{unknown[0]}: unknown key; allowed: {", ".join(sorted(names))}')
+  default = cls()
+  kw = {}
+  for f in fields(cls):
+    if f.name not in raw:
+      continue
+    full = f'{key}.{f.name}'
+    kw[f.name] = _coerce(full, raw[f.name], getattr(default, f.name))
+  if cls is RunConfig and 'seeds' in kw:
+    kw['seeds'] = _seeds(raw['seeds'])
+  if cls is CellSystemConfig:
+    kw = _cell_system_fields(kw, raw)
+  return cls(**kw)
+
+
+def _seeds(raw) -> tuple[int, ...]:
+  if isinstance(raw, int) and not isinstance(raw, bool):
+    raw = [raw]
+  if not isinstance(raw, (list, tuple)) or not raw:
+    raise ConfigError(f'run.seeds={raw!r}: expected a non-empty list of integers, e.g. [0,1,2]')
+  out = []
+  for s in raw:
+    if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**31:
+      raise ConfigError(f'run.seeds={list(raw)!r}: each seed must be an integer in [0, 2^31)')
+    out.append(s)
+  if len(set(out)) != len(out):
+    raise ConfigError(f'run.seeds={list(raw)!r}: seeds must be distinct')
+  return tuple(out)
+
+
+def _str_tuple(key, raw) -> tuple[str, ...]:
+  if not isinstance(raw, (list, tuple)) or not all(isinstance(v, str) for v in raw):
+    raise ConfigError(f'{key}={raw!r}: expected a list of names')
+  return tuple(raw)
+
+
+def _cell_system_fields(kw, raw):
+  if 'cells' in raw:
+    kw['cells'] = _str_tuple('cell_system.cells', raw['cells'])
+  if 'legs' in raw:
+    kw['legs'] = _str_tuple('cell_system.legs', raw['legs'])
+  if 'arrows' in raw:
+    arrows = raw['arrows']
+    if isinstance(arrows, Mapping):
+      arrows = list(arrows.items())
+    if not isinstance(arrows, (list, tuple)):
+      raise ConfigError(f'cell_system.arrows={arrows!r}: expected a mapping type → sources')
+    kw['arrows'] = tuple(
+        (str(k), _str_tuple(f'cell_system.arrows.{k}', v)) for k, v in arrows)
+  if 'patterns' in raw:
+    pats = raw['patterns']
+    if isinstance(pats, Mapping):
+      pats = list(pats.items())
+    out = []
+    for k, v in pats:
+      if not isinstance(v, (list, tuple)) or not all(
+          isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+        raise ConfigError(f'cell_system.patterns.{k}={v!r}: expected a list of phases')
+      out.append((str(k), tuple(float(x) for x in v)))
+    kw['patterns'] = tuple(out)
+  return kw
+
+
+def from_dict(raw: Mapping[str, Any] | None) -> Config:
+  """Builds and validates a Config from plain (YAML/Hydra) data."""
+  raw = dict(raw or {})
+  raw.pop('hydra', None)
+  allowed = {'experiment', 'preset', *_SHORTHANDS, *_SECTIONS}
+  unknown = sorted(set(raw) - allowed)
+  if unknown:
+    raise ConfigError(f'{unknown[0]}: unknown key; allowed: {", ".join(sorted(allowed))}')
+  raw.pop('preset', None)
+  for short, (section, key) in _SHORTHANDS.items():
+    value = raw.pop(short, None)
+    if value is not None:
+      raw[section] = {**(raw.get(section) or {}), key: value}
+  experiment = raw.pop('experiment', 'flat')
+  if not isinstance(experiment, str):
+    raise ConfigError(f'experiment={experiment!r}: expected a name')
+  kw = {k: _section(cls, k, raw.get(k)) for k, cls in _SECTIONS.items()}
+  cfg = Config(experiment=experiment, **kw)
+  validate(cfg)
+  return cfg
+
+
+# ---------------------------------------------------------------------------- validation
+
+
+def _check(ok: bool, key: str, value: Any, allowed: str):
+  if not ok:
+    raise ConfigError(f'{key}={value!r}: {allowed}')
+
+
+def _positive(section, obj, names):
+  for n in names:
+    v = getattr(obj, n)
+    _check(v > 0, f'{section}.{n}', v, 'must be > 0')
+
+
+def validate(cfg: Config) -> Config:
+  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise."""
+  r, t, s, c, e, u = cfg.robot, cfg.terrain, cfg.sim, cfg.controller, cfg.evolution, cfg.run
+  _check(r.legs >= 4 and r.legs % 2 == 0 and r.legs <= 12, 'robot.legs', r.legs,
+         'allowed: an even number from 4 to 12 (rows of two legs)')
+  _check(r.hip in ('hinge', 'universal'), 'robot.hip', r.hip, "allowed: 'hinge', 'universal'")
+  _positive('robot', r, ['body_length', 'body_width', 'body_height', 'body_mass', 'leg_length',
+                         'leg_radius', 'leg_mass', 'servo_kv', 'torque_limit', 'max_speed',
+                         'friction'])
+  _check(0 < r.tilt_deg < 90, 'robot.tilt_deg', r.tilt_deg, 'allowed: 0 < tilt_deg < 90')
+  _check(0 < r.pitch_range_deg <= 90, 'robot.pitch_range_deg', r.pitch_range_deg,
+         'allowed: (0, 90]')
+  _check(0 < r.roll_range_deg <= 90, 'robot.roll_range_deg', r.roll_range_deg,
+         'allowed: (0, 90]')
+  for n in ('hand_kp', 'joint_damping', 'armature'):
+    _check(getattr(r, n) >= 0, f'robot.{n}', getattr(r, n), 'must be >= 0')
+  _check(t.kind in ('flat', 'bumps'), 'terrain.kind', t.kind, "allowed: 'flat', 'bumps'")
+  _positive('terrain', t, ['bump_first', 'bump_spacing', 'bump_height', 'bump_width'])
+  _check(0 <= t.bump_count <= 50, 'terrain.bump_count', t.bump_count, 'allowed: 0..50')
+  _check(0 < s.dt <= 0.05, 'sim.dt', s.dt, 'allowed: 0 < dt <= 0.05')
+  _check(s.episode_s >= s.dt, 'sim.episode_s', s.episode_s, f'must be >= sim.dt ({s.dt})')
+  _check(s.steps <= 1_000_000, 'sim.episode_s', s.episode_s, 'at most 10^6 steps')
+  _check(s.solver in ('newton', 'cg'), 'sim.solver', s.solver, "allowed: 'newton', 'cg'")
+  _check(1 <= s.iterations <= 1000, 'sim.iterations', s.iterations, 'allowed: 1..1000')
+  _check(1 <= s.ls_iterations <= 1000, 'sim.ls_iterations', s.ls_iterations, 'allowed: 1..1000')
+  _check(s.integrator in ('euler', 'implicitfast'), 'sim.integrator', s.integrator,
+         "allowed: 'euler', 'implicitfast'")
+  _check(s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone,
+         "allowed: 'pyramidal', 'elliptic'")
+  _check(s.fitness in ('final', 'max'), 'sim.fitness', s.fitness, "allowed: 'final', 'max'")
+  _check(s.backend in ('mjx', 'mujoco'), 'sim.backend', s.backend, "allowed: 'mjx', 'mujoco'")
+  _check(1 <= s.unroll <= 1000, 'sim.unroll', s.unroll, 'allowed: 1..1000')
+  _check(s.threads >= 0, 'sim.threads', s.threads, 'must be >= 0 (0: all cores)')
+  _positive('sim', s, ['diverge_speed', 'diverge_height'])
+  _check(c.kind in ('modular', 'nonmodular', 'hand'), 'controller.kind', c.kind,
+         "allowed: 'modular', 'nonmodular', 'hand'")
+  _check(1 <= c.hidden_per_output <= 64, 'controller.hidden_per_output', c.hidden_per_output,
+         'allowed: 1..64')
+  _check(c.hand_period > 0, 'controller.hand_period', c.hand_period, 'must be > 0')
+  _check(2 <= e.population <= 1_000_000, 'evolution.population', e.population,
+         'allowed: 2..10^6')
+  _check(e.generations >= 1, 'evolution.generations', e.generations, 'must be >= 1')
+  _check(1 <= e.tournament <= e.population, 'evolution.tournament', e.tournament,
+         f'allowed: 1..population ({e.population})')
+  _check(e.sigma >= 0, 'evolution.sigma', e.sigma, 'must be >= 0')
+  _check(0 <= e.mutation_prob <= 1, 'evolution.mutation_prob', e.mutation_prob,
+         'allowed: [0, 1]')
+  _check(e.init_weight >= 0, 'evolution.init_weight', e.init_weight, 'must be >= 0')
+  _check(0 <= e.elitism < e.population, 'evolution.elitism', e.elitism,
+         f'allowed: 0..population-1 ({e.population - 1})')
+  _check(u.generations_per_call >= 1, 'run.generations_per_call', u.generations_per_call,
+         'must be >= 1')
+  _check(u.log_every >= 1, 'run.log_every', u.log_every, 'must be >= 1')
+  _seeds(list(u.seeds))
+  return cfg

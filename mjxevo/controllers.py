@@ -1,0 +1,96 @@
+"""Controllers: evolved networks (§3.3–3.4) and the hand-designed open-loop gait (§3.2).
+
+A Controller turns a genome into per-step velocity commands for the robot's servos:
+``prepare(genome)`` once per episode (the jitted network builder), then
+``act(params, t, angles)`` every step. The hand-designed controller has an empty genome.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxevo import networks, symmetry
+from mjxevo.config import Config, ConfigError
+from mjxevo.robots.table import RobotSpec
+
+
+@dataclass(frozen=True)
+class Controller:
+  kind: str
+  genome_size: int
+  param_types: np.ndarray  # (genome_size,) WEIGHT/BIAS/SLOPE codes
+  init: Callable[[jax.Array, int], jax.Array]  # (key, n) -> (n, genome_size)
+  prepare: Callable[[jax.Array], Any]  # genome -> params pytree
+  act: Callable[[Any, jax.Array, jax.Array], jax.Array]  # (params, t, angles (L,J)) -> (L·J,)
+  layout: networks.Layout | None = None
+
+
+def network_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem) -> Controller:
+  modular = cfg.controller.kind == 'modular'
+  layout = networks.make_layout(system, spec.leg_names, spec.n_joints,
+                                cfg.controller.hidden_per_output, modular)
+  vmax = cfg.robot.max_speed
+
+  def act(net, t, angles):
+    del t  # §3.3: the networks see only joint angles
+    out = networks.apply(layout, net, angles)
+    return (vmax * (2.0 * out - 1.0)).reshape(-1)  # (0,1) → desired velocity in ±vmax
+
+  return Controller(
+      kind=cfg.controller.kind,
+      genome_size=layout.genome_size,
+      param_types=layout.param_types(),
+      init=lambda key, n: networks.init_genomes(key, layout, n, cfg.evolution.init_weight),
+      prepare=lambda g: networks.build(layout, g),
+      act=act,
+      layout=layout,
+  )
+
+
+def hand_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem) -> Controller:
+  """§3.2: desired angles as functions of time, tracked by a servo on each joint.
+
+  Hinge legs rotate at constant angular velocity ω = 2π/period (their angles are sawtooth
+  waves mod 2π, Figure 4), each leg offset by its cell's phase in ``hand_pattern`` (trot:
+  diagonal pairs in phase, half a period apart). Universal hips (§4.5): the longitudinal
+  angle is a sinusoid over 0.8 of its range and the lateral angle a quarter period out of
+  phase, so the foot lifts while swinging forward. The servo command is
+  ``dθ*/dt + kp · wrap(θ* − θ)``.
+  """
+  c, r = cfg.controller, cfg.robot
+  phase_cell = system.pattern(c.hand_pattern)
+  phase = np.zeros(spec.n_legs)
+  phase[system.leg_order(spec.leg_names)] = phase_cell
+  phase = jnp.asarray(phase, jnp.float32)
+  omega = 2 * np.pi / c.hand_period
+
+  def act(_, t, angles):
+    arg = omega * t + 2 * np.pi * phase  # (L,)
+    if spec.joint_names == ('hip',):
+      target = arg[:, None]
+      rate = jnp.full_like(target, omega)
+    else:
+      p_amp = 0.8 * np.radians(r.pitch_range_deg)
+      r_amp = 0.5 * 0.8 * np.radians(r.roll_range_deg)
+      target = jnp.stack([p_amp * jnp.sin(arg), r_amp * (1 - jnp.cos(arg))], -1)
+      rate = jnp.stack([p_amp * omega * jnp.cos(arg), r_amp * omega * jnp.sin(arg)], -1)
+    err = networks.wrap_angle(target - angles)
+    return (rate + r.hand_kp * err).reshape(-1)
+
+  empty = np.zeros((0,), np.int32)
+  return Controller('hand', 0, empty, lambda key, n: jnp.zeros((n, 0), jnp.float32),
+                    lambda g: None, act)
+
+
+def make_controller(cfg: Config, spec: RobotSpec) -> Controller:
+  """The configured controller; a cell system that does not fit the robot is refused."""
+  system = symmetry.from_config(cfg.cell_system, spec.leg_names)
+  if cfg.controller.kind == 'hand':
+    return hand_controller(cfg, spec, system)
+  if cfg.controller.kind in ('modular', 'nonmodular'):
+    return network_controller(cfg, spec, system)
+  raise ConfigError(f'controller.kind={cfg.controller.kind!r}: allowed: modular, nonmodular, hand')

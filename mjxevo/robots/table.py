@@ -1,0 +1,171 @@
+"""The table robot of §3.1 (Figure 3), generated as MJCF from a RobotConfig.
+
+A box body on rows of two capsule legs. With ``hip='hinge'`` each leg hangs from a hinge
+of unlimited rotation whose axis is tilted sideways from vertical by ``tilt_deg``, so the
+leg traces a cone: vertical (foot lowest, on the ground) at angle 0, lifted and splayed
+outward by 2·tilt at angle π. With ``hip='universal'`` (§4.5) the hinge is replaced by a
+forward–backward joint (±pitch_range) and a sideways one (vertical to roll_range outward).
+
+Joint signs are mirrored between the sides so that a positive angular velocity moves the
+foot backward on the ground, i.e. the robot forward, on every leg: a symmetric controller
+then commands mirror-symmetric motions, which the left–right symmetry ρ of the cell
+system assumes (§2.2).
+
+Every leg is driven by a velocity servo (MuJoCo ``velocity`` actuator, gain servo_kv,
+torque clamp torque_limit, command clamp ±max_speed); the hand-designed controller turns
+its desired angles into velocity commands (controllers.py).
+
+Contacts are filtered to the pairs that matter, since MJX evaluates every candidate pair
+every step: robot geoms have contype=1/conaffinity=2, the ground (and bumps) contype=2/
+conaffinity=1, so the robot touches the world but never itself, and world geoms never
+touch each other.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from mjxevo.config import RobotConfig, TerrainConfig
+
+ROBOT_CONTACT = 'contype="1" conaffinity="2"'
+WORLD_CONTACT = 'contype="2" conaffinity="1"'
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+  """The generated model and the indices the controllers and fitness need."""
+
+  xml: str
+  leg_names: tuple[str, ...]
+  joint_names: tuple[str, ...]  # per leg, e.g. ('hip',) or ('pitch', 'roll')
+  qpos_adr: np.ndarray  # (legs, joints) qpos index of each leg joint
+  dof_adr: np.ndarray  # (legs, joints) qvel index
+  init_height: float
+
+  @property
+  def n_legs(self) -> int:
+    return len(self.leg_names)
+
+  @property
+  def n_joints(self) -> int:
+    return len(self.joint_names)
+
+
+def leg_names(legs: int) -> tuple[str, ...]:
+  """Legs front to rear, left before right: LF, RF, (LM, RM | LM1, RM1, …), LR, RR."""
+  rows = legs // 2
+  if rows == 2:
+    tags = ['F', 'R']
+  elif rows == 3:
+    tags = ['F', 'M', 'R']
+  else:
+    tags = ['F'] + [f'M{i}' for i in range(1, rows - 1)] + ['R']
+  return tuple(f'{side}{t}' for t in tags for side in 'LR')
+
+
+def _v(*xs) -> str:
+  return ' '.join(f'{x:.6g}' for x in xs)
+
+
+def _leg_body(cfg: RobotConfig, name: str, x: float, y: float, z: float) -> str:
+  side = 1.0 if name[0] == 'L' else -1.0
+  L, r = cfg.leg_length, cfg.leg_radius
+  joint_common = (f'damping="{cfg.joint_damping:g}" armature="{cfg.armature:g}"')
+  geom = (f'<geom name="{name}_leg" type="capsule" fromto="0 0 0 0 0 {-L:.6g}" '
+          f'size="{r:g}" mass="{cfg.leg_mass:g}" rgba="0.85 0.45 0.2 1" {ROBOT_CONTACT}/>')
+  if cfg.hip == 'hinge':
+    a = math.radians(cfg.tilt_deg)
+    # Left: axis down-and-out (0, sin a, -cos a); right: the mirror line, with its sign
+    # flipped so that +ω drives the foot backward on both sides (module docstring).
+    axis = _v(0.0, math.sin(a), -math.cos(a)) if side > 0 else _v(0.0, math.sin(a), math.cos(a))
+    joints = f'<joint name="{name}_hip" type="hinge" axis="{axis}" {joint_common}/>'
+  else:
+    pr, rr = cfg.pitch_range_deg, cfg.roll_range_deg
+    joints = (f'<joint name="{name}_pitch" type="hinge" axis="0 1 0" limited="true" '
+              f'range="{-pr:g} {pr:g}" {joint_common}/>'
+              f'<joint name="{name}_roll" type="hinge" axis="{_v(side, 0, 0)}" limited="true" '
+              f'range="0 {rr:g}" {joint_common}/>')
+  return f'<body name="{name}" pos="{_v(x, y, z)}">{joints}{geom}</body>'
+
+
+def _bumps(t: TerrainConfig) -> str:
+  """§4.3: walls forming concentric squares at bump_first, +spacing, … from the centre."""
+  if t.kind != 'bumps':
+    return ''
+  out = []
+  for k in range(t.bump_count):
+    d = t.bump_first + k * t.bump_spacing
+    hl = d + t.bump_width / 2  # half length: the walls meet at the corners
+    hw, hh = t.bump_width / 2, t.bump_height / 2
+    for i, (x, y, sx, sy) in enumerate([(d, 0, hw, hl), (-d, 0, hw, hl),
+                                        (0, d, hl, hw), (0, -d, hl, hw)]):
+      out.append(f'<geom name="bump{k}_{i}" type="box" pos="{_v(x, y, hh)}" '
+                 f'size="{_v(sx, sy, hh)}" rgba="0.5 0.5 0.55 1" {WORLD_CONTACT}/>')
+  return ''.join(out)
+
+
+def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float = 0.01,
+          solver: str = 'newton', iterations: int = 4, ls_iterations: int = 8,
+          integrator: str = 'implicitfast', cone: str = 'pyramidal') -> RobotSpec:
+  """Generates the MJCF of the robot on its terrain."""
+  terrain = terrain or TerrainConfig()
+  names = leg_names(cfg.legs)
+  rows = cfg.legs // 2
+  hx, hy, hz = cfg.body_length / 2, cfg.body_width / 2, cfg.body_height / 2
+  xs = np.linspace(hx, -hx, rows)
+  z0 = cfg.leg_length + cfg.leg_radius + hz + 0.01
+  legs = ''.join(
+      _leg_body(cfg, n, float(xs[i // 2]), hy if n[0] == 'L' else -hy, -hz)
+      for i, n in enumerate(names))
+  joint_names = ('hip',) if cfg.hip == 'hinge' else ('pitch', 'roll')
+  acts = ''.join(
+      f'<velocity name="{n}_{j}" joint="{n}_{j}" kv="{cfg.servo_kv:g}" ctrllimited="true" '
+      f'ctrlrange="{-cfg.max_speed:.6g} {cfg.max_speed:.6g}" forcelimited="true" '
+      f'forcerange="{-cfg.torque_limit:g} {cfg.torque_limit:g}"/>'
+      for n in names for j in joint_names)
+  xml = f"""<mujoco model="table{cfg.legs}_{cfg.hip}">
+  <option timestep="{dt:g}" iterations="{iterations}" ls_iterations="{ls_iterations}"
+          solver="{solver.upper() if solver == 'cg' else 'Newton'}" integrator="{integrator}"
+          cone="{cone}"/>
+  <visual><global offwidth="1280" offheight="720"/></visual>
+  <asset>
+    <texture name="grid" type="2d" builtin="checker" width="512" height="512"
+             rgb1="0.2 0.3 0.4" rgb2="0.3 0.4 0.5"/>
+    <material name="grid" texture="grid" texrepeat="1 1" texuniform="true"/>
+  </asset>
+  <worldbody>
+    <light pos="0 0 10" dir="0 0 -1" directional="true"/>
+    <geom name="floor" type="plane" size="0 0 0.05" material="grid"
+          friction="{cfg.friction:g} 0.005 0.0001" {WORLD_CONTACT}/>
+    {_bumps(terrain)}
+    <body name="torso" pos="0 0 {z0:.6g}">
+      <camera name="track" mode="trackcom" pos="-1.5 -3.5 2.0" xyaxes="0.92 -0.39 0 0.2 0.48 0.85"/>
+      <freejoint name="root"/>
+      <geom name="torso" type="box" size="{_v(hx, hy, hz)}" mass="{cfg.body_mass:g}"
+            rgba="0.3 0.5 0.8 1" {ROBOT_CONTACT}/>
+      {legs}
+    </body>
+  </worldbody>
+  <actuator>{acts}</actuator>
+</mujoco>
+"""
+  # The free joint takes qpos 0..6 and qvel 0..5; leg joints follow in body order.
+  nj = len(joint_names)
+  qpos_adr = 7 + np.arange(len(names) * nj).reshape(len(names), nj)
+  dof_adr = 6 + np.arange(len(names) * nj).reshape(len(names), nj)
+  return RobotSpec(xml, names, joint_names, qpos_adr, dof_adr, z0)
+
+
+def compile_model(spec: RobotSpec):
+  """The MjModel of a spec (imports mujoco lazily so that config-only users need not)."""
+  import mujoco
+  m = mujoco.MjModel.from_xml_string(spec.xml)
+  # Checks the index layout assumed above against the compiled model.
+  for i, n in enumerate(spec.leg_names):
+    for j, jn in enumerate(spec.joint_names):
+      jid = m.joint(f'{n}_{jn}').id
+      assert m.jnt_qposadr[jid] == spec.qpos_adr[i, j], (n, jn)
+      assert m.jnt_dofadr[jid] == spec.dof_adr[i, j], (n, jn)
+  return m
