@@ -53,12 +53,44 @@ def compose(overrides: list[str]):
     with initialize_config_dir(config_dir=configs_dir(), version_base=None):
       return to_config(hydra_compose('config', overrides=overrides))
   except (HydraException, OmegaConfBaseException) as e:
+    fail(' '.join(str(e).split()).split(' Config search path')[0])
+  except _user_errors() as e:
+    fail(str(e))
+
+
+def prevalidate(argv: list[str]):
+  """Composes and validates every job of a (multi)run before Hydra launches any.
+
+  Hydra's own errors (an unknown group option, a key not in the config) would otherwise
+  print several lines and exit 1; and a sweep's bad value would surface only when its job
+  starts. Each combination of swept values is composed here, at most `limit` of them.
+  """
+  import itertools
+  from hydra.core.override_parser.overrides_parser import OverridesParser
+  from hydra.errors import HydraException
+  flags = [a for a in argv if a.startswith('-')]
+  overrides = [a for a in argv if not a.startswith('-')]
+  keep = [o for o in overrides if not o.startswith('hydra.') and not o.startswith('hydra/')]
+  try:
+    parsed = OverridesParser.create().parse_overrides(keep)
+  except HydraException as e:
     fail(' '.join(str(e).split()))
+  choices = []
+  for text, o in zip(keep, parsed):
+    if o.is_sweep_override() and ('--multirun' in flags or '-m' in flags):
+      key = o.get_key_element()
+      choices.append([f'{key}={v}' for v in o.sweep_string_iterator()])
+    else:
+      choices.append([text])
+  for combo in itertools.islice(itertools.product(*choices), 64):
+    compose(list(combo))
 
 
 def cmd_train(argv: list[str]):
   import hydra
   from hydra.core.hydra_config import HydraConfig
+
+  prevalidate(argv)
 
   @hydra.main(config_path=configs_dir(), config_name='config', version_base=None)
   def app(node):
