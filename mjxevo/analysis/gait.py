@@ -277,17 +277,20 @@ def _segment(x, dt, patterns, tol):
 
 
 def _windows(x, dt, window_s, step_s, patterns, tol, whole):
-    """Labels over sliding windows; one window of the whole series if it is shorter."""
+    """Labels over sliding windows (one window of the whole series if it is shorter), and
+    which legs oscillate in at least one window."""
     n = x.shape[0]
     n_win, n_step = int(round(window_s / dt)), max(1, int(round(step_s / dt)))
     if n_win >= n:
-        return [GaitWindow(0.0, n * dt, whole.label, whole.period, whole.regularity)]
-    out = []
+        whole_window = GaitWindow(0.0, n * dt, whole.label, whole.period, whole.regularity)
+        return [whole_window], whole.active
+    out, active = [], np.zeros_like(whole.active)
     for i0 in range(0, n - n_win + 1, n_step):
         seg = _segment(x[i0:i0 + n_win], dt, patterns, tol)
         out.append(GaitWindow(i0 * dt, (i0 + n_win) * dt, seg.label, seg.period,
                               seg.regularity))
-    return out
+        active |= seg.active
+    return out, active
 
 
 def _runs(labels, max_transition):
@@ -409,13 +412,17 @@ def analyze(angles, dt, leg_names: Sequence[str] | None = None, window_s: float 
 
     Legs in the robot's order (LF, RF, LR, RR; six legs LF, RF, LM, RM, LR, RR). For (T, L, J)
     phases come from joint `joint`, by default 0, the longitudinal (forward-backward) angle.
-    A leg is locked if its fitted range of motion is below MIN_AMPLITUDE, it completes fewer
-    than MIN_CYCLES cycles, or a Fourier series at its own dominant frequency explains less than
-    MIN_CONCENTRATION of its variance. The common period comes from the summed normalised
-    spectra of the legs that oscillate. The label is the pattern of `patterns` (default
-    `patterns_for(L)`) whose phases, after the best global shift, all lie within `tolerance`
-    of the measured ones (circular distance); it is 'irregular' if a leg is locked, a leg's own
-    frequency differs from the common one by more than FREQ_TOL, or no pattern is that close.
+    A leg does not oscillate in a stretch if its fitted range of motion is below MIN_AMPLITUDE,
+    it completes fewer than MIN_CYCLES cycles, or a Fourier series at its own dominant frequency
+    explains less than MIN_CONCENTRATION of its variance; its phase and period are then NaN.
+    It is `locked` if it oscillates neither over the whole series nor in any window (a leg
+    whose phase jumps at a gait switch, Fig. 8, fails the first test but not the second).
+    The common period comes from the summed normalised spectra of the legs that oscillate.
+    The label is the pattern of `patterns` (default `patterns_for(L)`) whose phases, after
+    the best global shift, all lie within `tolerance` of the measured ones (circular
+    distance); it is 'irregular' if a leg does not oscillate over the whole series, a leg's
+    own frequency differs from the common one by more than FREQ_TOL, or no pattern is that
+    close.
     Windows of `window_s` (default max(4 periods, 5 s)) every `step_s` (default 1 s) are
     labelled alike. `changes` are their label switches, short 'irregular' runs between two
     labels being the windows that straddle a switch; each is placed by `_refine_switch`.
@@ -437,13 +444,14 @@ def analyze(angles, dt, leg_names: Sequence[str] | None = None, window_s: float 
         raise ValueError(f"window_s={window_s:g} holds fewer than {MIN_CYCLES:g} periods of the "
                          f"gait (period {whole.period:.3g} s); use a longer window")
     step_s = _positive("step_s", 1.0 if step_s is None else step_s)
-    windows = _windows(x, dt, window_s, step_s, table, tolerance, whole)
+    windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
     changes = _changes(x, dt, windows, window_s, step_s, table)
     floats = lambda xs: tuple(float(v) for v in xs)  # noqa: E731
     return GaitReport(
         label=whole.label, period=float(whole.period), phases=floats(whole.phases),
         amplitudes=floats(whole.amplitudes), regularity=float(whole.regularity),
-        locked=tuple(name for name, on in zip(names, whole.active) if not on),
+        locked=tuple(name for name, on in zip(names, whole.active | active_somewhere)
+                     if not on),
         leg_names=names, windows=tuple(windows), changes=tuple(changes),
         periods=floats(whole.periods), rotating=tuple(bool(r) for r in whole.rotating),
         nearest=whole.nearest, mismatch=float(whole.mismatch))

@@ -1,0 +1,215 @@
+"""The analysis commands of `mjxevo` (wired lazily in mjxevo.cli.COMMANDS).
+
+    mjxevo gait RUN_DIR... [--seed S] [--every K] [--json]
+    mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T] [--fps F] [--no-html]
+    mjxevo report RUN_DIR... --out DIR [--hand FITNESS | --no-hand] [--videos best|all|none]
+                  [--video-seconds T] [--fps F]
+    mjxevo eval RUN_DIR --record [--every K]     (the flags of cmd_eval, parsed here)
+
+Each records the champions first where no recording (RUN_DIR/recordings/) of the current
+champions exists. A user's mistake ends with one line `mjxevo: error: ...` and exit 2.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+
+def _fail(msg: str):
+  from mjxevo.cli import fail
+  fail(msg)
+
+
+def _user_errors():
+  from mjxevo.analysis.render import GLUnavailable
+  from mjxevo.config import ConfigError
+  from mjxevo.runio import RunError
+  return (ConfigError, RunError, GLUnavailable)
+
+
+class _Parser(argparse.ArgumentParser):
+  """argparse whose mistakes are one line and exit status 2, like the rest of the CLI."""
+
+  def error(self, message):
+    _fail(f'{self.prog.split()[-1]}: {message}')
+
+
+def _positive_int(text: str) -> int:
+  try:
+    value = int(text)
+  except ValueError:
+    raise argparse.ArgumentTypeError(f'{text!r}: expected a positive integer') from None
+  if value < 1:
+    raise argparse.ArgumentTypeError(f'{text!r}: expected a positive integer')
+  return value
+
+
+def _positive_float(text: str) -> float:
+  try:
+    value = float(text)
+  except ValueError:
+    raise argparse.ArgumentTypeError(f'{text!r}: expected a positive number') from None
+  if not (math.isfinite(value) and value > 0):
+    raise argparse.ArgumentTypeError(f'{text!r}: expected a positive number')
+  return value
+
+
+def _run_dir(text: str) -> Path:
+  path = Path(text)
+  if not path.is_dir():
+    _fail(f'{text}: no such run folder')
+  return path
+
+
+def check_every(run_dir: Path, every: int | None) -> int | None:
+  """`--every` checked against the run's episode length (RunError without a config)."""
+  if every is None:
+    return None
+  from mjxevo import runio
+  steps = runio.read_config(run_dir).sim.steps
+  if every > steps:
+    _fail(f'--every {every}: more than the episode\'s {steps} control steps')
+  return every
+
+
+# ------------------------------------------------------------------------------------ eval
+
+
+def split_record_args(args: list[str]) -> tuple[bool, int | None, list[str]]:
+  """(record, every, the other args) from cmd_eval's arguments: `--record [--every K]`."""
+  record, every, rest = False, None, []
+  it = iter(args)
+  for a in it:
+    if a == '--record':
+      record = True
+    elif a == '--every' or a.startswith('--every='):
+      value = a.split('=', 1)[1] if '=' in a else next(it, None)
+      if value is None:
+        _fail('--every: expected a number of control steps, e.g. --every 2')
+      try:
+        every = _positive_int(value)
+      except argparse.ArgumentTypeError as e:
+        _fail(f'--every {e}')
+    else:
+      rest.append(a)
+  if every is not None and not record:
+    _fail('--every sets the sampling rate of --record; add --record')
+  return record, every, rest
+
+
+def record_for_eval(run_dir: Path, every: int | None) -> list[str]:
+  """`mjxevo eval RUN_DIR --record`: records every champion; the paths, by seed."""
+  from mjxevo.analysis import record
+  every = check_every(Path(run_dir), every) or 1
+  recs = record.record_run(Path(run_dir), every)
+  return [str(record.path_for(run_dir, s)) for s in recs]
+
+
+# ------------------------------------------------------------------------------------ gait
+
+
+def cmd_gait(argv: list[str]):
+  p = _Parser(prog='mjxevo gait', description="Gait summary of each run's champions.")
+  p.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
+  p.add_argument('--seed', type=int, action='append', help='only this seed (repeatable)')
+  p.add_argument('--every', type=_positive_int, default=None,
+                 help='sampling rate (control steps) for champions that must be recorded')
+  p.add_argument('--json', action='store_true', help='one JSON list on stdout')
+  args = p.parse_args(argv)
+  from mjxevo.analysis import plots, report
+  run_dirs = [_run_dir(d) for d in args.run_dirs]
+  try:
+    rows = []
+    for run_dir, name in zip(run_dirs, plots.run_names(run_dirs)):
+      rows += report.champion_gaits(run_dir, name, args.seed, check_every(run_dir, args.every))
+  except _user_errors() as e:
+    _fail(str(e))
+  if args.json:
+    print(json.dumps([r.to_dict() for r in rows]))
+    return
+  current = None
+  for r in rows:
+    if r.run_dir != current:
+      current = r.run_dir
+      print(f'{r.run} ({r.experiment} / {r.controller}, generation {r.generation})')
+    print(f'  seed {r.seed}: fitness {r.fitness:.4f}  {r.summary()}')
+
+
+# ---------------------------------------------------------------------------------- render
+
+
+def cmd_render(argv: list[str]):
+  p = _Parser(prog='mjxevo render',
+              description="mp4 and interactive 3D page of a champion's episode.")
+  p.add_argument('run_dir', metavar='RUN_DIR')
+  p.add_argument('--seed', type=int, default=None, help='default: the best champion')
+  p.add_argument('--out', type=Path, default=None,
+                 help='mp4 path (default RUN_DIR/videos/seed{S}.mp4); the page goes beside it')
+  p.add_argument('--seconds', type=_positive_float, default=None,
+                 help='render the first T seconds (default: the whole episode)')
+  p.add_argument('--fps', type=_positive_float, default=30.0)
+  p.add_argument('--no-html', action='store_true', help='skip the 3D viewer page')
+  args = p.parse_args(argv)
+  from mjxevo.analysis import render
+  render.setup_gl()  # before anything imports mujoco
+  from mjxevo import runio
+  from mjxevo.analysis import record, viewer
+  run_dir = _run_dir(args.run_dir)
+  try:
+    champs = runio.load_champions(run_dir)
+    seed = args.seed
+    if seed is None:
+      seed = int(champs['seeds'][int(champs['fitness'].argmax())])
+    rec = record.run_recordings(run_dir, [seed])[seed]
+    out = args.out or run_dir / 'videos' / f'seed{seed}.mp4'
+    if out.suffix.lower() != '.mp4':
+      _fail(f'--out {out}: expected a path ending in .mp4')
+    xml = (run_dir / 'model.xml').read_text()
+    render.render_recording(xml, rec, out, args.fps, args.seconds, desc=f'render seed {seed}')
+    print(out)
+    if not args.no_html:
+      page = viewer.save_page(out.with_suffix('.html'), xml, rec, args.fps, args.seconds,
+                              title=f'{run_dir.name} seed {seed}')
+      print(page)
+  except _user_errors() as e:
+    _fail(str(e))
+
+
+# ---------------------------------------------------------------------------------- report
+
+
+def cmd_report(argv: list[str]):
+  from mjxevo.analysis.report import VIDEO_CHOICES
+  p = _Parser(prog='mjxevo report',
+              description='One folder (index.html, index.md) showing a set of runs.')
+  p.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
+  p.add_argument('--out', type=Path, required=True, metavar='DIR')
+  hand = p.add_mutually_exclusive_group()
+  hand.add_argument('--hand', type=float, default=None, metavar='FITNESS',
+                    help='hand-designed fitness line (default: evaluate it on each '
+                         "experiment's config)")
+  hand.add_argument('--no-hand', action='store_true', help='no hand-designed line')
+  p.add_argument('--videos', choices=VIDEO_CHOICES, default='best',
+                 help='champions to film: best of each run (default), all, none')
+  p.add_argument('--video-seconds', type=_positive_float, default=None,
+                 help='length of each video (default: the whole episode)')
+  p.add_argument('--fps', type=_positive_float, default=30.0)
+  args = p.parse_args(argv)
+  from mjxevo.analysis import render
+  render.setup_gl()
+  from mjxevo.analysis import report
+  run_dirs = [_run_dir(d) for d in args.run_dirs]
+  hand_arg = None if args.no_hand else ('auto' if args.hand is None else args.hand)
+  try:
+    index = report.build(run_dirs, args.out, hand_arg, args.videos, args.video_seconds,
+                         args.fps)
+  except _user_errors() as e:
+    _fail(str(e))
+  print(index)
+
+
+if __name__ == '__main__':  # python -m mjxevo.analysis.commands gait RUN_DIR
+  {'gait': cmd_gait, 'render': cmd_render, 'report': cmd_report}[sys.argv[1]](sys.argv[2:])

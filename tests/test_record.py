@@ -1,0 +1,212 @@
+"""Recording champions on MJX (mjxevo.analysis.record), `mjxevo eval --record` and `mjxevo gait`.
+
+Each MJX compile costs 10-20 s on a 2-core CPU, so the module's run folder is written
+without training (a real config, model and champions.npz of two random genomes, as
+loop.run leaves them) and recorded once; the recorder compiled by the fixture is reused
+(record._recorder caches it per config and rate). That the recording of a *trained*
+champion reproduces its saved fitness is checked end to end in test_report (slow).
+"""
+import json
+import shutil
+
+import jax
+import numpy as np
+import pytest
+
+from mjxevo import cli, config, runio, train
+from mjxevo.analysis import gait, record
+
+EVERY = 2
+GENERATION = 2
+CFG = config.from_dict({'evolution': {'population': 4, 'generations': 2},
+                        'sim': {'episode_s': 3.0}, 'run': {'seeds': [0, 1], 'progress': False}})
+
+
+@pytest.fixture(scope='module')
+def run_dir(tmp_path_factory):
+  d = tmp_path_factory.mktemp('runs') / 'flat-modular'
+  d.mkdir()
+  exp = train.make_experiment(CFG)
+  runio.write_config(d, CFG, exp.spec.xml)
+  genomes = np.asarray(exp.controller.init(jax.random.PRNGKey(3), 2))
+  runio.save_champions(d, CFG.run.seeds, genomes, np.zeros(2), GENERATION)
+  return d
+
+
+@pytest.fixture(scope='module')
+def recs(run_dir):
+  return record.record_run(run_dir, EVERY, progress=False)
+
+
+@pytest.fixture
+def copy(run_dir, recs, tmp_path):
+  """A copy of the recorded run that a test may change."""
+  return shutil.copytree(run_dir, tmp_path / run_dir.name)
+
+
+@pytest.fixture
+def no_simulation(monkeypatch):
+  def refuse(*a, **k):
+    raise AssertionError('should not simulate: the recordings are fresh')
+  monkeypatch.setattr(record, 'simulate', refuse)
+
+
+def test_recording_samples_the_episode_at_the_chosen_rate(recs, run_dir):
+  n = CFG.sim.steps // EVERY
+  assert sorted(recs) == [0, 1]
+  for seed, rec in recs.items():
+    assert rec.seed == seed and rec.every == EVERY and rec.dt == pytest.approx(0.02)
+    np.testing.assert_allclose(rec.time, 0.02 * np.arange(1, n + 1), rtol=1e-6)
+    assert rec.qpos.shape == (n, 11) and rec.angles.shape == (n, 4, 1)
+    assert rec.ctrl.shape == (n, 4)
+    np.testing.assert_array_equal(rec.angles[:, :, 0], rec.qpos[:, 7:11])
+    np.testing.assert_allclose(np.linalg.norm(rec.qpos[:, 3:7], axis=1), 1.0, atol=1e-4)
+    assert np.all(np.isfinite(rec.qpos)) and not rec.diverged
+    assert rec.leg_names == ('LF', 'RF', 'LR', 'RR') and rec.joint_names == ('hip',)
+    assert (rec.controller, rec.experiment, rec.generation) == ('modular', 'flat', GENERATION)
+    assert rec.results_hash == CFG.results_hash()
+    np.testing.assert_array_equal(rec.genome, runio.load_champions(run_dir)['genomes'][seed])
+
+
+def test_recorded_fitness_is_the_distance_of_the_recorded_path(recs, run_dir):
+  """§4.1: Chebyshev distance from the start to the last recorded pose."""
+  import mujoco
+  xy0 = mujoco.MjModel.from_xml_string((run_dir / 'model.xml').read_text()).qpos0[:2]
+  for rec in recs.values():
+    np.testing.assert_allclose(rec.final_xy, rec.qpos[-1, :2], atol=1e-6)
+    assert rec.fitness == pytest.approx(np.max(np.abs(rec.qpos[-1, :2] - xy0)), abs=1e-5)
+  assert recs[0].fitness != recs[1].fitness  # two genomes, two episodes
+
+
+def test_recordings_are_saved_atomically_and_load_back(recs, run_dir):
+  folder = run_dir / 'recordings'
+  assert sorted(p.name for p in folder.iterdir()) == ['seed0.npz', 'seed1.npz']  # no temp
+  back = record.load(folder / 'seed1.npz')
+  for name, value in recs[1]._asdict().items():
+    if isinstance(value, np.ndarray):
+      np.testing.assert_array_equal(getattr(back, name), value, err_msg=name)
+    else:
+      assert getattr(back, name) == value, name
+
+
+def test_fresh_recordings_are_reused(copy, no_simulation):
+  recs = record.run_recordings(copy, progress=False)
+  assert sorted(recs) == [0, 1] and all(r.every == EVERY for r in recs.values())
+  assert list(record.run_recordings(copy, [1], progress=False)) == [1]
+
+
+def test_stale_corrupt_or_missing_recordings_are_redone(copy, recs, run_dir, monkeypatch):
+  calls = []
+
+  def fake_record_run(run_dir, every=1, seeds=None, progress=True):
+    calls.append((list(seeds), every))
+    return {s: recs[s] for s in seeds}
+
+  monkeypatch.setattr(record, 'record_run', fake_record_run)
+  record.run_recordings(copy, progress=False)
+  assert calls == []
+  record.run_recordings(copy, every=1, progress=False)  # another rate was asked for
+  assert calls == [([0, 1], 1)]
+  calls.clear()
+  (copy / 'recordings' / 'seed1.npz').unlink()
+  record.run_recordings(copy, progress=False)
+  assert calls == [([1], 1)]
+  calls.clear()
+  (copy / 'recordings' / 'seed0.npz').write_bytes(b'not a recording')
+  with pytest.raises(runio.RunError, match='corrupt or not a recording'):
+    record.load(copy / 'recordings' / 'seed0.npz')
+  record.run_recordings(copy, [0], progress=False)
+  assert calls == [([0], 1)]
+  calls.clear()
+  shutil.copytree(run_dir / 'recordings', copy / 'recordings', dirs_exist_ok=True)
+  champs = runio.load_champions(copy)  # the run went on: a newer champion for seed 1
+  champs['genomes'][1] += 0.1
+  runio.save_champions(copy, champs['seeds'], champs['genomes'], champs['fitness'],
+                       GENERATION + 1)
+  record.run_recordings(copy, progress=False)
+  assert calls == [([1], 1)]
+
+
+def test_cli_eval_record_saves_every_champion(copy, capsys, monkeypatch):
+  """`eval RUN --record`: evaluation as before (stubbed here: its compile is tested
+  elsewhere), then each champion recorded."""
+  from mjxevo import evaluate
+  stub = {'experiment': 'flat', 'controller': 'modular', 'seeds': [0, 1],
+          'saved_fitness': [0.0, 0.0], 'fitness': [1.0, 2.0], 'diverged': [False, False]}
+  monkeypatch.setattr(evaluate, 'evaluate_run', lambda run_dir: dict(stub))
+  shutil.rmtree(copy / 'recordings')
+  cli.main(['eval', str(copy), '--record', '--every', str(EVERY)])
+  paths = [copy / 'recordings' / f'seed{s}.npz' for s in (0, 1)]
+  assert capsys.readouterr().out.splitlines() == [
+      'flat / modular seed 0: fitness 1.0000 (saved 0.0000)',
+      'flat / modular seed 1: fitness 2.0000 (saved 0.0000)',
+      *[f'recorded {p}' for p in paths]]
+  assert all(record.load(p).every == EVERY for p in paths)
+  cli.main(['eval', str(copy), '--json', '--record', f'--every={EVERY}'])
+  result = json.loads(capsys.readouterr().out)
+  assert result['recordings'] == [str(p) for p in paths]
+  assert result['fitness'] == stub['fitness']
+
+
+@pytest.mark.slow
+def test_recording_reproduces_evaluation(copy, capsys):
+  """The recorded episode is the one `eval` (and training) scores: same fitness (§4.1)."""
+  cli.main(['eval', str(copy), '--record', '--every', str(EVERY), '--json'])
+  result = json.loads(capsys.readouterr().out)
+  recs = [record.load(p) for p in result['recordings']]
+  np.testing.assert_allclose([r.fitness for r in recs], result['fitness'], rtol=1e-5)
+
+
+def test_cli_gait_json_and_text(copy, capsys, no_simulation):
+  cli.main(['gait', str(copy), '--json'])
+  rows = json.loads(capsys.readouterr().out)
+  recs = {s: record.load(record.path_for(copy, s)) for s in (0, 1)}
+  assert [(r['run'], r['seed'], r['controller']) for r in rows] == [
+      ('flat-modular', 0, 'modular'), ('flat-modular', 1, 'modular')]
+  for r in rows:
+    assert r['fitness'] == pytest.approx(recs[r['seed']].fitness)
+    assert r['label'] in (*gait.QUADRUPED_PATTERNS, gait.IRREGULAR)
+    assert (r['report'] is None) == bool(r['note'])
+  cli.main(['gait', str(copy), '--seed', '1'])
+  out = capsys.readouterr().out.splitlines()
+  assert out[0] == f'flat-modular (flat / modular, generation {GENERATION})'
+  assert len(out) == 2 and out[1].startswith('  seed 1: fitness ')
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['gait', '{missing}'], 'no such run folder'),
+    (['gait', '{nochamps}'], 'no champions.npz'),
+    (['gait', '{run}', '--seed', '9'], 'seed 9: not a seed of this run; seeds: 0, 1'),
+    (['gait', '{run}', '--every', '0'], "argument --every: '0': expected a positive integer"),
+    (['gait', '{run}', '--every', '1000'], "more than the episode's 300 control steps"),
+    (['eval', '{run}', '--every', '2'], '--every sets the sampling rate of --record'),
+    (['eval', '{run}', '--record', '--every', '301'], "more than the episode's 300 control"),
+    (['eval', '{run}', '--record', '--every'], '--every: expected a number of control steps'),
+    (['eval', '{run}', '--record', '--every', 'x'], "--every 'x': expected a positive integer"),
+    (['eval', 'controller=hand', '--record'], '--record saves the champions of a run folder'),
+    (['eval', '{missing}', '--record'], 'no such run folder'),
+])
+def test_cli_mistakes_are_one_line(run_dir, recs, tmp_path, capsys, argv, message):
+  nochamps = tmp_path / 'nochamps'
+  nochamps.mkdir()
+  runio.write_config(nochamps, CFG, (run_dir / 'model.xml').read_text())
+  argv = [a.format(run=run_dir, missing=tmp_path / 'missing', nochamps=nochamps) for a in argv]
+  with pytest.raises(SystemExit) as e:
+    cli.main(argv)
+  assert e.value.code == 2
+  err = capsys.readouterr().err.strip().splitlines()
+  assert len(err) == 1 and err[0].startswith('mjxevo: error: ') and message in err[0], err
+
+
+def test_hand_designed_trot_is_labelled_trot():
+  """§3.2, Fig. 4: the hand-designed controller (default period) on flat ground trots."""
+  cfg = record.hand_config(config.from_dict({'sim': {'episode_s': 10.0}}))
+  rec = record.record_config(cfg)
+  report = gait.analyze(rec.angles, rec.dt, rec.leg_names)
+  assert report.label == 'trot', report.summary()
+  assert report.period == pytest.approx(cfg.controller.hand_period, rel=0.02)
+  assert report.locked == () and report.changes == ()
+  assert all(w.label == 'trot' for w in report.windows)
+  rel = (np.array(report.phases) - np.array([0.0, 0.5, 0.5, 0.0]) + 0.5) % 1.0 - 0.5
+  assert np.max(np.abs(rel)) < 0.05  # diagonal pairs together, half a period apart
+  assert rec.fitness > 1.0 and not rec.diverged  # and it walks
