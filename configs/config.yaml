@@ -16,13 +16,18 @@ experiment: flat
 seeds: null
 generations: null
 population: null
+# Continue the run in hydra.run.dir from its newest checkpoint (or: mjxevo resume RUN_DIR).
+# A changed setting that would change results is refused; generations may grow.
+resume: false
 
 run:
   seeds: [0]
   generations_per_call: 1
   progress: true
   tensorboard: false
-  log_every: 1
+  log_every: 1          # without the progress bar: a log line every this many generations
+  checkpoint_every: 10  # generations; taken at the first call boundary past each multiple
+  keep_checkpoints: 3
 
 hydra:
   run:

@@ -1,8 +1,16 @@
 """The `mjxevo` command. Hydra lives here and only here.
 
     mjxevo train [OVERRIDES...] [--multirun]     evolve (Hydra: configs/, run folder)
-    mjxevo eval RUN_DIR [--json]                 re-evaluate a run's champions
+    mjxevo resume RUN_DIR                        continue a run from its newest checkpoint
+    mjxevo eval RUN_DIR [--json] [--record [--every K]]
+                                                 re-evaluate (and record) a run's champions
     mjxevo eval [OVERRIDES...] [--json]          evaluate a configured controller (hand)
+    mjxevo gait RUN_DIR... [--seed S] [--json]   the champions' gaits (pronk, trot, ...)
+    mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T]
+                                                 mp4 of a champion walking, and a 3D HTML page
+    mjxevo report RUN_DIR... --out DIR           curves, gait table, plots, videos: index.html
+    mjxevo bench [--quick] [--json PATH] [OVERRIDES...]
+                                                 MJX against CPU MuJoCo throughput
 
 A user's mistake ends with one line on stderr and exit status 2, never a traceback.
 """
@@ -87,14 +95,39 @@ def prevalidate(argv: list[str]):
 
 
 def cmd_train(argv: list[str]):
+  import logging
   import hydra
   from hydra.core.hydra_config import HydraConfig
 
   prevalidate(argv)
+  # Hydra reports a run folder it cannot create with a traceback; an explicit one is made
+  # (or refused in one line) here first. Its `${now:…}` tail is Hydra's to resolve.
+  from mjxevo import runio
+  run_dir = None
+  for a in argv:
+    key, _, value = a.partition('=')
+    if key in ('hydra.run.dir', 'hydra.sweep.dir') and value:
+      static = value.strip('\'"').split('${')[0]
+      target = static if '${' not in value else os.path.dirname(static)
+      if target:
+        try:
+          runio.ensure_dir(Path(target))
+        except runio.RunError as e:
+          fail(str(e))
+      if key == 'hydra.run.dir' and '${' not in value:
+        run_dir = Path(static)
+  # Hydra rewrites RUN_DIR/.hydra/ before the run can refuse (a resume with a changed
+  # config, a fresh run in a used folder); a refused run puts back the record it replaced,
+  # which `mjxevo resume` replays.
+  record = {}
+  if run_dir is not None and (run_dir / '.hydra').is_dir():
+    record = {p: p.read_bytes() for p in (run_dir / '.hydra').glob('*.yaml')}
 
   @hydra.main(config_path=configs_dir(), config_name='config', version_base=None)
   def app(node):
     from mjxevo import loop
+    # A log file on a full disk must not print a traceback per record.
+    logging.raiseExceptions = False
     try:
       cfg = to_config(node)
       run_dir = Path(HydraConfig.get().runtime.output_dir)
@@ -103,7 +136,63 @@ def cmd_train(argv: list[str]):
       fail(str(e))
 
   sys.argv = ['mjxevo train', *argv]
-  app()
+  try:
+    app()
+  except SystemExit as e:
+    if record and e.code not in (0, None):
+      for p, data in record.items():
+        try:
+          runio.atomic_write_bytes(p, data)
+        except runio.RunError:
+          pass
+    raise
+
+
+def cmd_resume(argv: list[str]):
+  """`mjxevo resume RUN_DIR [OVERRIDES...]`: continue a run from its newest checkpoint.
+
+  The run's own overrides (Hydra's .hydra/overrides.yaml) are replayed, then OVERRIDES
+  (e.g. `generations=1000` to extend a finished run); it is `mjxevo train <those>
+  hydra.run.dir=RUN_DIR resume=true`. A run not launched by Hydra resumes from its
+  config.json, without overrides.
+  """
+  if not argv or '=' in argv[0] or argv[0].startswith('-'):
+    fail('usage: mjxevo resume RUN_DIR [OVERRIDES...], e.g. mjxevo resume runs/flat-modular/'
+         '20250101-120000 generations=1000')
+  run_dir, extra = Path(argv[0]), argv[1:]
+  if not run_dir.is_dir():
+    fail(f'{run_dir}: no such run folder')
+  saved = run_dir / '.hydra' / 'overrides.yaml'
+  if saved.is_file():
+    import yaml
+    try:
+      old = yaml.safe_load(saved.read_text())
+    except (yaml.YAMLError, UnicodeDecodeError, OSError):
+      old = None
+    if not isinstance(old, list) or not all(isinstance(o, str) for o in old):
+      fail(f'{saved}: corrupt (expected a list of overrides)')
+
+    def key(o):
+      return o.split('=', 1)[0].lstrip('+~')
+
+    replaced = {key(o) for o in extra} | {'resume', 'hydra.run.dir'}
+    path = str(run_dir.resolve())
+    if not all(c.isalnum() or c in '/._-' for c in path):
+      path = "'" + path.replace('\\', '\\\\').replace("'", "\\'") + "'"
+    return cmd_train([o for o in old if key(o) not in replaced] + extra +
+                     ['resume=true', f'hydra.run.dir={path}'])
+  from mjxevo import loop, runio
+  if not (run_dir / 'config.json').is_file():
+    fail(f'{run_dir}: not a run folder (no config.json, no .hydra/overrides.yaml)')
+  if extra:
+    fail(f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
+         'it without overrides')
+  try:
+    import dataclasses
+    cfg = runio.read_config(run_dir)
+    loop.run(cfg.replace(run=dataclasses.replace(cfg.run, resume=True)), run_dir)
+  except _user_errors() as e:
+    fail(str(e))
 
 
 def _print(result: dict, as_json: bool):
@@ -127,23 +216,37 @@ def cmd_eval(argv: list[str]):
   from mjxevo import evaluate
   as_json = '--json' in argv
   args = [a for a in argv if a != '--json']
+  record, every = False, None
+  if any(a == '--record' or a.startswith('--every') for a in args):
+    from mjxevo.analysis import commands as analysis  # `--record [--every K]`: trajectories
+    record, every, args = analysis.split_record_args(args)
   try:
     if args and '=' not in args[0]:
       if not Path(args[0]).is_dir():
         fail(f'{args[0]}: no such run folder')
       if len(args) > 1:
         fail('eval RUN_DIR takes no overrides; the run folder holds its config')
+      if record:
+        analysis.check_every(Path(args[0]), every)  # before the evaluation's compile
       result = evaluate.evaluate_run(Path(args[0]))
+      if record:
+        result['recordings'] = analysis.record_for_eval(Path(args[0]), every)
     else:
+      if record:
+        fail('--record saves the champions of a run folder: mjxevo eval RUN_DIR --record')
       result = evaluate.evaluate_config(compose(args))
   except _user_errors() as e:
     fail(str(e))
   _print(result, as_json)
+  if record and not as_json:
+    for path in result['recordings']:
+      print(f'recorded {path}')
 
 
 # Commands of other topics live beside their code and are imported only when called.
 COMMANDS = {
     'train': cmd_train,
+    'resume': cmd_resume,
     'eval': cmd_eval,
     'gait': 'mjxevo.analysis.commands:cmd_gait',
     'render': 'mjxevo.analysis.commands:cmd_render',

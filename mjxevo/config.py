@@ -14,6 +14,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import re
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
@@ -110,13 +111,17 @@ class EvolutionConfig:
 
 @dataclass(frozen=True)
 class RunConfig:
-  """What to run and how to report it; nothing here changes results but the seeds."""
+  """What to run, how to report and checkpoint it; nothing here changes results but the
+  seeds (and, in the last bits, generations_per_call: see Config.resume_hash)."""
 
   seeds: tuple[int, ...] = (0,)
   generations_per_call: int = 1  # generations scanned inside one compiled call
   progress: bool = True
   tensorboard: bool = False
-  log_every: int = 1
+  log_every: int = 1  # without the progress bar: a log line every this many generations
+  checkpoint_every: int = 10  # generations between checkpoints (at call boundaries), and the last
+  keep_checkpoints: int = 3  # the newest this many checkpoints are kept
+  resume: bool = False  # continue the run in the run folder from its newest checkpoint
 
 
 @dataclass(frozen=True)
@@ -162,7 +167,45 @@ class Config:
     """Hash of everything that changes results (all but `run`, except the seeds)."""
     d = self.to_dict()
     d['run'] = {'seeds': d['run']['seeds']}
-    return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+    return _hash(d)
+
+  def resume_hash(self) -> str:
+    """Hash of everything a resumed run must share with the run it continues.
+
+    That is :meth:`results_hash` less ``evolution.generations`` (a finished run may be
+    extended) plus ``run.generations_per_call``, which changes the compiled program: the
+    arithmetic is the same, but XLA may fuse and order a scan of 2 generations unlike a scan
+    of 1, so the last bits of the metrics could differ.
+    """
+    return _hash({k: v for k, v in flatten(self).items() if k not in RESUME_FREE})
+
+
+# Keys a resumed run may change: they alter what is reported, or how long the run goes on,
+# never the numbers of a generation (see Config.resume_hash).
+RESUME_FREE = frozenset({
+    'run.progress', 'run.tensorboard', 'run.log_every', 'run.checkpoint_every',
+    'run.keep_checkpoints', 'run.resume', 'evolution.generations',
+})
+
+
+def _hash(d) -> str:
+  return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def flatten(cfg: Config) -> dict[str, Any]:
+  """{'robot.legs': 4, …, 'run.seeds': [0]}: every setting under its dotted key."""
+  out = {'experiment': cfg.experiment}
+  for name, section in cfg.to_dict().items():
+    if isinstance(section, dict):
+      out.update({f'{name}.{k}': v for k, v in section.items()})
+  return out
+
+
+def resume_conflicts(saved: Config, new: Config) -> list[str]:
+  """Dotted keys, sorted, whose change would make ``new`` not continue ``saved``."""
+  a, b = flatten(saved), flatten(new)
+  return sorted(k for k in a.keys() | b.keys()
+                if k not in RESUME_FREE and a.get(k) != b.get(k))
 
 
 _SECTIONS = {
@@ -175,11 +218,13 @@ _SECTIONS = {
     'cell_system': CellSystemConfig,
 }
 
-# Top-level shorthands of the command line: `seeds=[0,1] generations=100 population=64`.
+# Top-level shorthands of the command line: `seeds=[0,1] generations=100 population=64`,
+# `resume=true`. When set (not null) they replace the section's value.
 _SHORTHANDS = {
     'seeds': ('run', 'seeds'),
     'generations': ('evolution', 'generations'),
     'population': ('evolution', 'population'),
+    'resume': ('run', 'resume'),
 }
 
 # ---------------------------------------------------------------------------- conversion
@@ -193,27 +238,41 @@ def _plain(x):
   return x
 
 
+def short_repr(value: Any, limit: int = 60) -> str:
+  """repr of a user's value, on one line and short enough to read in an error."""
+  text = repr(value)
+  return text if len(text) <= limit else text[:limit - 3] + '...'
+
+
+def _keys(names) -> str:
+  return ', '.join(sorted(str(n) for n in names))
+
+
 def _coerce(key: str, value: Any, default: Any) -> Any:
   """Converts `value` to the type of `default`, or raises a one-line ConfigError."""
   if isinstance(default, bool):
     if isinstance(value, bool):
       return value
-    raise ConfigError(f'{key}={value!r}: expected true or false')
+    raise ConfigError(f'{key}={short_repr(value)}: expected true or false')
   if isinstance(default, int):
     if isinstance(value, bool) or not isinstance(value, int):
       if isinstance(value, float) and value.is_integer():
         return int(value)
-      raise ConfigError(f'{key}={value!r}: expected an integer')
+      raise ConfigError(f'{key}={short_repr(value)}: expected an integer')
     return value
   if isinstance(default, float):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-      raise ConfigError(f'{key}={value!r}: expected a number')
+      raise ConfigError(f'{key}={short_repr(value)}: expected a number')
+    try:
+      value = float(value)
+    except OverflowError:  # an int beyond float range
+      raise ConfigError(f'{key}={short_repr(value)}: expected a finite number') from None
     if not math.isfinite(value):
-      raise ConfigError(f'{key}={value!r}: expected a finite number')
-    return float(value)
+      raise ConfigError(f'{key}={short_repr(value)}: expected a finite number')
+    return value
   if isinstance(default, str):
     if not isinstance(value, str):
-      raise ConfigError(f'{key}={value!r}: expected a string')
+      raise ConfigError(f'{key}={short_repr(value)}: expected a string')
     return value
   return value  # tuples: checked by the section's own parser
 
@@ -224,11 +283,11 @@ def _section(cls, key: str, raw: Any):
   if isinstance(raw, cls):
     return raw
   if not isinstance(raw, Mapping):
-    raise ConfigError(f'{key}={raw!r}: expected a mapping of settings')
+    raise ConfigError(f'{key}={short_repr(raw)}: expected a mapping of settings')
   names = {f.name for f in fields(cls)}
-  unknown = sorted(set(raw) - names)
+  unknown = sorted(str(k) for k in set(raw) - names)
   if unknown:
-    raise ConfigError(f'{key}.{unknown[0]}: unknown key; allowed: {", ".join(sorted(names))}')
+    raise ConfigError(f'{key}.{unknown[0]}: unknown key; allowed: {_keys(names)}')
   default = cls()
   kw = {}
   for f in fields(cls):
@@ -247,21 +306,51 @@ def _seeds(raw) -> tuple[int, ...]:
   if isinstance(raw, int) and not isinstance(raw, bool):
     raw = [raw]
   if not isinstance(raw, (list, tuple)) or not raw:
-    raise ConfigError(f'run.seeds={raw!r}: expected a non-empty list of integers, e.g. [0,1,2]')
+    raise ConfigError(f'run.seeds={short_repr(raw)}: expected a non-empty list of integers, '
+                      'e.g. [0,1,2]')
   out = []
   for s in raw:
     if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**31:
-      raise ConfigError(f'run.seeds={list(raw)!r}: each seed must be an integer in [0, 2^31)')
+      raise ConfigError(f'run.seeds={short_repr(list(raw))}: each seed must be an integer in '
+                        '[0, 2^31)')
     out.append(s)
   if len(set(out)) != len(out):
-    raise ConfigError(f'run.seeds={list(raw)!r}: seeds must be distinct')
+    raise ConfigError(f'run.seeds={short_repr(list(raw))}: seeds must be distinct')
+  if len(out) > 100_000:
+    raise ConfigError(f'run.seeds: {len(out)} seeds; at most 100000')
   return tuple(out)
 
 
 def _str_tuple(key, raw) -> tuple[str, ...]:
-  if not isinstance(raw, (list, tuple)) or not all(isinstance(v, str) for v in raw):
-    raise ConfigError(f'{key}={raw!r}: expected a list of names')
+  if not isinstance(raw, (list, tuple)) or not all(isinstance(v, str) and v for v in raw):
+    raise ConfigError(f'{key}={short_repr(raw)}: expected a list of names')
   return tuple(raw)
+
+
+def _pairs(key, raw, what: str) -> list[tuple[str, Any]]:
+  """A mapping name → value, given as a mapping or as a list of [name, value] pairs."""
+  if isinstance(raw, Mapping):
+    raw = list(raw.items())
+  if not isinstance(raw, (list, tuple)) or not all(
+      isinstance(p, (list, tuple)) and len(p) == 2 for p in raw):
+    raise ConfigError(f'{key}={short_repr(raw)}: expected a mapping {what}')
+  for name, _ in raw:
+    if not isinstance(name, str) or not name:
+      raise ConfigError(f'{key}: {short_repr(name)} is not a name; expected a mapping {what}')
+  return list(raw)
+
+
+def _phases(key, v) -> tuple[float, ...]:
+  if not isinstance(v, (list, tuple)) or not all(
+      isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+    raise ConfigError(f'{key}={short_repr(v)}: expected a list of phases (fractions of a period)')
+  try:
+    out = tuple(float(x) for x in v)
+  except OverflowError:
+    out = (math.inf,)
+  if not all(math.isfinite(x) for x in out):
+    raise ConfigError(f'{key}={short_repr(v)}: phases must be finite numbers')
+  return out
 
 
 def _cell_system_fields(kw, raw):
@@ -270,55 +359,52 @@ def _cell_system_fields(kw, raw):
   if 'legs' in raw:
     kw['legs'] = _str_tuple('cell_system.legs', raw['legs'])
   if 'arrows' in raw:
-    arrows = raw['arrows']
-    if isinstance(arrows, Mapping):
-      arrows = list(arrows.items())
-    if not isinstance(arrows, (list, tuple)):
-      raise ConfigError(f'cell_system.arrows={arrows!r}: expected a mapping type → sources')
-    kw['arrows'] = tuple(
-        (str(k), _str_tuple(f'cell_system.arrows.{k}', v)) for k, v in arrows)
+    arrows = _pairs('cell_system.arrows', raw['arrows'], 'arrow type → source cells')
+    kw['arrows'] = tuple((k, _str_tuple(f'cell_system.arrows.{k}', v)) for k, v in arrows)
   if 'patterns' in raw:
-    pats = raw['patterns']
-    if isinstance(pats, Mapping):
-      pats = list(pats.items())
-    out = []
-    for k, v in pats:
-      if not isinstance(v, (list, tuple)) or not all(
-          isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        raise ConfigError(f'cell_system.patterns.{k}={v!r}: expected a list of phases')
-      out.append((str(k), tuple(float(x) for x in v)))
-    kw['patterns'] = tuple(out)
+    pats = _pairs('cell_system.patterns', raw['patterns'], 'pattern → phases')
+    kw['patterns'] = tuple((k, _phases(f'cell_system.patterns.{k}', v)) for k, v in pats)
   return kw
 
 
 def from_dict(raw: Mapping[str, Any] | None) -> Config:
   """Builds and validates a Config from plain (YAML/Hydra) data."""
+  if raw is not None and not isinstance(raw, Mapping):
+    raise ConfigError(f'config={short_repr(raw)}: expected a mapping of settings')
   raw = dict(raw or {})
   raw.pop('hydra', None)
   allowed = {'experiment', 'preset', *_SHORTHANDS, *_SECTIONS}
-  unknown = sorted(set(raw) - allowed)
+  unknown = sorted(str(k) for k in set(raw) - allowed)
   if unknown:
-    raise ConfigError(f'{unknown[0]}: unknown key; allowed: {", ".join(sorted(allowed))}')
-  raw.pop('preset', None)
+    raise ConfigError(f'{unknown[0]}: unknown key; allowed: {_keys(allowed)}')
+  preset = raw.pop('preset', None)
+  if preset is not None and not isinstance(preset, str):
+    raise ConfigError(f'preset={short_repr(preset)}: expected a preset name')
   for short, (section, key) in _SHORTHANDS.items():
     value = raw.pop(short, None)
     if value is not None:
-      raw[section] = {**(raw.get(section) or {}), key: value}
+      sec = raw.get(section)
+      if sec is not None and not isinstance(sec, Mapping):
+        raise ConfigError(f'{section}={short_repr(sec)}: expected a mapping of settings')
+      raw[section] = {**(sec or {}), key: value}
   experiment = raw.pop('experiment', 'flat')
-  if not isinstance(experiment, str):
-    raise ConfigError(f'experiment={experiment!r}: expected a name')
+  if not isinstance(experiment, str) or not _NAME.fullmatch(experiment):
+    raise ConfigError(f'experiment={short_repr(experiment)}: expected a name (letters, digits, '
+                      "'_', '-', '.')")
   kw = {k: _section(cls, k, raw.get(k)) for k, cls in _SECTIONS.items()}
   cfg = Config(experiment=experiment, **kw)
   validate(cfg)
   return cfg
 
 
+_NAME = re.compile(r'[A-Za-z0-9_.-]{1,64}')
+
 # ---------------------------------------------------------------------------- validation
 
 
 def _check(ok: bool, key: str, value: Any, allowed: str):
   if not ok:
-    raise ConfigError(f'{key}={value!r}: {allowed}')
+    raise ConfigError(f'{key}={short_repr(value)}: {allowed}')
 
 
 def _positive(section, obj, names):
@@ -327,8 +413,40 @@ def _positive(section, obj, names):
     _check(v > 0, f'{section}.{n}', v, 'must be > 0')
 
 
+def _in_range(key, value, lo, hi):
+  _check(lo <= value <= hi, key, value, f'allowed: {lo}..{hi}')
+
+
+def _check_types(cfg: Config):
+  """A Config built in code (not by from_dict) gets the same type checks as one from YAML."""
+  _check(isinstance(cfg.experiment, str) and bool(_NAME.fullmatch(cfg.experiment)),
+         'experiment', cfg.experiment, "expected a name (letters, digits, '_', '-', '.')")
+  for name, cls in _SECTIONS.items():
+    section = getattr(cfg, name)
+    if not isinstance(section, cls):
+      raise ConfigError(f'{name}={short_repr(section)}: expected a {cls.__name__}')
+    default = cls()
+    for f in fields(cls):
+      value, ref = getattr(section, f.name), getattr(default, f.name)
+      if isinstance(ref, tuple):
+        _check(isinstance(value, tuple), f'{name}.{f.name}', value, 'expected a tuple')
+      elif isinstance(ref, float):
+        _check(isinstance(value, (int, float)) and not isinstance(value, bool)
+               and math.isfinite(value), f'{name}.{f.name}', value, 'expected a finite number')
+      else:
+        _coerce(f'{name}.{f.name}', value, ref)
+        _check(type(value) is type(ref), f'{name}.{f.name}', value,
+               f'expected a {type(ref).__name__}')
+
+
 def validate(cfg: Config) -> Config:
-  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise."""
+  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise.
+
+  The cell system's structure and its fit to the robot are checked by
+  ``symmetry.from_config`` (it needs the robot's leg names), which ``make_experiment``
+  calls before anything is compiled.
+  """
+  _check_types(cfg)
   r, t, s, c, e, u = cfg.robot, cfg.terrain, cfg.sim, cfg.controller, cfg.evolution, cfg.run
   _check(r.legs >= 4 and r.legs % 2 == 0 and r.legs <= 12, 'robot.legs', r.legs,
          'allowed: an even number from 4 to 12 (rows of two legs)')
@@ -345,30 +463,32 @@ def validate(cfg: Config) -> Config:
     _check(getattr(r, n) >= 0, f'robot.{n}', getattr(r, n), 'must be >= 0')
   _check(t.kind in ('flat', 'bumps'), 'terrain.kind', t.kind, "allowed: 'flat', 'bumps'")
   _positive('terrain', t, ['bump_first', 'bump_spacing', 'bump_height', 'bump_width'])
-  _check(0 <= t.bump_count <= 50, 'terrain.bump_count', t.bump_count, 'allowed: 0..50')
+  _in_range('terrain.bump_count', t.bump_count, 0, 50)
   _check(0 < s.dt <= 0.05, 'sim.dt', s.dt, 'allowed: 0 < dt <= 0.05')
   _check(s.episode_s >= s.dt, 'sim.episode_s', s.episode_s, f'must be >= sim.dt ({s.dt})')
   _check(s.steps <= 1_000_000, 'sim.episode_s', s.episode_s, 'at most 10^6 steps')
   _check(s.solver in ('newton', 'cg'), 'sim.solver', s.solver, "allowed: 'newton', 'cg'")
-  _check(1 <= s.iterations <= 1000, 'sim.iterations', s.iterations, 'allowed: 1..1000')
-  _check(1 <= s.ls_iterations <= 1000, 'sim.ls_iterations', s.ls_iterations, 'allowed: 1..1000')
+  _in_range('sim.iterations', s.iterations, 1, 1000)
+  _in_range('sim.ls_iterations', s.ls_iterations, 1, 1000)
   _check(s.integrator in ('euler', 'implicitfast'), 'sim.integrator', s.integrator,
          "allowed: 'euler', 'implicitfast'")
   _check(s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone,
          "allowed: 'pyramidal', 'elliptic'")
   _check(s.fitness in ('final', 'max'), 'sim.fitness', s.fitness, "allowed: 'final', 'max'")
   _check(s.backend in ('mjx', 'mujoco'), 'sim.backend', s.backend, "allowed: 'mjx', 'mujoco'")
-  _check(1 <= s.unroll <= 1000, 'sim.unroll', s.unroll, 'allowed: 1..1000')
-  _check(s.threads >= 0, 'sim.threads', s.threads, 'must be >= 0 (0: all cores)')
+  _in_range('sim.unroll', s.unroll, 1, 1000)
+  _check(0 <= s.threads <= 4096, 'sim.threads', s.threads, 'allowed: 0..4096 (0: all cores)')
   _positive('sim', s, ['diverge_speed', 'diverge_height'])
   _check(c.kind in ('modular', 'nonmodular', 'hand'), 'controller.kind', c.kind,
          "allowed: 'modular', 'nonmodular', 'hand'")
-  _check(1 <= c.hidden_per_output <= 64, 'controller.hidden_per_output', c.hidden_per_output,
-         'allowed: 1..64')
+  _in_range('controller.hidden_per_output', c.hidden_per_output, 1, 64)
   _check(c.hand_period > 0, 'controller.hand_period', c.hand_period, 'must be > 0')
+  _check(bool(c.hand_pattern), 'controller.hand_pattern', c.hand_pattern,
+         'expected the name of a pattern of the cell system')
   _check(2 <= e.population <= 1_000_000, 'evolution.population', e.population,
          'allowed: 2..10^6')
-  _check(e.generations >= 1, 'evolution.generations', e.generations, 'must be >= 1')
+  _check(1 <= e.generations <= 10_000_000, 'evolution.generations', e.generations,
+         'allowed: 1..10^7')
   _check(1 <= e.tournament <= e.population, 'evolution.tournament', e.tournament,
          f'allowed: 1..population ({e.population})')
   _check(e.sigma >= 0, 'evolution.sigma', e.sigma, 'must be >= 0')
@@ -377,8 +497,17 @@ def validate(cfg: Config) -> Config:
   _check(e.init_weight >= 0, 'evolution.init_weight', e.init_weight, 'must be >= 0')
   _check(0 <= e.elitism < e.population, 'evolution.elitism', e.elitism,
          f'allowed: 0..population-1 ({e.population - 1})')
-  _check(u.generations_per_call >= 1, 'run.generations_per_call', u.generations_per_call,
-         'must be >= 1')
-  _check(u.log_every >= 1, 'run.log_every', u.log_every, 'must be >= 1')
+  _in_range('run.generations_per_call', u.generations_per_call, 1, 100_000)
+  _in_range('run.log_every', u.log_every, 1, 10_000_000)
+  _in_range('run.checkpoint_every', u.checkpoint_every, 1, 10_000_000)
+  _in_range('run.keep_checkpoints', u.keep_checkpoints, 1, 1000)
   _seeds(list(u.seeds))
+  cs = cfg.cell_system
+  _check(bool(cs.name), 'cell_system.name', cs.name, 'expected a name')
+  _str_tuple('cell_system.cells', cs.cells)
+  _str_tuple('cell_system.legs', cs.legs)
+  for k, v in _pairs('cell_system.arrows', cs.arrows, 'arrow type → source cells'):
+    _str_tuple(f'cell_system.arrows.{k}', v)
+  for k, v in _pairs('cell_system.patterns', cs.patterns, 'pattern → phases'):
+    _phases(f'cell_system.patterns.{k}', v)
   return cfg

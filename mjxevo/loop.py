@@ -1,20 +1,29 @@
 """The run loop: compile once, call the compiled generations, write what they return.
 
 Compile time is measured and reported apart from run time. After every call the metrics
-are appended to ``metrics.jsonl`` and the champions replaced atomically, so a run that
-dies loses at most the call in flight.
+are appended to ``metrics.jsonl`` and the champions replaced atomically; every
+``run.checkpoint_every`` generations (at the first call boundary past each multiple, and at
+the end) the whole run state is checkpointed (checkpoint.py) with the length of
+metrics.jsonl at that moment.
+
+``run.resume`` continues the run in ``run_dir`` from its newest checkpoint: metrics.jsonl
+is cut back to the checkpoint's length and the generations after it run again. The state
+holds the PRNG keys and calls keep their boundaries (multiples of generations_per_call), so
+the resumed run computes the same numbers as one never stopped: nothing lost, nothing
+doubled. A config that would compute other numbers is refused (config.resume_conflicts).
 """
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
+from typing import NamedTuple
 
 import jax
 import numpy as np
 
-from mjxevo import runio, train
+from mjxevo import checkpoint, config as config_lib, runio, train
 from mjxevo.config import Config
+from mjxevo.runio import RunError, WriteError
 
 
 def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
@@ -36,34 +45,143 @@ def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
       }
 
 
-def _progress(cfg: Config, total: int):
+def _progress(cfg: Config, total: int, start: int):
   if not cfg.run.progress:
     return None
   from tqdm import tqdm
-  return tqdm(total=total, unit='gen', file=sys.stderr, dynamic_ncols=True)
+  return tqdm(total=total, initial=start, unit='gen', file=sys.stderr, dynamic_ncols=True)
 
 
-def _tensorboard(cfg: Config, run_dir: Path):
+def _tensorboard(cfg: Config, run_dir: Path, start: int):
   if not cfg.run.tensorboard:
     return None
   from tensorboardX import SummaryWriter
-  return SummaryWriter(str(run_dir / 'tensorboard'))
+  # purge_step: a resumed run drops the events the checkpoint does not cover, as it does
+  # with metrics.jsonl, so the curves have no doubled stretch.
+  return SummaryWriter(str(run_dir / 'tensorboard'), purge_step=start or None)
+
+
+# ---------------------------------------------------------------------------- resume
+
+
+class Start(NamedTuple):
+  generation: int
+  checkpoint: checkpoint.Checkpoint | None
+
+
+def _describe(diff: list[str], saved: Config, new: Config) -> str:
+  a, b = config_lib.flatten(saved), config_lib.flatten(new)
+  shown = [f'{k} {config_lib.short_repr(a.get(k), 24)} → {config_lib.short_repr(b.get(k), 24)}'
+           for k in diff[:4]]
+  more = f' and {len(diff) - 4} more' if len(diff) > 4 else ''
+  return '; '.join(shown) + more
+
+
+def plan_start(cfg: Config, run_dir: Path) -> Start:
+  """Where the run begins, checked before anything is built or written.
+
+  A fresh run refuses a folder that already holds one (it would overwrite it). A resumed
+  run starts at its newest checkpoint, or at 0 if it died before the first one; its saved
+  config must differ from ``cfg`` only in config.RESUME_FREE keys.
+  """
+  if not cfg.run.resume:
+    held = runio.holds_run(run_dir)
+    if held:
+      raise RunError(f'{run_dir} already holds a run ({held}); continue it with resume=true '
+                     f'(mjxevo resume {run_dir}) or choose another hydra.run.dir')
+    return Start(0, None)
+  ckpt = checkpoint.latest(run_dir)
+  if ckpt is not None:
+    saved = runio.config_from_doc(ckpt.meta['run'], ckpt.path / 'meta.json',
+                                  formats=(runio.FORMAT_VERSION,))
+  elif (run_dir / 'config.json').exists():
+    saved = runio.read_config(run_dir, formats=(runio.FORMAT_VERSION,))
+  else:
+    saved = None  # killed before it wrote anything: start it afresh
+  if saved is not None:
+    diff = config_lib.resume_conflicts(saved, cfg)
+    if diff:
+      raise RunError(f'cannot resume {run_dir}: the config differs in {", ".join(diff)} '
+                     f'({_describe(diff, saved, cfg)}); only '
+                     f'{", ".join(sorted(config_lib.RESUME_FREE - {"run.resume"}))} may change')
+  start = ckpt.generation if ckpt is not None else 0
+  if start > cfg.evolution.generations:
+    raise RunError(f'cannot resume {run_dir}: its checkpoint is at generation {start}, past '
+                   f'generations={cfg.evolution.generations}; ask for at least {start}')
+  return Start(start, ckpt)
+
+
+# ---------------------------------------------------------------------------- the loop
+
+
+def _due(prev: int, done: int, every: int, total: int) -> bool:
+  """Checkpoint after a call that reached or passed a multiple of ``every``, and at the end."""
+  return done // every > prev // every or done == total
+
+
+def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start):
+  """The state to start from and the metrics log, the folder brought in line with them.
+
+  Everything is read and checked (checkpoint digests, shapes, the metrics prefix) before
+  the first byte is changed, so a refused resume leaves the folder as it was.
+  """
+  state = train.init_states(exp)
+  metrics = runio.MetricsLog(run_dir)
+  if begin.checkpoint is not None:
+    state = checkpoint.restore(begin.checkpoint, state)
+    metrics.resume(begin.checkpoint.meta['metrics'], begin.generation)
+  else:
+    metrics.start()
+  runio.write_config(run_dir, cfg, exp.spec.xml)
+  if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
+    runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
+                         np.asarray(state.champion_fitness), begin.generation)
+  return state, metrics
+
+
+class _Reporter:
+  """Progress bar, or a log line every run.log_every generations; TensorBoard if asked."""
+
+  def __init__(self, cfg: Config, run_dir: Path, start: int, log):
+    self.cfg, self.log, total = cfg, log, cfg.evolution.generations
+    self.bar, self.tb = _progress(cfg, total, start), _tensorboard(cfg, run_dir, start)
+
+  def __call__(self, prev: int, done: int, rows: list[dict], steps_per_s: float):
+    best = max(r['champion'] for r in rows)
+    every, total = self.cfg.run.log_every, self.cfg.evolution.generations
+    if self.bar is not None:
+      self.bar.update(done - prev)
+      self.bar.set_postfix(best=f'{best:.3f}', steps_s=f'{steps_per_s:.3g}')
+    elif done // every > prev // every or done == total:
+      self.log(f'mjxevo: generation {done}/{total}: champion {best:.4f}, '
+               f'{sum(r["diverged"] for r in rows)} diverged')
+    if self.tb is not None:
+      for r in rows:
+        for k in ('best', 'mean', 'std', 'diverged', 'champion'):
+          self.tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
+
+  def close(self):
+    for x in (self.bar, self.tb):
+      if x is not None:
+        x.close()
 
 
 def run(cfg: Config, run_dir: Path, log=print) -> dict:
   """Evolves ``cfg.run.seeds`` populations for ``cfg.evolution.generations`` generations."""
   train.check_trainable(cfg)
-  run_dir = Path(run_dir)
-  run_dir.mkdir(parents=True, exist_ok=True)
+  run_dir = runio.ensure_dir(run_dir)
+  runio.clean_temporaries(run_dir)
+  checkpoint.clean(run_dir)
+  begin = plan_start(cfg, run_dir)
   exp = train.make_experiment(cfg)
-  runio.write_config(run_dir, cfg, exp.spec.xml)
-  (run_dir / 'metrics.jsonl').write_text('')
-  state = train.init_states(exp)
-  total = cfg.evolution.generations
-  per_call = min(cfg.run.generations_per_call, total)
+  state, metrics = _open(cfg, run_dir, exp, begin)
+  total, u = cfg.evolution.generations, cfg.run
+  per_call = min(u.generations_per_call, total)
+  where = ('new run' if not u.resume else f'resuming at generation {begin.generation}'
+           if begin.checkpoint else 'resume: no checkpoint yet, starting at generation 0')
   log(f'mjxevo: {cfg.experiment} / {cfg.controller.kind}: genome {exp.controller.genome_size} '
-      f'floats, {len(cfg.run.seeds)} seeds × {cfg.evolution.population} robots, '
-      f'{cfg.sim.steps} steps, on {jax.default_backend()} → {run_dir}')
+      f'floats, {len(u.seeds)} seeds × {cfg.evolution.population} robots, '
+      f'{cfg.sim.steps} steps, on {jax.default_backend()} → {run_dir} ({where})')
   compiled = {}
 
   def get(n):
@@ -72,40 +190,46 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
     return compiled[n]
 
-  bar, tb = _progress(cfg, total), _tensorboard(cfg, run_dir)
-  done, t_run, history = 0, 0.0, []
-  robot_steps = len(cfg.run.seeds) * cfg.evolution.population * cfg.sim.steps
+  done = saved_at = begin.generation
+  report, t_run = _Reporter(cfg, run_dir, done, log), 0.0
+  robot_steps = len(u.seeds) * cfg.evolution.population * cfg.sim.steps
   try:
     while done < total:
-      n = min(per_call, total - done)
+      n = min(per_call - done % per_call, total - done)  # calls keep their boundaries
       res = train.run_call(get(n), state)
       state = res.state
       rows = list(_rows(cfg, done, res.metrics, res.seconds, robot_steps * n))
-      runio.append_metrics(run_dir, rows)
-      runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
+      metrics.append(rows)
+      runio.save_champions(run_dir, u.seeds, np.asarray(state.champion),
                            np.asarray(state.champion_fitness), done + n)
-      done += n
+      prev, done = done, done + n
+      if _due(prev, done, u.checkpoint_every, total):
+        checkpoint.save(run_dir, state, generation=done, config_doc=runio.config_doc(cfg),
+                        metrics=metrics.position(), keep=u.keep_checkpoints)
+        saved_at = done
       t_run += res.seconds
-      best = float(np.max(res.metrics['champion_fitness'][:, -1]))
-      history.append(best)
-      if bar is not None:
-        bar.update(n)
-        bar.set_postfix(best=f'{best:.3f}', steps_s=f'{robot_steps * n / res.seconds:.3g}')
-      if tb is not None:
-        for r in rows:
-          for k in ('best', 'mean', 'std', 'diverged', 'champion'):
-            tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
+      report(prev, done, rows, robot_steps * n / res.seconds)
+  except WriteError as e:
+    safe = (f'the checkpoint of generation {saved_at} is intact' if saved_at else
+            'no checkpoint was written yet')
+    raise WriteError(f'{e}; {safe}: free space or fix the folder, then resume '
+                     f'(mjxevo resume {run_dir})') from None
   finally:
-    if bar is not None:
-      bar.close()
-    if tb is not None:
-      tb.close()
+    report.close()
+  return _summary(cfg, run_dir, state, begin, t_run, log)
+
+
+def _summary(cfg: Config, run_dir: Path, state, begin: Start, t_run: float, log) -> dict:
+  total = cfg.evolution.generations
+  ran = total - begin.generation
+  robot_steps = len(cfg.run.seeds) * cfg.evolution.population * cfg.sim.steps
   summary = {
       'run_dir': str(run_dir),
       'generations': total,
+      'resumed_from': begin.generation if cfg.run.resume else None,
       'champion_fitness': [float(x) for x in np.asarray(state.champion_fitness)],
-      'seconds_per_generation': t_run / max(total, 1),
-      'robot_steps_per_s': robot_steps * total / max(t_run, 1e-9),
+      'seconds_per_generation': t_run / max(ran, 1),
+      'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
   }
   log(f'mjxevo: done: champions {np.round(summary["champion_fitness"], 3).tolist()}; '
       f'{summary["seconds_per_generation"]:.2f} s/generation, '

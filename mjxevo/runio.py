@@ -2,85 +2,295 @@
 
     config.json     the resolved, validated Config (plus format version and results hash)
     model.xml       the generated MJCF of the robot and terrain
-    metrics.jsonl   one JSON object per generation and seed
+    metrics.jsonl   one JSON object per generation and seed, appended after every call
     champions.npz   champion genome and fitness of each seed (replaced atomically)
+    checkpoints/    the whole run state every ``run.checkpoint_every`` generations (checkpoint.py)
 
 Hydra, when it launched the run, adds its own ``.hydra/`` folder beside these.
+
+Every file but metrics.jsonl is replaced whole (temporary file, fsync, rename), so it is
+either the old or the new version. metrics.jsonl only grows; a checkpoint records how many
+bytes of it were written (and their digest), and a resumed run cuts it back to that length,
+so a line half-written by a killed process, or lines of generations the checkpoint does not
+cover, are dropped and then written again. A failed write (disk full, folder not writable)
+raises :class:`WriteError`, one line for the user, and leaves the earlier content in place.
 """
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import os
-import tempfile
+import signal
 from pathlib import Path
 from typing import Any, Iterable
 
 import numpy as np
 
 from mjxevo import config as config_lib
-from mjxevo.config import Config
+from mjxevo.config import Config, ConfigError
 
-FORMAT_VERSION = 1
+# 2: run.checkpoint_every/keep_checkpoints/resume, checkpoints/. Folders of format 1 can
+# still be read (eval, analysis), but not resumed: they hold no checkpoint.
+FORMAT_VERSION = 2
+READABLE_FORMATS = (1, 2)
+METRICS = 'metrics.jsonl'
 
 
 class RunError(RuntimeError):
   """A run folder that cannot be used; its message is one line for the user."""
 
 
-def atomic_write_bytes(path: Path, data: bytes):
-  """Writes via a temporary file in the same folder, fsync and rename: all or nothing."""
-  path = Path(path)
-  fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f'.{path.name}.', suffix='.tmp')
+class WriteError(RunError):
+  """Writing the run folder failed (disk full, no permission); earlier content is intact."""
+
+
+def _os_error(path: Path, e: OSError) -> WriteError:
+  why = e.strerror or type(e).__name__
+  return WriteError(f'cannot write {path}: {why} (errno {e.errno})')
+
+
+# ---------------------------------------------------------------------------- crash points
+
+
+_crash_hits: dict[str, int] = {}
+
+
+def crash_point(name: str):
+  """Test hook: ``MJXEVO_CRASH_AT=name`` (or ``name@k``) SIGKILLs this process here.
+
+  Killing a process from outside cannot land inside a given write reliably; the resume
+  tests name the moment instead (e.g. ``metrics.append`` with half a line on disk,
+  ``checkpoint.rename`` with a complete but unpublished checkpoint). Nothing happens unless
+  the variable is set; SIGKILL, not an exception, so no cleanup code runs.
+  """
+  spec = os.environ.get('MJXEVO_CRASH_AT')
+  if not spec:
+    return
+  target, _, count = spec.partition('@')
+  if target != name:
+    return
+  _crash_hits[name] = _crash_hits.get(name, 0) + 1
+  if _crash_hits[name] >= int(count or 1):
+    os.kill(os.getpid(), signal.SIGKILL)
+
+
+# ---------------------------------------------------------------------------- atomic writes
+
+
+def fsync_dir(path: Path):
+  """Makes a rename or a new entry in ``path`` durable (POSIX; a no-op where unsupported)."""
   try:
-    with os.fdopen(fd, 'wb') as f:
-      f.write(data)
-      f.flush()
-      os.fsync(f.fileno())
-    os.replace(tmp, path)
-  except BaseException:
-    Path(tmp).unlink(missing_ok=True)
-    raise
-
-
-def write_config(run_dir: Path, cfg: Config, xml: str):
-  doc = {'format': FORMAT_VERSION, 'results_hash': cfg.results_hash(), 'config': cfg.to_dict()}
-  atomic_write_bytes(run_dir / 'config.json', json.dumps(doc, indent=2).encode())
-  atomic_write_bytes(run_dir / 'model.xml', xml.encode())
-
-
-def read_config(run_dir: Path) -> Config:
-  path = Path(run_dir) / 'config.json'
-  if not path.is_file():
-    raise RunError(f'{run_dir}: not a run folder (no config.json)')
+    fd = os.open(path, os.O_RDONLY)
+  except OSError:
+    return
   try:
-    doc = json.loads(path.read_text())
-  except (json.JSONDecodeError, UnicodeDecodeError) as e:
-    raise RunError(f'{path}: corrupt ({e.msg if hasattr(e, "msg") else e})') from None
-  if not isinstance(doc, dict) or doc.get('format') != FORMAT_VERSION:
-    raise RunError(f'{path}: written by an incompatible mjxevo (format '
-                   f'{doc.get("format") if isinstance(doc, dict) else "?"}, '
-                   f'this version reads {FORMAT_VERSION})')
-  return config_lib.from_dict(doc['config'])
+    os.fsync(fd)
+  except OSError:
+    pass  # some filesystems cannot fsync a directory; the rename is still atomic
+  finally:
+    os.close(fd)
 
 
-def append_metrics(run_dir: Path, rows: Iterable[dict[str, Any]]):
-  with open(Path(run_dir) / 'metrics.jsonl', 'a') as f:
-    for r in rows:
-      f.write(json.dumps(r) + '\n')
+def write_file(path: Path, data: bytes):
+  """Writes and fsyncs a new file (no rename: for files inside a temporary folder)."""
+  with open(path, 'wb') as f:
+    f.write(data)
     f.flush()
     os.fsync(f.fileno())
 
 
+def atomic_write_bytes(path: Path, data: bytes):
+  """Writes via a temporary file in the same folder, fsync and rename: all or nothing."""
+  path = Path(path)
+  tmp = path.parent / f'.{path.name}.{os.getpid()}.tmp'
+  try:
+    with open(tmp, 'wb') as f:
+      f.write(data[:len(data) // 2])
+      f.flush()
+      crash_point(f'write:{path.name}')  # a kill here leaves only the temporary file
+      f.write(data[len(data) // 2:])
+      f.flush()
+      os.fsync(f.fileno())
+    os.replace(tmp, path)
+    fsync_dir(path.parent)
+  except OSError as e:
+    tmp.unlink(missing_ok=True)
+    raise _os_error(path, e) from None
+  except BaseException:
+    tmp.unlink(missing_ok=True)
+    raise
+
+
+def clean_temporaries(run_dir: Path):
+  """Removes the temporary files of writes that a killed process left unfinished."""
+  for p in Path(run_dir).glob('.*.tmp'):
+    p.unlink(missing_ok=True)
+
+
+def ensure_dir(path: Path) -> Path:
+  path = Path(path)
+  try:
+    path.mkdir(parents=True, exist_ok=True)
+  except OSError as e:
+    raise WriteError(f'cannot create run folder {path}: {e.strerror or e} '
+                     f'(errno {e.errno})') from None
+  if not os.access(path, os.W_OK | os.X_OK):
+    raise WriteError(f'cannot write run folder {path}: permission denied')
+  return path
+
+
+# ---------------------------------------------------------------------------- config
+
+
+def config_doc(cfg: Config) -> dict:
+  return {'format': FORMAT_VERSION, 'results_hash': cfg.results_hash(),
+          'resume_hash': cfg.resume_hash(), 'config': cfg.to_dict()}
+
+
+def write_config(run_dir: Path, cfg: Config, xml: str):
+  atomic_write_bytes(Path(run_dir) / 'config.json', json.dumps(config_doc(cfg), indent=2).encode())
+  atomic_write_bytes(Path(run_dir) / 'model.xml', xml.encode())
+
+
+def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
+  """The Config of a config.json (or checkpoint) document; RunError if it is not one."""
+  fmt = doc.get('format') if isinstance(doc, dict) else None
+  if fmt not in formats:
+    raise RunError(f'{where}: written by an incompatible mjxevo (format {fmt!r}; this '
+                   f'version reads {", ".join(map(str, formats))})')
+  if not isinstance(doc.get('config'), dict):
+    raise RunError(f'{where}: corrupt (no config)')
+  try:
+    return config_lib.from_dict(doc['config'])
+  except ConfigError as e:
+    raise RunError(f'{where}: its config is not valid for this mjxevo ({e})') from None
+
+
+def read_json(path: Path) -> Any:
+  try:
+    return json.loads(Path(path).read_bytes())
+  except (json.JSONDecodeError, UnicodeDecodeError) as e:
+    raise RunError(f'{path}: corrupt or truncated ({getattr(e, "msg", e)})') from None
+  except OSError as e:
+    raise RunError(f'{path}: cannot read ({e.strerror or e})') from None
+
+
+def read_config(run_dir: Path, formats=READABLE_FORMATS) -> Config:
+  path = Path(run_dir) / 'config.json'
+  if not path.is_file():
+    raise RunError(f'{run_dir}: not a run folder (no config.json)')
+  return config_from_doc(read_json(path), path, formats)
+
+
+def holds_run(run_dir: Path) -> str | None:
+  """What shows that ``run_dir`` already holds a run (a file name), or None."""
+  run_dir = Path(run_dir)
+  if (run_dir / 'config.json').exists():
+    return 'config.json'
+  if (run_dir / 'checkpoints').exists():
+    return 'checkpoints/'
+  m = run_dir / METRICS
+  if m.exists() and m.stat().st_size > 0:
+    return METRICS
+  return None
+
+
+# ---------------------------------------------------------------------------- metrics
+
+
+class MetricsLog:
+  """Appends to metrics.jsonl and knows its position: lines, bytes and their sha256.
+
+  The position goes into every checkpoint; :meth:`resume` cuts the file back to it.
+  """
+
+  def __init__(self, run_dir: Path):
+    self.path = Path(run_dir) / METRICS
+    self.lines, self.bytes, self._sha = 0, 0, hashlib.sha256()
+
+  def position(self) -> dict:
+    return {'lines': self.lines, 'bytes': self.bytes, 'sha256': self._sha.hexdigest()}
+
+  def start(self):
+    """An empty log for a run that starts at generation 0."""
+    atomic_write_bytes(self.path, b'')
+    self.lines, self.bytes, self._sha = 0, 0, hashlib.sha256()
+
+  def resume(self, pos: dict, generation: int):
+    """Checks that the file still begins with what the checkpoint saw, then cuts it there."""
+    n, digest, lines = int(pos['bytes']), pos['sha256'], int(pos['lines'])
+    at = f'the checkpoint of generation {generation} recorded {lines} lines ({n} bytes)'
+    if not self.path.is_file():
+      if n:
+        raise RunError(f'{self.path}: missing; {at}; cannot resume without losing them')
+      return self.start()
+    size = self.path.stat().st_size
+    if size < n:
+      raise RunError(f'{self.path}: {size} bytes, but {at}: it was truncated or replaced; '
+                     'cannot resume without losing lines')
+    with open(self.path, 'rb') as f:
+      head = f.read(n)
+    sha = hashlib.sha256(head)
+    if sha.hexdigest() != digest or head.count(b'\n') != lines:
+      raise RunError(f'{self.path}: its first {n} bytes differ from what {at} (edited or '
+                     'replaced?); cannot resume safely')
+    try:
+      if size > n:
+        os.truncate(self.path, n)
+        with open(self.path, 'rb+') as f:
+          os.fsync(f.fileno())
+    except OSError as e:
+      raise _os_error(self.path, e) from None
+    self.lines, self.bytes, self._sha = lines, n, sha
+
+  def append(self, rows: Iterable[dict[str, Any]]):
+    data = b''.join(json.dumps(r).encode() + b'\n' for r in rows)
+    try:
+      with open(self.path, 'ab') as f:
+        try:
+          f.write(data[:len(data) // 2])
+          f.flush()
+          crash_point('metrics.append')  # a kill here leaves half a line on disk
+          f.write(data[len(data) // 2:])
+          f.flush()
+          os.fsync(f.fileno())
+        except OSError:
+          f.truncate(self.bytes)  # no half line left behind where we can help it
+          raise
+    except OSError as e:
+      raise _os_error(self.path, e) from None
+    self.lines += data.count(b'\n')
+    self.bytes += len(data)
+    self._sha.update(data)
+
+
+def append_metrics(run_dir: Path, rows: Iterable[dict[str, Any]]):
+  """Appends rows to metrics.jsonl, whatever its length (no position kept)."""
+  log = MetricsLog(run_dir)
+  log.bytes = log.path.stat().st_size if log.path.exists() else 0
+  log.append(rows)
+
+
 def read_metrics(run_dir: Path) -> list[dict[str, Any]]:
-  path = Path(run_dir) / 'metrics.jsonl'
+  path = Path(run_dir) / METRICS
   if not path.is_file():
     return []
-  return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+  out = []
+  for i, line in enumerate(path.read_text().splitlines()):
+    if line.strip():
+      try:
+        out.append(json.loads(line))
+      except json.JSONDecodeError:
+        raise RunError(f'{path}: line {i + 1} is corrupt or truncated') from None
+  return out
+
+
+# ---------------------------------------------------------------------------- champions
 
 
 def save_champions(run_dir: Path, seeds, genomes: np.ndarray, fitness: np.ndarray,
                    generation: int):
-  import io
   buf = io.BytesIO()
   np.savez(buf, seeds=np.asarray(seeds, np.int64), genomes=np.asarray(genomes, np.float32),
            fitness=np.asarray(fitness, np.float32), generation=np.int64(generation))
@@ -92,12 +302,20 @@ def load_champions(run_dir: Path, genome_size: int | None = None) -> dict[str, n
   if not path.is_file():
     raise RunError(f'{run_dir}: no champions.npz (has the run finished a generation?)')
   try:
-    with np.load(path) as z:
+    with np.load(path, allow_pickle=False) as z:
+      missing = [k for k in ('seeds', 'genomes', 'fitness', 'generation') if k not in z]
+      if missing:
+        raise RunError(f'{path}: not a champions file (no {", ".join(missing)})')
       out = {k: z[k] for k in ('seeds', 'genomes', 'fitness', 'generation')}
+  except RunError:
+    raise
   except Exception as e:  # zipfile/pickle/format errors of a truncated or foreign file
     raise RunError(f'{path}: corrupt or truncated ({type(e).__name__})') from None
   g = out['genomes']
   if g.ndim != 2 or (genome_size is not None and g.shape[1] != genome_size):
     raise RunError(f'{path}: genomes of shape {g.shape}, the config needs '
                    f'(seeds, {genome_size})')
+  if out['seeds'].shape != (g.shape[0],) or out['fitness'].shape != (g.shape[0],):
+    raise RunError(f'{path}: {g.shape[0]} genomes but seeds {out["seeds"].shape} and fitness '
+                   f'{out["fitness"].shape}: corrupt')
   return out

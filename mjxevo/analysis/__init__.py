@@ -1,4 +1,6 @@
-"""Analysis of evolved behaviour: gaits read from leg joint angles (`mjxevo.analysis.gait`).
+"""Seeing and measuring evolved behaviour.
 
-Ground floor: nothing here imports from the rest of mjxevo.
+`gait` (pure numpy, imports nothing of mjxevo) labels gaits from joint angles; `plots`
+reads only run folders; `record`, `render`, `viewer` and `report` sit on top of the
+package (they simulate through `train` and `sim`), and `commands` holds their CLI verbs.
 """
