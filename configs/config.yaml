@@ -28,6 +28,8 @@ run:
   log_every: 1          # without the progress bar: a log line every this many generations
   checkpoint_every: 10  # generations; taken at the first call boundary past each multiple
   keep_checkpoints: 3
+  devices: one          # all: shard the runs over every local (and, distributed, remote) device
+  shard: seeds          # seeds: whole populations per device; population: robots split
 
 hydra:
   run:

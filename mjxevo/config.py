@@ -122,6 +122,8 @@ class RunConfig:
   checkpoint_every: int = 10  # generations between checkpoints (at call boundaries), and the last
   keep_checkpoints: int = 3  # the newest this many checkpoints are kept
   resume: bool = False  # continue the run in the run folder from its newest checkpoint
+  devices: str = 'one'  # 'one' | 'all': shard the runs over every device (distributed.py)
+  shard: str = 'seeds'  # with devices=all: split whole populations ('seeds') or robots
 
 
 @dataclass(frozen=True)
@@ -501,6 +503,9 @@ def validate(cfg: Config) -> Config:
   _in_range('run.log_every', u.log_every, 1, 10_000_000)
   _in_range('run.checkpoint_every', u.checkpoint_every, 1, 10_000_000)
   _in_range('run.keep_checkpoints', u.keep_checkpoints, 1, 1000)
+  _check(u.devices in ('one', 'all'), 'run.devices', u.devices, "allowed: 'one', 'all'")
+  _check(u.shard in ('seeds', 'population'), 'run.shard', u.shard,
+         "allowed: 'seeds', 'population'")
   _seeds(list(u.seeds))
   cs = cfg.cell_system
   _check(bool(cs.name), 'cell_system.name', cs.name, 'expected a name')

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
-from mjxevo import checkpoint, config as config_lib, runio, train
+from mjxevo import checkpoint, config as config_lib, distributed, runio, train
 from mjxevo.config import Config
 from mjxevo.runio import RunError, WriteError
 
@@ -176,6 +176,8 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
   exp = train.make_experiment(cfg)
   state, metrics = _open(cfg, run_dir, exp, begin)
   total, u = cfg.evolution.generations, cfg.run
+  if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned
+    state = distributed.place(state, distributed.make_mesh(u.devices), u.shard)
   per_call = min(u.generations_per_call, total)
   where = ('new run' if not u.resume else f'resuming at generation {begin.generation}'
            if begin.checkpoint else 'resume: no checkpoint yet, starting at generation 0')

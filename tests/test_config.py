@@ -94,6 +94,8 @@ BAD_RANGE = {
     'run.checkpoint_every': ints_outside(1, 10**7),
     'run.keep_checkpoints': ints_outside(1, 1000),
     'run.resume': st.sampled_from([0, 1, 'yes', None]),
+    'run.devices': other_text('one', 'all'),
+    'run.shard': other_text('seeds', 'population'),
     'cell_system.name': st.just(''),
     'cell_system.cells': st.one_of(st.just(['LF', '']), st.lists(st.integers(), min_size=1)),
     'cell_system.legs': st.one_of(st.just(['']), st.lists(st.floats(), min_size=1)),

@@ -99,3 +99,22 @@ def test_mesh_choices():
   assert distributed.make_mesh('one').devices.size == 1
   with pytest.raises(ConfigError, match="run.devices='some'"):
     distributed.make_mesh('some')
+
+
+@pytest.mark.slow
+def test_train_with_all_devices_from_the_command_line(tmp_path):
+  import numpy as np
+  env = {**os.environ, 'XLA_FLAGS': '--xla_force_host_platform_device_count=2',
+         'JAX_PLATFORMS': 'cpu'}
+  rows = {}
+  for devices in ('one', 'all'):
+    run = tmp_path / devices
+    r = subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'train', 'generations=2',
+                        'population=4', 'sim.episode_s=0.5', 'seeds=[0,1]', 'run.progress=false',
+                        f'run.devices={devices}', f'hydra.run.dir={run}'],
+                       env=env, capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows[devices] = [json.loads(x) for x in (run / 'metrics.jsonl').read_text().splitlines()]
+  assert len(rows['all']) == len(rows['one']) == 4
+  np.testing.assert_allclose([x['best'] for x in rows['all']], [x['best'] for x in rows['one']],
+                             rtol=1e-3)
