@@ -10,7 +10,7 @@ import numpy as np
 
 from mjxevo import runio, train
 from mjxevo.config import Config
-from mjxevo.sim import mjx_rollout
+from mjxevo.sim import mjx_rollout, mujoco_cpu
 
 
 def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
@@ -18,10 +18,14 @@ def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
   genomes = jnp.asarray(genomes, jnp.float32)
   if genomes.ndim != 2 or genomes.shape[1] != exp.controller.genome_size:
     raise ValueError(f'genomes of shape {genomes.shape}, expected (n, {exp.controller.genome_size})')
-  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
   t = time.perf_counter()
-  out = jax.tree.map(np.asarray, f(genomes))
-  return {'fitness': out.fitness.tolist(), 'diverged': out.diverged.tolist(),
+  on_cpu = isinstance(exp.sim, mujoco_cpu.CpuSimulator)  # sim.backend=mujoco
+  if on_cpu:
+    out = mujoco_cpu.evaluate(exp.sim, np.asarray(genomes))
+  else:
+    out = jax.tree.map(np.asarray, jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))(genomes))
+  return {'backend': 'mujoco' if on_cpu else 'mjx', 'fitness': out.fitness.tolist(),
+          'diverged': out.diverged.tolist(),
           'final_xy': out.final_xy.tolist(), 'seconds': time.perf_counter() - t}
 
 

@@ -4,6 +4,11 @@ One generation — evaluate every genome on MJX, select, mutate — is one jitte
 the evolution state. Independent runs (seeds) are vmapped into the same call, so ten
 populations of 200 are 2,000 robots in lockstep; ``run.generations_per_call`` generations
 are scanned inside one call so the host is visited rarely.
+
+With ``sim.backend=mujoco`` the evaluation runs on the host (CPU MuJoCo, mujoco.batch, every
+seed's population in one threaded batch) and only selection and mutation are jitted; the
+step it compiles takes and returns the same EvoState and metrics, so the run loop does not
+know which backend it drives.
 """
 from __future__ import annotations
 
@@ -18,7 +23,7 @@ import numpy as np
 from mjxevo import controllers, evolution
 from mjxevo.config import Config, ConfigError
 from mjxevo.robots import table
-from mjxevo.sim import mjx_rollout
+from mjxevo.sim import mjx_rollout, mujoco_cpu
 
 
 class EvoState(NamedTuple):
@@ -46,7 +51,7 @@ class Experiment:
   cfg: Config
   spec: table.RobotSpec
   controller: controllers.Controller
-  sim: mjx_rollout.Simulator
+  sim: mjx_rollout.Simulator | mujoco_cpu.CpuSimulator
 
 
 def make_experiment(cfg: Config) -> Experiment:
@@ -54,7 +59,11 @@ def make_experiment(cfg: Config) -> Experiment:
   spec = table.build(cfg.robot, cfg.terrain, dt=s.dt, solver=s.solver, iterations=s.iterations,
                      ls_iterations=s.ls_iterations, integrator=s.integrator, cone=s.cone)
   controller = controllers.make_controller(cfg, spec)
-  return Experiment(cfg, spec, controller, mjx_rollout.make_simulator(cfg, spec, controller))
+  if s.backend == 'mujoco':
+    sim = mujoco_cpu.make_simulator(cfg, spec, controller)
+  else:
+    sim = mjx_rollout.make_simulator(cfg, spec, controller)
+  return Experiment(cfg, spec, controller, sim)
 
 
 def init_state(exp: Experiment, seed: int) -> EvoState:
@@ -69,37 +78,86 @@ def init_states(exp: Experiment) -> EvoState:
   return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 
-def make_generation(exp: Experiment) -> Callable[[EvoState], tuple[EvoState, GenMetrics]]:
-  """One seed's generation: evaluate, record, select and mutate (§4.1)."""
+def make_advance(exp: Experiment):
+  """One seed's selection and mutation (§4.1), given its population's fitness."""
   e = exp.cfg.evolution
   types = jnp.asarray(exp.controller.param_types)
   params = evolution.EvolutionParams(e.sigma, e.mutation_prob)
 
-  def generation(state: EvoState) -> tuple[EvoState, GenMetrics]:
+  def advance(state: EvoState, fit: jax.Array, diverged: jax.Array):
     key, k_next = jax.random.split(state.key)
-    out = mjx_rollout.evaluate(exp.sim, state.population)
-    fit = out.fitness
     i = jnp.argmax(fit)
-    better = fit[i] > state.champion_fitness
-    champion = jnp.where(better, state.population[i], state.champion)
-    champion_fitness = jnp.where(better, fit[i], state.champion_fitness)
+    # A diverged robot scores 0 but is never the champion, even when all of them diverge.
+    alive = jnp.where(diverged, -jnp.inf, fit)
+    j = jnp.argmax(alive)
+    better = alive[j] > state.champion_fitness
+    champion = jnp.where(better, state.population[j], state.champion)
+    champion_fitness = jnp.where(better, alive[j], state.champion_fitness)
     pop = evolution.next_population(k_next, state.population, fit, types, params,
                                     tournament_size=e.tournament, elitism=e.elitism)
     metrics = GenMetrics(fit[i], jnp.mean(fit), jnp.std(fit),
-                         jnp.sum(out.diverged).astype(jnp.int32), champion_fitness)
+                         jnp.sum(diverged).astype(jnp.int32), champion_fitness)
     return EvoState(key, pop, state.generation + 1, champion, champion_fitness), metrics
+
+  return advance
+
+
+def make_generation(exp: Experiment) -> Callable[[EvoState], tuple[EvoState, GenMetrics]]:
+  """One seed's generation on MJX: evaluate, record, select and mutate (§4.1)."""
+  advance = make_advance(exp)
+
+  def generation(state: EvoState) -> tuple[EvoState, GenMetrics]:
+    out = mjx_rollout.evaluate(exp.sim, state.population)
+    return advance(state, out.fitness, out.diverged)
 
   return generation
 
 
 def make_step(exp: Experiment, generations: int):
-  """jit(vmap over seeds(scan over ``generations`` generations)); donates the old state."""
-  gen = make_generation(exp)
+  """jit(scan over ``generations`` of (evaluate all seeds' robots, vmap(advance) over seeds)).
+
+  The robots of every seed are evaluated as one flat batch of seeds × population rather
+  than under a vmap over seeds: a second batch axis made every step of XLA's CPU program
+  30% slower (benchmarks/NOTES.md). Selection and mutation stay vmapped over seeds, so the
+  seeds remain independent runs. The old state is donated.
+  """
+  advance = jax.vmap(make_advance(exp))
+
+  def generation(state: EvoState):
+    s, p = state.population.shape[:2]
+    out = mjx_rollout.evaluate(exp.sim, state.population.reshape(s * p, -1))
+    return advance(state, out.fitness.reshape(s, p), out.diverged.reshape(s, p))
 
   def many(state):
-    return jax.lax.scan(lambda s, _: gen(s), state, None, length=generations)
+    state, metrics = jax.lax.scan(lambda st, _: generation(st), state, None, length=generations)
+    return state, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)  # (seeds, gens)
 
-  return jax.jit(jax.vmap(many), donate_argnums=0)
+  return jax.jit(many, donate_argnums=0)
+
+
+class _HostStep:
+  """backend=mujoco: ``generations`` × (host evaluation of all seeds, jitted advance).
+
+  Called like the compiled MJX step: EvoState (seeds leading) → (EvoState, GenMetrics of
+  (seeds, generations) arrays).
+  """
+
+  def __init__(self, exp: Experiment, state: EvoState, generations: int):
+    self.exp, self.generations = exp, generations
+    self.advance = jax.jit(jax.vmap(make_advance(exp)), donate_argnums=0).lower(
+        state, jnp.zeros(state.population.shape[:2], jnp.float32),
+        jnp.zeros(state.population.shape[:2], bool)).compile()
+
+  def __call__(self, state: EvoState):
+    ms = []
+    for _ in range(self.generations):
+      pop = np.asarray(state.population)
+      s, p = pop.shape[:2]
+      out = mujoco_cpu.evaluate(self.exp.sim, pop.reshape(s * p, -1))
+      state, m = self.advance(state, jnp.asarray(out.fitness.reshape(s, p)),
+                              jnp.asarray(out.diverged.reshape(s, p)))
+      ms.append(m)
+    return state, jax.tree.map(lambda *xs: jnp.stack(xs, axis=1), *ms)
 
 
 class CallResult(NamedTuple):
@@ -111,7 +169,10 @@ class CallResult(NamedTuple):
 def compile_step(exp: Experiment, state: EvoState, generations: int):
   """AOT-compiles the step for this state's shapes; returns (compiled, seconds)."""
   t = time.perf_counter()
-  compiled = make_step(exp, generations).lower(state).compile()
+  if isinstance(exp.sim, mujoco_cpu.CpuSimulator):  # sim.backend=mujoco
+    compiled = _HostStep(exp, state, generations)
+  else:
+    compiled = make_step(exp, generations).lower(state).compile()
   return compiled, time.perf_counter() - t
 
 

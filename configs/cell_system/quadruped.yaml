@@ -10,9 +10,14 @@ arrows:
   longitudinal: [LR, RR, LF, RF]
   diagonal: [RR, LR, RF, LF]
 legs: [LF, RF, LR, RR]
-# Table 1: the phase (fraction of a period) of each cell in each gait.
+# Table 1: the phase (fraction of a period; larger is ahead in time) of each cell in each gait;
+# symmetry.table1 derives the first four from ρ (the 'lateral' map) and τ ('longitudinal').
+# 'walk' is no pattern of this system (legs a quarter period apart need a symmetry of order
+# 4): the four-beat walk, legs LR, RF, RR, LF in turn, kept to show that the bumps of §4.3
+# can be crossed by an open-loop gait (experiment/bumps.yaml).
 patterns:
   pronk: [0.0, 0.0, 0.0, 0.0]
   pace: [0.0, 0.5, 0.0, 0.5]
   bound: [0.0, 0.0, 0.5, 0.5]
   trot: [0.0, 0.5, 0.5, 0.0]
+  walk: [0.0, 0.5, 0.75, 0.25]

@@ -18,7 +18,8 @@ its desired angles into velocity commands (controllers.py).
 Contacts are filtered to the pairs that matter, since MJX evaluates every candidate pair
 every step: robot geoms have contype=1/conaffinity=2, the ground (and bumps) contype=2/
 conaffinity=1, so the robot touches the world but never itself, and world geoms never
-touch each other.
+touch each other. The bumps (§4.3) are walls of segments, each a static box, with MJX
+told to collide only the few segments near the robot (BUMP_SEGMENT, _mjx_culling).
 """
 from __future__ import annotations
 
@@ -90,20 +91,73 @@ def _leg_body(cfg: RobotConfig, name: str, x: float, y: float, z: float) -> str:
   return f'<body name="{name}" pos="{_v(x, y, z)}">{joints}{geom}</body>'
 
 
+# §4.3 walls are cut into segments of at most this length (m) so that each has a small
+# bounding sphere: MJX has no broad phase of its own and evaluates every candidate pair
+# every step, so the terrain also tells it (custom numerics, MJX-only; CPU MuJoCo has its
+# own broad phase) to collide only the closest pairs by bounding sphere and to keep only
+# the deepest contacts. On CPU MJX (64 robots, loaded machine) whole walls, one box per
+# side (100 candidate pairs, 252 contact slots), stepped 16× slower than flat ground;
+# segmented and culled (20 pairs, 32 contacts for the quadruped), 6×. The hand trot's
+# 60 s ends at 10.24–10.27 m with whole or segmented walls, on MJX or CPU MuJoCo.
+BUMP_SEGMENT = 2.0
+
+
+def _wall_boxes(t: TerrainConfig) -> list[tuple[float, float, float, float]]:
+  """(x, y, half size x, half size y) of every wall segment, ring by ring."""
+  hw = t.bump_width / 2
+  out = []
+  for k in range(t.bump_count):
+    d = t.bump_first + k * t.bump_spacing
+    # Walls across x (at x = ±d) run the full side, corners included; walls across y fit
+    # between them, so no two segments overlap.
+    for axis, half in ((0, d + hw), (1, d - hw)):
+      n = max(1, math.ceil(2 * half / BUMP_SEGMENT))
+      seg = 2 * half / n
+      for sign in (1.0, -1.0):
+        for j in range(n):
+          along = -half + (j + 0.5) * seg
+          if axis == 0:
+            out.append((sign * d, along, hw, seg / 2))
+          else:
+            out.append((along, sign * d, seg / 2, hw))
+  return out
+
+
 def _bumps(t: TerrainConfig) -> str:
   """§4.3: walls forming concentric squares at bump_first, +spacing, … from the centre."""
   if t.kind != 'bumps':
     return ''
-  out = []
-  for k in range(t.bump_count):
-    d = t.bump_first + k * t.bump_spacing
-    hl = d + t.bump_width / 2  # half length: the walls meet at the corners
-    hw, hh = t.bump_width / 2, t.bump_height / 2
-    for i, (x, y, sx, sy) in enumerate([(d, 0, hw, hl), (-d, 0, hw, hl),
-                                        (0, d, hl, hw), (0, -d, hl, hw)]):
-      out.append(f'<geom name="bump{k}_{i}" type="box" pos="{_v(x, y, hh)}" '
-                 f'size="{_v(sx, sy, hh)}" rgba="0.5 0.5 0.55 1" {WORLD_CONTACT}/>')
-  return ''.join(out)
+  hh = t.bump_height / 2
+  v = lambda *xs: ' '.join(f'{x:.10g}' for x in xs)  # segments abut to 1e-9 m, not 1e-4
+  return ''.join(
+      f'<geom name="bump{i}" type="box" pos="{v(x, y, hh)}" size="{v(sx, sy, hh)}" '
+      f'rgba="0.5 0.5 0.55 1" {WORLD_CONTACT}/>'
+      for i, (x, y, sx, sy) in enumerate(_wall_boxes(t)))
+
+
+def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
+  """MJX collision limits for the bumps (see BUMP_SEGMENT); none on flat ground.
+
+  ``max_geom_pairs`` must cover every segment whose bounding sphere can meet a robot
+  geom's: along one wall, segment centres ``seg`` apart lie within r + R of a point at
+  most ⌊2(r+R)/seg⌋ + 1 times; a corner joins two walls, and rings ``bump_spacing`` apart
+  add ⌊2(r+R)/spacing⌋ more. For the shipped robots that is 4 per geom (r = 0.27 m for a
+  leg, 0.59 m for the body; R ≈ 1 m). Contacts kept (the deepest): two per leg on the
+  floor and four on walls, four for the body on each.
+  """
+  if t.kind != 'bumps':
+    return ''
+  boxes = _wall_boxes(t)
+  seg = 2 * max(max(sx, sy) for _, _, sx, sy in boxes)
+  big_r = math.sqrt((seg / 2) ** 2 + (t.bump_width / 2) ** 2 + (t.bump_height / 2) ** 2)
+  r = max(cfg.leg_length / 2 + cfg.leg_radius,
+          math.sqrt((cfg.body_length / 2) ** 2 + (cfg.body_width / 2) ** 2 +
+                    (cfg.body_height / 2) ** 2))
+  reach = 2 * (r + big_r)
+  per_geom = 2 * (math.floor(reach / seg) + 1) * (math.floor(reach / t.bump_spacing) + 1)
+  pairs, contacts = per_geom * (cfg.legs + 1), 6 * cfg.legs + 8
+  return (f'<custom><numeric name="max_geom_pairs" data="{pairs}"/>'
+          f'<numeric name="max_contact_points" data="{contacts}"/></custom>')
 
 
 def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float = 0.01,
@@ -127,9 +181,10 @@ def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float =
       for n in names for j in joint_names)
   xml = f"""<mujoco model="table{cfg.legs}_{cfg.hip}">
   <option timestep="{dt:g}" iterations="{iterations}" ls_iterations="{ls_iterations}"
-          solver="{solver.upper() if solver == 'cg' else 'Newton'}" integrator="{integrator}"
+          solver="{solver.upper() if solver == 'cg' else 'Newton'}" integrator="{'Euler' if integrator == 'euler' else integrator}"
           cone="{cone}"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
+  {_mjx_culling(cfg, terrain)}
   <asset>
     <texture name="grid" type="2d" builtin="checker" width="512" height="512"
              rgb1="0.2 0.3 0.4" rgb2="0.3 0.4 0.5"/>

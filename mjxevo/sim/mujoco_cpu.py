@@ -1,0 +1,145 @@
+"""Episodes on CPU MuJoCo (``mujoco.batch``): the second, independent evaluator.
+
+The same robot (``table.compile_model``) and the same controller as on MJX: the batch
+steps every robot on a thread pool (``sim.threads``, 0: all cores), and every step the
+controller is evaluated for all robots at once on the host: networks by
+:func:`numpy_network` (the network of networks.apply, in float32 numpy: a jitted JAX call
+costs ~0.36 ms of dispatch a step, more than the network), the hand-designed controller by
+its own jitted JAX code on the CPU device. The divergence rule is
+MJX's (NaN/inf, |qvel| > diverge_speed, |z| > diverge_height) plus MuJoCo's own warnings
+(a bad qacc makes mj_step reset the robot, which would otherwise hide the blow-up); a robot
+that fails stops stepping at its last good state and is scored 0 (fitness.score).
+
+This is the reference the tests hold MJX to (tests/test_backends.py), usually built at
+MuJoCo's converged solver settings, and a training backend in its own right
+(``sim.backend=mujoco``): on a few CPU cores it is the faster one (benchmarks/RESULTS.md).
+"""
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjxevo import fitness
+from mjxevo.config import Config
+from mjxevo.controllers import Controller
+from mjxevo.robots import table
+
+
+class Outcome(NamedTuple):
+  """As mjx_rollout.Outcome, in numpy."""
+
+  fitness: np.ndarray  # (N,) float32
+  diverged: np.ndarray  # (N,) bool
+  final_xy: np.ndarray  # (N, 2)
+
+
+class CpuSimulator(NamedTuple):
+  model: object  # mujoco.MjModel
+  qpos_adr: np.ndarray  # (legs, joints)
+  controller: Controller
+  cfg: Config
+  threads: int
+  batches: dict  # nsim → mujoco.batch.Batch, made on first use and reused
+  policy: object  # (params (N,…), t, angles (N, L, J)) → ctrl (N, nu), on the host
+
+
+def cpu_device():
+  return jax.devices('cpu')[0]
+
+
+def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
+                   mj_model=None) -> CpuSimulator:
+  """``mj_model`` overrides the model built from ``spec`` (e.g. at other solver settings)."""
+  model = mj_model if mj_model is not None else table.compile_model(spec)
+  threads = cfg.sim.threads or os.cpu_count() or 1
+  if controller.layout is not None:
+    policy = numpy_network(controller.layout, cfg.robot.max_speed)
+  else:
+    jitted = jax.jit(jax.vmap(controller.act, in_axes=(0, None, 0)))
+    policy = lambda p, t, a: np.asarray(jitted(p, jnp.float32(t), a))
+  return CpuSimulator(model, np.asarray(spec.qpos_adr), controller, cfg, threads, {}, policy)
+
+
+def numpy_network(layout, max_speed: float):
+  """networks.apply and the controller's output scaling, batched over robots, in numpy."""
+  leg = np.asarray(layout.cell_leg)
+  perm = np.asarray(layout.perm)
+  n_cells = layout.n_cells
+
+  def sigmoid(x):
+    return 0.5 * (1.0 + np.tanh(0.5 * x))  # = 1/(1+e^-x), without overflow
+
+  def policy(net, t, angles):
+    del t  # §3.3: the networks see only joint angles
+    a = angles.astype(np.float32)
+    x = np.arctan2(np.sin(a), np.cos(a))[:, leg]  # (N, C, J)
+    inputs = x[:, perm].reshape(x.shape[0], n_cells, -1)  # (N, C, I), eq. (1) order
+    pre = np.einsum('ncjhi,nci->ncjh', net.w1, inputs)
+    h = sigmoid(net.s1 * (pre + net.b1))
+    out = sigmoid(net.s2 * ((net.w2 * h).sum(-1) + net.b2))  # (N, C, J)
+    legs = np.empty_like(out)
+    legs[:, leg] = out
+    return (max_speed * (2.0 * legs - 1.0)).reshape(out.shape[0], -1)
+
+  return policy
+
+
+def _batch(sim: CpuSimulator, n: int):
+  import mujoco.batch
+  if n not in sim.batches:
+    sim.batches[n] = mujoco.batch.Batch(sim.model, n, sim.threads)
+  return sim.batches[n]
+
+
+def _healthy(cfg: Config, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
+  s = cfg.sim
+  with np.errstate(invalid='ignore'):
+    finite = np.isfinite(qpos).all(1) & np.isfinite(qvel).all(1)
+    sane = (np.abs(qvel).max(1) < s.diverge_speed) & (np.abs(qpos[:, 2]) < s.diverge_height)
+  return finite & sane
+
+
+def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
+  """(N, G) genomes → Outcome of N robots, each for ``steps`` (default sim.steps) steps."""
+  import mujoco.batch
+  cfg, dt = sim.cfg, sim.cfg.sim.dt
+  steps = cfg.sim.steps if steps is None else steps
+  cpu = cpu_device()
+  genomes = jax.device_put(jnp.asarray(genomes, jnp.float32), cpu)
+  n = genomes.shape[0]
+  params = jax.jit(jax.vmap(sim.controller.prepare))(genomes)
+  if sim.controller.layout is not None:
+    params = jax.tree.map(np.asarray, params)
+  b = _batch(sim, n)
+  b.reset()
+  qpos, qvel, ctrl = b.bind('qpos'), b.bind('qvel'), b.bind('ctrl')
+  xy0 = qpos[:, :2].copy()
+  bad = np.zeros(n, bool)
+  best = np.zeros(n, np.float64)
+  warn0 = b.warning[..., 1].sum(-1).copy()  # (lastinfo, number) per warning type
+  alive = np.arange(n)
+  xy = xy0.copy()  # last good position of each robot
+  for k in range(steps):
+    angles = qpos[:, sim.qpos_adr].astype(np.float32)
+    ctrl[:] = sim.policy(params, k * dt, angles)
+    try:
+      b.step(None if len(alive) == n else alive)
+    except mujoco.batch.SimulationError as e:  # MuJoCo raised: those robots diverged
+      bad[e.ids] = True
+    warned = b.warning[..., 1].sum(-1) > warn0
+    bad |= ~_healthy(cfg, qpos, qvel) | warned
+    if bad[alive].any():
+      # Frozen: a diverged robot is stepped no more; as on MJX its last good position is
+      # kept (the failing step's is not used) and it is scored 0.
+      alive = np.flatnonzero(~bad)
+      if not alive.size:
+        break
+    xy = np.where(bad[:, None], xy, qpos[:, :2])
+    best = np.maximum(best, np.abs(xy - xy0).max(1))
+  final = np.abs(xy - xy0).max(1)
+  score = np.asarray(fitness.score(final, best, bad, cfg.sim.fitness))
+  return Outcome(score.astype(np.float32), bad, xy)

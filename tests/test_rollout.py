@@ -1,0 +1,73 @@
+"""MJX episodes (mjxevo.sim.mjx_rollout): divergence, freezing, determinism, recording."""
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from conftest import small_config
+from mjxevo import train
+from mjxevo.sim import mjx_rollout
+
+STEPS = 150
+
+
+@pytest.fixture(scope='module')
+def exp():
+  return train.make_experiment(small_config(sim={'episode_s': STEPS * 0.01}))
+
+
+@pytest.fixture(scope='module')
+def genomes(exp):
+  g = np.array(exp.controller.init(jax.random.PRNGKey(3), 4))
+  g[2] = np.nan  # NaN weights: NaN commands, NaN state after the first step
+  return g
+
+
+@pytest.fixture(scope='module')
+def outcomes(exp, genomes):
+  out = {}
+  for freeze in ('state', 'all'):
+    f = jax.jit(lambda g, fr=freeze: mjx_rollout.evaluate(exp.sim, g, fr))
+    out[freeze] = jax.tree.map(np.asarray, f(jnp.asarray(genomes)))
+  return out
+
+
+def test_diverged_robot_scored_zero_and_counted(outcomes):
+  o = outcomes['state']
+  assert o.diverged.tolist() == [False, False, True, False]
+  assert o.fitness[2] == 0.0
+  assert np.all(np.isfinite(o.fitness)) and np.all(np.isfinite(o.final_xy))
+  assert np.all(o.fitness[[0, 1, 3]] > 0)
+
+
+def test_lean_freeze_matches_whole_data_freeze(outcomes):
+  """Freezing only the stepped state gives what selecting the whole Data gave."""
+  a, b = outcomes['state'], outcomes['all']
+  np.testing.assert_array_equal(a.diverged, b.diverged)
+  np.testing.assert_allclose(a.fitness, b.fitness, rtol=1e-6, atol=1e-7)
+
+
+def test_diverged_neighbour_does_not_change_others(exp, genomes, outcomes):
+  """Robots are independent: the healthy ones score as they do without the NaN one."""
+  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
+  healthy = genomes[[0, 1, 3, 3]]
+  o = jax.tree.map(np.asarray, f(jnp.asarray(healthy)))
+  np.testing.assert_allclose(o.fitness[:3], outcomes['state'].fitness[[0, 1, 3]], rtol=1e-5)
+
+
+def test_absurd_state_is_divergence(exp, genomes):
+  """A robot beyond diverge_speed is frozen and scored 0, as a NaN one is."""
+  cfg = exp.cfg.replace(sim=dataclasses.replace(exp.cfg.sim, diverge_speed=1e-3))
+  sim = exp.sim._replace(cfg=cfg)
+  o = jax.jit(lambda g: mjx_rollout.evaluate(sim, g))(jnp.asarray(genomes))
+  assert np.all(np.asarray(o.diverged)) and np.all(np.asarray(o.fitness) == 0)
+
+
+def test_record_agrees_with_episode(exp, genomes, outcomes):
+  tr = jax.jit(lambda g: mjx_rollout.record(exp.sim, g, 10))(jnp.asarray(genomes[0]))
+  assert tr.qpos.shape == (STEPS // 10, exp.sim.model.nq)
+  assert tr.angles.shape == (STEPS // 10, exp.spec.n_legs, exp.spec.n_joints)
+  np.testing.assert_allclose(float(tr.outcome.fitness), outcomes['state'].fitness[0], rtol=1e-5)
+  np.testing.assert_allclose(np.asarray(tr.qpos[-1, :2]), outcomes['state'].final_xy[0], atol=1e-5)
