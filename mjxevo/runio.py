@@ -246,13 +246,17 @@ class MetricsLog:
 
   def append(self, rows: Iterable[dict[str, Any]]):
     data = b''.join(json.dumps(r).encode() + b'\n' for r in rows)
+    # Two writes split inside the last line (never at a line boundary), so that the
+    # crash_point test hook leaves a torn line on disk, as a real kill mid-write would.
+    last = data.rfind(b'\n', 0, len(data) - 1) + 1
+    cut = last + (len(data) - last) // 2
     try:
       with open(self.path, 'ab') as f:
         try:
-          f.write(data[:len(data) // 2])
+          f.write(data[:cut])
           f.flush()
           crash_point('metrics.append')  # a kill here leaves half a line on disk
-          f.write(data[len(data) // 2:])
+          f.write(data[cut:])
           f.flush()
           os.fsync(f.fileno())
         except OSError:
