@@ -202,8 +202,14 @@ def _print(result: dict, as_json: bool):
   label = f"{result['experiment']} / {result['controller']}"
   fit = result['fitness']
   if 'seeds' in result:
-    for s, saved, f, d in zip(result['seeds'], result['saved_fitness'], fit, result['diverged']):
-      print(f'{label} seed {s}: fitness {f:.4f} (saved {saved:.4f})' + (' DIVERGED' if d else ''))
+    for i, (s, saved, f, d) in enumerate(zip(result['seeds'], result['saved_fitness'], fit,
+                                             result['diverged'])):
+      spread = ''
+      if result.get('lanes', 1) > 1:
+        spread = (f"; over {result['lanes']} lanes {result['lane_fitness_min'][i]:.4f}–"
+                  f"{result['lane_fitness_max'][i]:.4f}, mean {result['lane_fitness_mean'][i]:.4f}")
+      print(f'{label} seed {s}: fitness {f:.4f} (saved {saved:.4f}{spread})'
+            + (' DIVERGED' if d else ''))
   elif len(fit) == 1:
     print(f'{label}: fitness {fit[0]:.4f}' + (' DIVERGED' if result['diverged'][0] else ''))
   else:

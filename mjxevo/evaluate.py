@@ -30,10 +30,28 @@ def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
 
 
 def evaluate_run(run_dir: Path) -> dict:
+  """Re-evaluates each seed's champion in every lane of a batch shaped as in training.
+
+  Episodes are chaotic: MJX's float32 round-off differs between lanes of a vmapped batch
+  (vectorized and remainder code paths) and between compiled programs, and contacts amplify
+  it. Measured after a 30-generation quick run (20 s episodes): the champion scored 4.78 in
+  lane 0, where the elite always sits in training, and 4.18–4.78 in the other 63 lanes. So
+  the champion fills the seeds × population batch: its lane-0 result reproduces the saved
+  fitness, and the spread over lanes says how much of it is round-off luck.
+  """
   cfg = runio.read_config(run_dir)
   exp = train.make_experiment(cfg)
   champs = runio.load_champions(run_dir, exp.controller.genome_size)
-  res = evaluate_genomes(exp, champs['genomes'])
+  genomes = champs['genomes']
+  lanes = 1 if isinstance(exp.sim, mujoco_cpu.CpuSimulator) else cfg.evolution.population
+  batch = np.repeat(genomes[:, None], lanes, axis=1).reshape(-1, genomes.shape[1])
+  res = evaluate_genomes(exp, batch)
+  fit = np.asarray(res['fitness']).reshape(len(genomes), lanes)
+  res = {**res, 'fitness': fit[:, 0].tolist(),
+         'diverged': np.asarray(res['diverged']).reshape(len(genomes), lanes)[:, 0].tolist(),
+         'final_xy': np.asarray(res['final_xy']).reshape(len(genomes), lanes, 2)[:, 0].tolist(),
+         'lanes': lanes, 'lane_fitness_min': fit.min(1).tolist(),
+         'lane_fitness_mean': fit.mean(1).tolist(), 'lane_fitness_max': fit.max(1).tolist()}
   return {
       'run_dir': str(run_dir),
       'experiment': cfg.experiment,
