@@ -358,6 +358,12 @@ def _phases(key, v) -> tuple[float, ...]:
 def _cell_system_fields(kw, raw):
   if 'cells' in raw:
     kw['cells'] = _str_tuple('cell_system.cells', raw['cells'])
+    # A user's own system (a new file in configs/cell_system/) inherits nothing of the
+    # quadruped's: cells name their legs unless `legs` says otherwise, there are no
+    # patterns unless given, and missing arrows are reported by symmetry.from_config.
+    kw.setdefault('legs', kw['cells'])
+    kw.setdefault('patterns', ())
+    kw.setdefault('arrows', ())
   if 'legs' in raw:
     kw['legs'] = _str_tuple('cell_system.legs', raw['legs'])
   if 'arrows' in raw:

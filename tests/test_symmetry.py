@@ -263,3 +263,16 @@ def test_a_mismatched_system_stops_the_cli_with_one_line(capsys):
   assert err.startswith("mjxevo: error: cell_system 'quadruped' does not fit the robot "
                         '(no cell for leg LM, RM)')
   assert '\n' not in err
+
+
+def test_a_user_system_inherits_nothing_from_the_quadruped():
+  from mjxevo import config as config_lib
+  ring = {'name': 'ring', 'cells': ['LF', 'RF', 'RR', 'LR'],
+          'arrows': {'next': ['RF', 'RR', 'LR', 'LF'], 'previous': ['LR', 'LF', 'RF', 'RR']}}
+  cfg = config_lib.from_dict({'cell_system': ring})
+  assert cfg.cell_system.legs == ('LF', 'RF', 'RR', 'LR') and cfg.cell_system.patterns == ()
+  system = symmetry.from_config(cfg.cell_system, ('LF', 'RF', 'LR', 'RR'))
+  assert len(system.symmetry_group()) == 4  # the rotations of a directed 4-cycle
+  no_arrows = config_lib.from_dict({'cell_system': {'name': 'bare', 'cells': ['LF', 'RF']}})
+  with pytest.raises(config_lib.ConfigError, match='no arrow types'):
+    symmetry.from_config(no_arrows.cell_system)
