@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Callable, NamedTuple
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -100,17 +100,6 @@ def make_advance(exp: Experiment):
     return EvoState(key, pop, state.generation + 1, champion, champion_fitness), metrics
 
   return advance
-
-
-def make_generation(exp: Experiment) -> Callable[[EvoState], tuple[EvoState, GenMetrics]]:
-  """One seed's generation on MJX: evaluate, record, select and mutate (§4.1)."""
-  advance = make_advance(exp)
-
-  def generation(state: EvoState) -> tuple[EvoState, GenMetrics]:
-    out = mjx_rollout.evaluate(exp.sim, state.population)
-    return advance(state, out.fitness, out.diverged)
-
-  return generation
 
 
 def make_step(exp: Experiment, generations: int):
