@@ -19,7 +19,7 @@ def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
   if genomes.ndim != 2 or genomes.shape[1] != exp.controller.genome_size:
     raise ValueError(f'genomes of shape {genomes.shape}, expected (n, {exp.controller.genome_size})')
   t = time.perf_counter()
-  on_cpu = isinstance(exp.sim, mujoco_cpu.CpuSimulator)  # sim.backend=mujoco
+  on_cpu = exp.on_host
   if on_cpu:
     out = mujoco_cpu.evaluate(exp.sim, np.asarray(genomes))
   else:
@@ -43,7 +43,7 @@ def evaluate_run(run_dir: Path) -> dict:
   exp = train.make_experiment(cfg)
   champs = runio.load_champions(run_dir, exp.controller.genome_size)
   genomes = champs['genomes']
-  lanes = 1 if isinstance(exp.sim, mujoco_cpu.CpuSimulator) else cfg.evolution.population
+  lanes = 1 if exp.on_host else cfg.evolution.population
   batch = np.repeat(genomes[:, None], lanes, axis=1).reshape(-1, genomes.shape[1])
   res = evaluate_genomes(exp, batch)
   fit = np.asarray(res['fitness']).reshape(len(genomes), lanes)

@@ -53,6 +53,11 @@ class Experiment:
   controller: controllers.Controller
   sim: mjx_rollout.Simulator | mujoco_cpu.CpuSimulator
 
+  @property
+  def on_host(self) -> bool:
+    """sim.backend=mujoco: episodes run on CPU MuJoCo outside JAX."""
+    return isinstance(self.sim, mujoco_cpu.CpuSimulator)
+
 
 def make_experiment(cfg: Config) -> Experiment:
   s = cfg.sim
@@ -158,7 +163,7 @@ class CallResult(NamedTuple):
 def compile_step(exp: Experiment, state: EvoState, generations: int):
   """AOT-compiles the step for this state's shapes; returns (compiled, seconds)."""
   t = time.perf_counter()
-  if isinstance(exp.sim, mujoco_cpu.CpuSimulator):  # sim.backend=mujoco
+  if exp.on_host:
     compiled = _HostStep(exp, state, generations)
   else:
     compiled = make_step(exp, generations).lower(state).compile()
