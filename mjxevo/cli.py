@@ -66,12 +66,15 @@ def compose(overrides: list[str]):
     fail(str(e))
 
 
+_PREVALIDATE_JOBS = 64  # a larger sweep's later jobs are checked when Hydra starts them
+
+
 def prevalidate(argv: list[str]):
   """Composes and validates every job of a (multi)run before Hydra launches any.
 
   Hydra's own errors (an unknown group option, a key not in the config) would otherwise
   print several lines and exit 1; and a sweep's bad value would surface only when its job
-  starts. Each combination of swept values is composed here, at most `limit` of them.
+  starts. Each combination of swept values is composed here, at most _PREVALIDATE_JOBS of them.
   """
   import itertools
   from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -90,7 +93,7 @@ def prevalidate(argv: list[str]):
       choices.append([f'{key}={v}' for v in o.sweep_string_iterator()])
     else:
       choices.append([text])
-  for combo in itertools.islice(itertools.product(*choices), 64):
+  for combo in itertools.islice(itertools.product(*choices), _PREVALIDATE_JOBS):
     compose(list(combo))
 
 
