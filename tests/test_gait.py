@@ -238,10 +238,29 @@ def test_windows_default_length_and_step():
 
 def test_custom_pattern_table_is_data():
     rng = np.random.default_rng(8)
-    walk = (0.0, 0.5, 0.75, 0.25)  # lateral-sequence walk, not in Table 1
-    angles = rotating(walk, 1.0, 20.0, rng, 0.1)
+    gallop = (0.0, 0.1, 0.6, 0.7)  # a rotary gallop-like sequence, in no shipped table
+    angles = rotating(gallop, 1.0, 20.0, rng, 0.1)
     assert analyze(angles, DT).label == "irregular"
-    assert analyze(angles, DT, patterns={"walk": walk}).label == "walk"
+    assert analyze(angles, DT, patterns={"gallop": gallop}).label == "gallop"
+
+
+def test_four_beat_walk_is_named():
+    rng = np.random.default_rng(8)
+    angles = rotating(gait.QUADRUPED_PATTERNS["walk"], 1.25, 20.0, rng, 0.1)
+    assert analyze(angles, DT).label == "walk"
+
+
+@pytest.mark.parametrize("system", ["quadruped", "hexapod"])
+def test_named_patterns_are_the_cell_systems(system):
+    # The analysis names what the shipped cell systems (configs/cell_system) name, same phases.
+    import yaml
+    from mjxevo import cli
+    with open(f"{cli.configs_dir()}/cell_system/{system}.yaml") as f:
+        shipped = yaml.safe_load(f)["patterns"]
+    table = gait.patterns_for(len(next(iter(shipped.values()))))
+    assert set(table) == set(shipped)
+    for name, phases in shipped.items():
+        assert table[name] == pytest.approx(tuple(phases), abs=1e-12), name
 
 
 def test_named_patterns_are_further_apart_than_the_tolerance():

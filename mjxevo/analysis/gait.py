@@ -35,6 +35,10 @@ QUADRUPED_PATTERNS = {
     "pace": (0.0, 0.5, 0.0, 0.5),  # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
     "bound": (0.0, 0.0, 0.5, 0.5),  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
     "trot": (0.0, 0.5, 0.5, 0.0),  # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
+    # Not in Table 1 (legs a quarter period apart need a symmetry of order 4): the four-beat
+    # walk, legs LR, RF, RR, LF in turn with three feet always down, which crosses the bumps
+    # of §4.3 (configs/terrain/bumps.yaml). Same phases as configs/cell_system/quadruped.yaml.
+    "walk": (0.0, 0.5, 0.75, 0.25),
 }
 # §4.4: symmetries of the hexapod are left-right swap and cycling the three rows (LF RF / LM RM /
 # LR RR). 'tripod' is the hand-designed gait; 'wave' is the longitudinal wave of evolved modular
