@@ -30,6 +30,11 @@ run:
   keep_checkpoints: 3
   devices: one          # all: shard the runs over every local (and, distributed, remote) device
   shard: seeds          # seeds: whole populations per device; population: robots split
+  # Several processes (hosts) as one run (README, Scaling out); none of these change results.
+  distributed: auto     # auto: with a coordinator or under a multi-task srun step; on; off
+  coordinator: ''       # host:port of process 0 ('': MJXEVO_COORDINATOR)
+  num_processes: 0      # 0: MJXEVO_NUM_PROCESSES or the cluster's task count
+  process_id: -1        # -1: MJXEVO_PROCESS_ID or the cluster's task rank
 
 hydra:
   run:

@@ -69,12 +69,14 @@ def compose(overrides: list[str]):
 _PREVALIDATE_JOBS = 64  # a larger sweep's later jobs are checked when Hydra starts them
 
 
-def prevalidate(argv: list[str]):
+def prevalidate(argv: list[str]) -> list:
   """Composes and validates every job of a (multi)run before Hydra launches any.
 
   Hydra's own errors (an unknown group option, a key not in the config) would otherwise
   print several lines and exit 1; and a sweep's bad value would surface only when its job
-  starts. Each combination of swept values is composed here, at most _PREVALIDATE_JOBS of them.
+  starts. Each combination of swept values is composed here, at most _PREVALIDATE_JOBS of them;
+  their Configs are returned. Hydra's own overrides (``hydra.…``, ``hydra/launcher=ray``)
+  are left to Hydra: they choose where and how jobs run, never what they compute.
   """
   import itertools
   from hydra.core.override_parser.overrides_parser import OverridesParser
@@ -93,8 +95,37 @@ def prevalidate(argv: list[str]):
       choices.append([f'{key}={v}' for v in o.sweep_string_iterator()])
     else:
       choices.append([text])
-  for combo in itertools.islice(itertools.product(*choices), _PREVALIDATE_JOBS):
-    compose(list(combo))
+  return [compose(list(combo))
+          for combo in itertools.islice(itertools.product(*choices), _PREVALIDATE_JOBS)]
+
+
+def _join_processes(cfg, argv: list[str]) -> list[str]:
+  """Starts JAX's multi-controller runtime for a distributed run, before any JAX computation.
+
+  Returns the overrides to run with: a process other than 0 tells Hydra to write nothing
+  (no .hydra/ record, no log file) into the run folder that process 0 writes. Every process
+  must name the same folder, so one that Hydra would stamp with the time it started is
+  refused: the processes start at different moments.
+  """
+  from mjxevo import distributed
+  from mjxevo.config import ConfigError
+  try:
+    launch = distributed.plan(cfg.run)
+    if launch is None:
+      return argv
+    given = [a.partition('=')[2] for a in argv if a.startswith('hydra.run.dir=')]
+    if not given or not given[-1] or '${now' in given[-1]:
+      fail('a run over several processes needs one run folder that all of them name: add '
+           'hydra.run.dir=PATH (without ${now:...}), e.g. hydra.run.dir=runs/flat/$SLURM_JOB_ID')
+    distributed.initialize(launch)
+  except ConfigError as e:
+    fail(str(e))
+  if distributed.is_writer():
+    return argv
+  import jax
+  print(f'mjxevo: process {jax.process_index()} of {jax.process_count()} joined; only process 0 '
+        'writes the run folder', file=sys.stderr)
+  return [*argv, 'hydra.output_subdir=null', 'hydra/job_logging=stdout']
 
 
 def cmd_train(argv: list[str]):
@@ -102,7 +133,9 @@ def cmd_train(argv: list[str]):
   import hydra
   from hydra.core.hydra_config import HydraConfig
 
-  prevalidate(argv)
+  configs = prevalidate(argv)
+  if '--multirun' not in argv and '-m' not in argv:  # a sweep's jobs join in their own process
+    argv = _join_processes(configs[0], argv)
   # Hydra reports a run folder it cannot create with a traceback; an explicit one is made
   # (or refused in one line) here first. Its `${now:…}` tail is Hydra's to resolve.
   from mjxevo import runio
@@ -123,7 +156,8 @@ def cmd_train(argv: list[str]):
   # config, a fresh run in a used folder); a refused run puts back the record it replaced,
   # which `mjxevo resume` replays.
   record = {}
-  if run_dir is not None and (run_dir / '.hydra').is_dir():
+  hydra_writes = 'hydra.output_subdir=null' not in argv
+  if hydra_writes and run_dir is not None and (run_dir / '.hydra').is_dir():
     record = {p: p.read_bytes() for p in (run_dir / '.hydra').glob('*.yaml')}
 
   @hydra.main(config_path=configs_dir(), config_name='config', version_base=None)
@@ -131,9 +165,12 @@ def cmd_train(argv: list[str]):
     from mjxevo import loop
     # A log file on a full disk must not print a traceback per record.
     logging.raiseExceptions = False
+    from mjxevo import distributed
     try:
       cfg = to_config(node)
       run_dir = Path(HydraConfig.get().runtime.output_dir)
+      # A job that a launcher (submitit, Ray) started in a process of its own joins here.
+      distributed.initialize(distributed.plan(cfg.run))
       return loop.run(cfg, run_dir)
     except _user_errors() as e:
       fail(str(e))

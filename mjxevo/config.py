@@ -124,6 +124,13 @@ class RunConfig:
   resume: bool = False  # continue the run in the run folder from its newest checkpoint
   devices: str = 'one'  # 'one' | 'all': shard the runs over every device (distributed.py)
   shard: str = 'seeds'  # with devices=all: split whole populations ('seeds') or robots
+  # Several processes (hosts) as one run, JAX's multi-controller runtime (distributed.py).
+  # 'auto': when a coordinator is given (here or MJXEVO_COORDINATOR) or under an srun step
+  # of several tasks; 'on': always (JAX finds the cluster: SLURM, Open MPI, ...); 'off': never.
+  distributed: str = 'auto'
+  coordinator: str = ''  # host:port of process 0's coordinator ('': MJXEVO_COORDINATOR)
+  num_processes: int = 0  # 0: MJXEVO_NUM_PROCESSES, else the cluster's task count
+  process_id: int = -1  # -1: MJXEVO_PROCESS_ID, else the cluster's task rank
 
 
 @dataclass(frozen=True)
@@ -184,9 +191,15 @@ class Config:
 
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,
 # never the numbers of a generation (see Config.resume_hash).
+#
+# Where the processes of a distributed run are (run.distributed, coordinator, num_processes,
+# process_id) is free too: a run checkpointed on one cluster may resume on another. Like
+# the device count under run.devices=all, the process count sets the mesh, which can move
+# the last float32 bits (tests/test_distributed.py), not what is computed.
 RESUME_FREE = frozenset({
     'run.progress', 'run.tensorboard', 'run.log_every', 'run.checkpoint_every',
     'run.keep_checkpoints', 'run.resume', 'evolution.generations',
+    'run.distributed', 'run.coordinator', 'run.num_processes', 'run.process_id',
 })
 
 
@@ -410,6 +423,18 @@ _NAME = re.compile(r'[A-Za-z0-9_.-]{1,64}')
 # ---------------------------------------------------------------------------- validation
 
 
+MAX_PROCESSES = 100_000
+_HOST_PORT = re.compile(r'(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})')
+
+
+def check_coordinator(key: str, value: str):
+  """'' or host:port (an IPv6 host in brackets), the port 1..65535."""
+  m = _HOST_PORT.fullmatch(value)
+  if value and not (m and 1 <= int(m.group(2)) <= 65535):
+    raise ConfigError(f'{key}={short_repr(value)}: expected host:port, e.g. node001:12345 '
+                      '(port 1..65535)')
+
+
 def _check(ok: bool, key: str, value: Any, allowed: str):
   if not ok:
     raise ConfigError(f'{key}={short_repr(value)}: {allowed}')
@@ -512,6 +537,14 @@ def validate(cfg: Config) -> Config:
   _check(u.devices in ('one', 'all'), 'run.devices', u.devices, "allowed: 'one', 'all'")
   _check(u.shard in ('seeds', 'population'), 'run.shard', u.shard,
          "allowed: 'seeds', 'population'")
+  _check(u.distributed in ('auto', 'on', 'off'), 'run.distributed', u.distributed,
+         "allowed: 'auto', 'on', 'off'")
+  check_coordinator('run.coordinator', u.coordinator)
+  _in_range('run.num_processes', u.num_processes, 0, MAX_PROCESSES)
+  top = u.num_processes - 1 if u.num_processes else MAX_PROCESSES - 1
+  _check(-1 <= u.process_id <= top, 'run.process_id', u.process_id,
+         f'allowed: -1 (from the environment) or 0..{top}'
+         + (f' (run.num_processes={u.num_processes})' if u.num_processes else ''))
   _seeds(list(u.seeds))
   cs = cfg.cell_system
   _check(bool(cs.name), 'cell_system.name', cs.name, 'expected a name')

@@ -11,45 +11,161 @@ state on a ``NamedSharding`` over a device ``Mesh`` is all it takes: jit follows
   selection's gathers become collectives that XLA inserts. For populations too large for
   one device, or a single seed on many devices.
 
-Across hosts, ``initialize()`` calls ``jax.distributed.initialize`` (coordinator address,
-process count and id from arguments or the environment, e.g. under SLURM), after which
-``jax.devices()`` spans every host and the same mesh code applies; only process 0 writes.
+Across hosts (issue 6), JAX's multi-controller runtime: every process runs this same
+program, ``initialize()`` joins them (``jax.distributed.initialize``), after which
+``jax.devices()`` spans every host and the same mesh code applies. Each process computes
+the shards on its own devices; values that span processes are gathered with ``gather``
+(a collective: every process calls it at the same point), and only process 0 writes.
+On the CPU backend the cross-process collectives are gloo's, JAX's default there.
 """
 from __future__ import annotations
 
 import os
+from typing import Mapping, NamedTuple
 
 import jax
 import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
 
-from mjxevo.config import ConfigError
+from mjxevo.config import MAX_PROCESSES, ConfigError, RunConfig, check_coordinator
 
 AXIS = 'devices'
 
+# ---------------------------------------------------------------------------- processes
 
-def initialize(coordinator: str | None = None, num_processes: int | None = None,
-               process_id: int | None = None) -> bool:
-  """Starts JAX's multi-controller runtime when asked (arguments or MJXEVO_COORDINATOR…).
 
-  Returns whether it did. With no coordinator anywhere, a single-process run is assumed;
-  under SLURM, jax.distributed.initialize() finds everything by itself when
-  MJXEVO_DISTRIBUTED=1 is set.
+class Launch(NamedTuple):
+  """How this process joins a distributed run; None: what JAX's cluster detection finds."""
+
+  coordinator: str | None
+  num_processes: int | None
+  process_id: int | None
+
+
+def _env_int(environ: Mapping[str, str], name: str, lo: int, hi: int) -> int | None:
+  text = environ.get(name, '').strip()
+  if not text:
+    return None
+  try:
+    value = int(text)
+  except ValueError:
+    value = None
+  if value is None or not lo <= value <= hi:
+    raise ConfigError(f'{name}={text!r}: expected an integer {lo}..{hi}')
+  return value
+
+
+def _srun_tasks(environ: Mapping[str, str]) -> int:
+  """Tasks of the SLURM step this process is in (0 outside one), as JAX's SlurmCluster sees it.
+
+  SLURM_STEP_NODELIST exists only inside an srun step, so a batch script that runs mjxevo
+  directly (one process of an allocation of several tasks) is not taken for one of them.
   """
-  coordinator = coordinator or os.environ.get('MJXEVO_COORDINATOR')
-  if coordinator is None and os.environ.get('MJXEVO_DISTRIBUTED') != '1':
-    return False
-  if num_processes is None and 'MJXEVO_NUM_PROCESSES' in os.environ:
-    num_processes = int(os.environ['MJXEVO_NUM_PROCESSES'])
-  if process_id is None and 'MJXEVO_PROCESS_ID' in os.environ:
-    process_id = int(os.environ['MJXEVO_PROCESS_ID'])
-  jax.distributed.initialize(coordinator, num_processes, process_id)
+  need = ('SLURM_JOB_ID', 'SLURM_STEP_NODELIST', 'SLURM_NTASKS', 'SLURM_PROCID', 'SLURM_LOCALID')
+  if not all(k in environ for k in need):
+    return 0
+  return _env_int(environ, 'SLURM_NTASKS', 1, MAX_PROCESSES) or 0
+
+
+def plan(run: RunConfig, environ: Mapping[str, str] = os.environ) -> Launch | None:
+  """Whether and how this process joins a multi-process run: the config, else the environment.
+
+  ``run.coordinator`` / ``num_processes`` / ``process_id`` fall back to MJXEVO_COORDINATOR,
+  MJXEVO_NUM_PROCESSES and MJXEVO_PROCESS_ID. With ``run.distributed=auto`` a run is
+  distributed when a coordinator is given or under an srun step of several tasks (JAX then
+  reads the rest from SLURM); ``on`` (or MJXEVO_DISTRIBUTED=1) leaves everything missing to
+  JAX's cluster detection; ``off`` never distributes. Pure: reads only its arguments.
+  """
+  if run.distributed == 'off':
+    return None
+  coordinator = run.coordinator or environ.get('MJXEVO_COORDINATOR', '').strip()
+  if not run.coordinator:
+    check_coordinator('MJXEVO_COORDINATOR', coordinator)
+  num = run.num_processes or _env_int(environ, 'MJXEVO_NUM_PROCESSES', 1, MAX_PROCESSES)
+  pid = run.process_id if run.process_id >= 0 else _env_int(
+      environ, 'MJXEVO_PROCESS_ID', 0, MAX_PROCESSES - 1)
+  cluster = _srun_tasks(environ) > 1
+  on = run.distributed == 'on' or environ.get('MJXEVO_DISTRIBUTED') == '1'
+  if not (coordinator or cluster or on):
+    if num is not None and num > 1:
+      raise ConfigError(f'run.num_processes={num}: a run of several processes needs '
+                        'run.coordinator=host:port (or MJXEVO_COORDINATOR), process 0\'s address')
+    return None
+  if coordinator and not cluster and not on and (num is None or pid is None):
+    missing = 'run.num_processes' if num is None else 'run.process_id'
+    raise ConfigError(f'run.coordinator={coordinator}: {missing} is not set (nor '
+                      f'MJXEVO_{missing[4:].upper()}), and no SLURM step to read it from')
+  if num is not None and pid is not None and pid >= num:
+    key = 'run.process_id' if run.process_id >= 0 else 'MJXEVO_PROCESS_ID'
+    raise ConfigError(f'{key}={pid}: allowed 0..{num - 1} for {num} processes')
+  return Launch(coordinator or None, num, pid)
+
+
+def initialize(launch: Launch | None) -> bool:
+  """Joins the multi-controller runtime (once per process); returns whether it is distributed.
+
+  Must come before any JAX computation (JAX refuses otherwise). A second call, e.g. by the
+  next job of a sweep run in the same process, finds the runtime started and keeps it.
+  """
+  if launch is None:
+    return jax.distributed.is_initialized()
+  if jax.distributed.is_initialized():
+    return True
+  try:
+    jax.distributed.initialize(*launch)
+  except (RuntimeError, ValueError) as e:
+    where = launch.coordinator or 'the cluster\'s coordinator'
+    first = next((x for x in str(e).splitlines() if x.strip()), type(e).__name__)
+    raise ConfigError(f'cannot start the distributed run (coordinator {where}, process '
+                      f'{launch.process_id} of {launch.num_processes}): {first[:200]}') from None
   return True
 
 
 def is_writer() -> bool:
-  """Only process 0 writes metrics, checkpoints and champions."""
+  """Only process 0 writes metrics, checkpoints, champions and the run folder's files."""
   return jax.process_index() == 0
+
+
+def gather(tree):
+  """Each leaf's whole value on this process: a collective, so every process calls it.
+
+  In a single process the tree comes back as it is (its arrays are all addressable here).
+  Typed PRNG keys are not handled: the run state holds raw uint32 keys.
+  """
+  if jax.process_count() == 1:
+    return tree
+  from jax.experimental import multihost_utils
+
+  def one(x):
+    if isinstance(x, jax.Array) and not x.is_fully_addressable:
+      return multihost_utils.process_allgather(x, tiled=True)
+    return np.asarray(x)
+  return jax.tree.map(one, tree)
+
+
+def agree(values) -> np.ndarray:
+  """Every process's ``values`` (small ints), stacked by process index: (processes, k)."""
+  mine = np.asarray(values, np.int32).reshape(1, -1)
+  if jax.process_count() == 1:
+    return mine
+  from jax.experimental import multihost_utils
+  return np.asarray(multihost_utils.process_allgather(mine[0]))
+
+
+def check_run(devices: str, backend: str):
+  """What a run over several processes cannot do, refused before anything is built."""
+  n = jax.process_count()
+  if n == 1:
+    return
+  if devices == 'one':
+    raise ConfigError(f'run.devices=one: this run has {n} processes, each of which must hold '
+                      'a part of it; use run.devices=all')
+  if backend == 'mujoco':
+    raise ConfigError(f'sim.backend=mujoco runs on one host\'s CPU, not over {n} processes; '
+                      'use sim.backend=mjx, or run.distributed=off')
+
+
+# ---------------------------------------------------------------------------- devices
 
 
 def make_mesh(devices: str | int = 'all') -> Mesh:
@@ -89,5 +205,16 @@ def state_sharding(mesh: Mesh, state, axis: str = 'seeds'):
 
 
 def place(state, mesh: Mesh, axis: str = 'seeds'):
-  """Puts the run state on the mesh; the compiled generation then runs partitioned."""
-  return jax.device_put(state, state_sharding(mesh, state, axis))
+  """Puts the run state on the mesh; the compiled generation then runs partitioned.
+
+  Over several processes each holds the whole state (computed alike from the seeds, or read
+  from the same checkpoint) and puts only its own devices' slices of it.
+  """
+  shardings = state_sharding(mesh, state, axis)
+  if jax.process_count() == 1:
+    return jax.device_put(state, shardings)
+
+  def put(x, sharding):
+    host = np.asarray(x)
+    return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+  return jax.tree.map(put, state, shardings)

@@ -14,6 +14,7 @@ doubled. A config that would compute other numbers is refused (config.resume_con
 """
 from __future__ import annotations
 
+import dataclasses
 import sys
 from pathlib import Path
 from typing import NamedTuple
@@ -119,16 +120,20 @@ def _due(prev: int, done: int, every: int, total: int) -> bool:
   return done // every > prev // every or done == total
 
 
-def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start):
+def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, writer: bool):
   """The state to start from and the metrics log, the folder brought in line with them.
 
   Everything is read and checked (checkpoint digests, shapes, the metrics prefix) before
-  the first byte is changed, so a refused resume leaves the folder as it was.
+  the first byte is changed, so a refused resume leaves the folder as it was. Every process
+  reads the checkpoint; only the writer (process 0) touches the folder and keeps the log.
   """
   state = train.init_states(exp)
-  metrics = runio.MetricsLog(run_dir)
   if begin.checkpoint is not None:
     state = checkpoint.restore(begin.checkpoint, state)
+  if not writer:
+    return state, None
+  metrics = runio.MetricsLog(run_dir)
+  if begin.checkpoint is not None:
     metrics.resume(begin.checkpoint.meta['metrics'], begin.generation)
   else:
     metrics.start()
@@ -137,6 +142,44 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start):
     runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
                          np.asarray(state.champion_fitness), begin.generation)
   return state, metrics
+
+
+def _together(what: str, fn, *args):
+  """``fn(*args)`` on every process; a user error on any of them stops them all.
+
+  Without this, a process that refuses (a checkpoint it cannot read, a full disk on the
+  writer) would exit while the others wait in their next collective until JAX's heartbeat
+  gives up. In a single process it is a plain call.
+  """
+  try:
+    out, err = fn(*args), None
+  except (config_lib.ConfigError, RunError) as e:
+    out, err = None, e
+  failed = distributed.agree([err is not None])[:, 0]
+  if err is not None:
+    raise err
+  if failed.any():
+    k = int(np.flatnonzero(failed)[0])
+    raise RunError(f'process {k} of {len(failed)} stopped while {what} (its own output says '
+                   'why); this process stops with it')
+  return out
+
+
+def _check_same_start(begin: Start, run_dir: Path):
+  """Every process must resume from the same checkpoint: one run folder that all can see."""
+  seen = distributed.agree([begin.generation, begin.checkpoint is not None])
+  if (seen != seen[0]).any():
+    views = ', '.join(f'process {i}: generation {g}' + ('' if c else ' (no checkpoint)')
+                      for i, (g, c) in enumerate(seen.tolist()))
+    raise RunError(f'the processes see different checkpoints in {run_dir} ({views}); the run '
+                   'folder must be one folder that every host shares')
+
+
+def _prepare_folder(run_dir: Path) -> Path:
+  run_dir = runio.ensure_dir(run_dir)
+  runio.clean_temporaries(run_dir)
+  checkpoint.clean(run_dir)
+  return run_dir
 
 
 class _Reporter:
@@ -167,23 +210,39 @@ class _Reporter:
 
 
 def run(cfg: Config, run_dir: Path, log=print) -> dict:
-  """Evolves ``cfg.run.seeds`` populations for ``cfg.evolution.generations`` generations."""
+  """Evolves ``cfg.run.seeds`` populations for ``cfg.evolution.generations`` generations.
+
+  In a distributed run (distributed.py) every process calls this alike: each steps its
+  shard of the state, all of them read the checkpoint to resume from, and only process 0
+  writes the run folder and logs.
+  """
   train.check_trainable(cfg)
-  run_dir = runio.ensure_dir(run_dir)
-  runio.clean_temporaries(run_dir)
-  checkpoint.clean(run_dir)
-  begin = plan_start(cfg, run_dir)
+  u = cfg.run
+  distributed.check_run(u.devices, cfg.sim.backend)
+  writer, processes = distributed.is_writer(), jax.process_count()
+  if not writer:  # one voice: the other processes neither log nor draw progress bars
+    log = _quiet
+    cfg = cfg.replace(run=dataclasses.replace(u, progress=False, tensorboard=False))
+  run_dir = Path(run_dir)
+  if writer:
+    run_dir = _together('preparing the run folder', _prepare_folder, run_dir)
+  else:
+    _together('preparing the run folder', lambda: None)
+  begin = _together('checking the run folder', plan_start, cfg, run_dir)
+  _check_same_start(begin, run_dir)
   exp = train.make_experiment(cfg)
-  state, metrics = _open(cfg, run_dir, exp, begin)
-  total, u = cfg.evolution.generations, cfg.run
+  state, metrics = _together('opening the run folder', _open, cfg, run_dir, exp, begin, writer)
+  total = cfg.evolution.generations
   if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned
     state = distributed.place(state, distributed.make_mesh(u.devices), u.shard)
   per_call = min(u.generations_per_call, total)
   where = ('new run' if not u.resume else f'resuming at generation {begin.generation}'
            if begin.checkpoint else 'resume: no checkpoint yet, starting at generation 0')
+  on = jax.default_backend() + (f' ({processes} processes, {jax.device_count()} devices)'
+                                if processes > 1 else '')
   log(f'mjxevo: {cfg.experiment} / {cfg.controller.kind}: genome {exp.controller.genome_size} '
       f'floats, {len(u.seeds)} seeds × {cfg.evolution.population} robots, '
-      f'{cfg.sim.steps} steps, on {jax.default_backend()} → {run_dir} ({where})')
+      f'{cfg.sim.steps} steps, on {on} → {run_dir} ({where})')
   compiled = {}
 
   def get(n):
@@ -191,6 +250,18 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       compiled[n], secs = train.compile_step(exp, state, n)
       log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
     return compiled[n]
+
+  def write(done, n, rows, champion, champion_fitness, host_state):
+    if not writer:
+      return False
+    metrics.append(rows)
+    runio.save_champions(run_dir, u.seeds, np.asarray(champion), np.asarray(champion_fitness),
+                         done + n)
+    if host_state is not None:
+      checkpoint.save(run_dir, host_state, generation=done + n,
+                      config_doc=runio.config_doc(cfg), metrics=metrics.position(),
+                      keep=u.keep_checkpoints)
+    return True
 
   done = saved_at = begin.generation
   report, t_run = _Reporter(cfg, run_dir, done, log), 0.0
@@ -201,13 +272,14 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       res = train.run_call(get(n), state)
       state = res.state
       rows = list(_rows(cfg, done, res.metrics, res.seconds, robot_steps * n))
-      metrics.append(rows)
-      runio.save_champions(run_dir, u.seeds, np.asarray(state.champion),
-                           np.asarray(state.champion_fitness), done + n)
+      due = _due(done, done + n, u.checkpoint_every, total)
+      # Collectives over processes (no-ops in one): every process gathers, one writes.
+      champion, champion_fitness = distributed.gather((state.champion, state.champion_fitness))
+      host_state = distributed.gather(state) if due else None
+      _together(f'writing generation {done + n}', write, done, n, rows, champion,
+                champion_fitness, host_state)
       prev, done = done, done + n
-      if _due(prev, done, u.checkpoint_every, total):
-        checkpoint.save(run_dir, state, generation=done, config_doc=runio.config_doc(cfg),
-                        metrics=metrics.position(), keep=u.keep_checkpoints)
+      if due:
         saved_at = done
       t_run += res.seconds
       report(prev, done, rows, robot_steps * n / res.seconds)
@@ -218,10 +290,15 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
                      f'(mjxevo resume {run_dir})') from None
   finally:
     report.close()
-  return _summary(cfg, run_dir, state, begin, t_run, log)
+  return _summary(cfg, run_dir, distributed.gather(state.champion_fitness), begin, t_run, log)
 
 
-def _summary(cfg: Config, run_dir: Path, state, begin: Start, t_run: float, log) -> dict:
+def _quiet(*_):
+  pass
+
+
+def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, t_run: float,
+             log) -> dict:
   total = cfg.evolution.generations
   ran = total - begin.generation
   robot_steps = len(cfg.run.seeds) * cfg.evolution.population * cfg.sim.steps
@@ -229,7 +306,7 @@ def _summary(cfg: Config, run_dir: Path, state, begin: Start, t_run: float, log)
       'run_dir': str(run_dir),
       'generations': total,
       'resumed_from': begin.generation if cfg.run.resume else None,
-      'champion_fitness': [float(x) for x in np.asarray(state.champion_fitness)],
+      'champion_fitness': [float(x) for x in np.asarray(champion_fitness)],
       'seconds_per_generation': t_run / max(ran, 1),
       'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
   }

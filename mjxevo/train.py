@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxevo import controllers, evolution
+from mjxevo import controllers, distributed, evolution
 from mjxevo.config import Config, ConfigError
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
@@ -66,9 +66,30 @@ def make_experiment(cfg: Config) -> Experiment:
   controller = controllers.make_controller(cfg, spec)
   if s.backend == 'mujoco':
     sim = mujoco_cpu.make_simulator(cfg, spec, controller)
+  elif jax.process_count() > 1:
+    sim = _simulator_on(jax.local_devices()[0], cfg, spec, controller)
   else:
     sim = mjx_rollout.make_simulator(cfg, spec, controller)
   return Experiment(cfg, spec, controller, sim)
+
+
+def _simulator_on(device, cfg: Config, spec: table.RobotSpec, controller) -> mjx_rollout.Simulator:
+  """mjx_rollout.make_simulator's simulator, put on ``device``.
+
+  MJX puts a model it is given no device for on ``jax.devices()[0]``, which in a run of
+  several processes (distributed.py) is process 0's and cannot be written from the others.
+  The model and initial data are constants of the compiled step, so where they are made
+  does not matter, only that this process can make them. This mirrors make_simulator step
+  for step (the two-process test compares it with a one-process run); it can go once
+  make_simulator takes a device.
+  """
+  from mujoco import mjx
+  mj_model = table.compile_model(spec)
+  model = mjx.put_model(mj_model, device=device)
+  forward = getattr(mjx_rollout, 'forward', mjx.forward)  # the module's own where it has one
+  data0 = jax.jit(forward)(model, mjx.make_data(model, device=device))
+  return mjx_rollout.Simulator(model, data0, spec.qpos_adr, controller, cfg,
+                               mjx_rollout.make_step(mj_model))
 
 
 def init_state(exp: Experiment, seed: int) -> EvoState:
@@ -173,7 +194,8 @@ def compile_step(exp: Experiment, state: EvoState, generations: int):
 def run_call(compiled, state: EvoState) -> CallResult:
   t = time.perf_counter()
   state, m = compiled(state)
-  m = jax.tree.map(np.asarray, m)  # blocks until the call is done
+  # Blocks until the call is done; over several processes, a collective (distributed.py).
+  m = jax.tree.map(np.asarray, distributed.gather(m))
   return CallResult(state, m._asdict(), time.perf_counter() - t)
 
 

@@ -96,6 +96,13 @@ BAD_RANGE = {
     'run.resume': st.sampled_from([0, 1, 'yes', None]),
     'run.devices': other_text('one', 'all'),
     'run.shard': other_text('seeds', 'population'),
+    'run.distributed': other_text('auto', 'on', 'off'),
+    'run.coordinator': st.one_of(
+        st.sampled_from(['localhost', 'node:', ':1234', 'node:0', 'node:65536', 'node:http',
+                         'a b:12', 'http://node:12', 'node:12:34']),
+        st.text(min_size=1, max_size=12).filter(lambda s: ':' not in s)),
+    'run.num_processes': ints_outside(0, config.MAX_PROCESSES),
+    'run.process_id': ints_outside(-1, config.MAX_PROCESSES - 1),
     'cell_system.name': st.just(''),
     'cell_system.cells': st.one_of(st.just(['LF', '']), st.lists(st.integers(), min_size=1)),
     'cell_system.legs': st.one_of(st.just(['']), st.lists(st.floats(), min_size=1)),
@@ -288,7 +295,8 @@ def test_resume_conflicts_name_exactly_the_changed_key():
 def test_resume_free_keys_are_the_documented_ones():
   assert config.RESUME_FREE == {
       'run.progress', 'run.tensorboard', 'run.log_every', 'run.checkpoint_every',
-      'run.keep_checkpoints', 'run.resume', 'evolution.generations'}
+      'run.keep_checkpoints', 'run.resume', 'evolution.generations',
+      'run.distributed', 'run.coordinator', 'run.num_processes', 'run.process_id'}
   # results_hash (used by analysis) keeps its meaning: of run, only the seeds count
   cfg = DEFAULT.replace(run=dataclasses.replace(DEFAULT.run, checkpoint_every=3, resume=True,
                                                 generations_per_call=4))

@@ -1,14 +1,17 @@
 """Sharding over (virtual CPU) devices: the same runs, partitioned by XLA."""
+import dataclasses
 import json
 import os
+import shutil
+import socket
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 
-from mjxevo import distributed
-from mjxevo.config import ConfigError
+from mjxevo import checkpoint, config, distributed, runio
+from mjxevo.config import ConfigError, RunConfig
 
 SCRIPT = r'''
 import json, os, sys
@@ -72,27 +75,30 @@ import jax.numpy as jnp
 from mjxevo import distributed
 from mjxevo.config import ConfigError
 from mjxevo.train import EvoState
-state = EvoState(jnp.zeros((3, 2), jnp.uint32), jnp.zeros((3, 8, 16)), jnp.zeros(3, jnp.int32),
-                 jnp.zeros((3, 16)), jnp.zeros(3))
+def state(seeds, pop):
+  return EvoState(jnp.zeros((seeds, 2), jnp.uint32), jnp.zeros((seeds, pop, 16)),
+                  jnp.zeros(seeds, jnp.int32), jnp.zeros((seeds, 16)), jnp.zeros(seeds))
 mesh = distributed.make_mesh('all')
-for axis in ('seeds', 'rows'):
+for st, axis in ((state(3, 8), 'seeds'), (state(3, 8), 'rows'), (state(1, 7), 'population')):
   try:
-    distributed.state_sharding(mesh, state, axis)
+    distributed.state_sharding(mesh, st, axis)
   except ConfigError as e:
     print(e)
 '''
 
 
-def test_uneven_seed_split_and_bad_axis_are_refused_clearly():
+def test_uneven_seed_or_population_split_and_bad_axis_are_refused_clearly():
   env = {**os.environ, 'XLA_FLAGS': '--xla_force_host_platform_device_count=2',
          'JAX_PLATFORMS': 'cpu'}
   r = subprocess.run([sys.executable, '-c', UNEVEN], env=env, capture_output=True, text=True,
                      timeout=120)
   assert r.returncode == 0, r.stderr[-2000:]
   lines = r.stdout.strip().splitlines()
-  assert lines[-2] == ('run.seeds: 3 seeds cannot be split evenly over 2 devices; use a '
+  assert lines[-3] == ('run.seeds: 3 seeds cannot be split evenly over 2 devices; use a '
                        'multiple of 2, or run.shard=population')
-  assert lines[-1].startswith("run.shard='rows': allowed")
+  assert lines[-2].startswith("run.shard='rows': allowed")
+  assert lines[-1] == ('evolution.population=7 cannot be split evenly over 2 devices; use a '
+                       'multiple of 2')
 
 
 def test_mesh_choices():
@@ -118,3 +124,210 @@ def test_train_with_all_devices_from_the_command_line(tmp_path):
   assert len(rows['all']) == len(rows['one']) == 4
   np.testing.assert_allclose([x['best'] for x in rows['all']], [x['best'] for x in rows['one']],
                              rtol=1e-3)
+
+
+# ---------------------------------------------------------------------------- processes
+# JAX's multi-controller runtime on localhost: each process a `mjxevo train` of its own,
+# with its own virtual CPU device, joined through a coordinator on a free port (issue 6).
+
+def _env(devices: int, **extra) -> dict:
+  env = {k: v for k, v in os.environ.items() if not k.startswith(('MJXEVO_', 'SLURM_'))}
+  return {**env, 'XLA_FLAGS': f'--xla_force_host_platform_device_count={devices}',
+          'JAX_PLATFORMS': 'cpu', **extra}
+
+
+def _free_port() -> int:
+  with socket.socket() as s:
+    s.bind(('127.0.0.1', 0))
+    return s.getsockname()[1]
+
+
+def train_processes(tmp: Path, per_process: list[list[str]], timeout=600):
+  """Runs one `mjxevo train` per argument list as the processes of one distributed run.
+
+  Output goes to files, not pipes: a process blocked on a full pipe would stall the others
+  in their next collective. Returns (returncode, stderr) of each.
+  """
+  env = _env(1, MJXEVO_COORDINATOR=f'127.0.0.1:{_free_port()}',
+             MJXEVO_NUM_PROCESSES=str(len(per_process)))
+  procs, logs = [], []
+  try:
+    for i, args in enumerate(per_process):
+      log = tmp / f'process{i}-{_free_port()}.log'
+      logs.append(log)
+      with open(log, 'w') as f:
+        procs.append(subprocess.Popen(
+            [sys.executable, '-m', 'mjxevo.cli', 'train', *args],
+            env={**env, 'MJXEVO_PROCESS_ID': str(i)}, stdout=f, stderr=subprocess.STDOUT))
+    codes = [p.wait(timeout=timeout) for p in procs]
+  finally:
+    for p in procs:
+      if p.poll() is None:
+        p.kill()
+        p.wait()
+  return [(c, log.read_text()) for c, log in zip(codes, logs)]
+
+
+TINY = ['generations=2', 'population=8', 'sim.episode_s=0.5', 'seeds=[0,1]',
+        'run.progress=false', 'run.devices=all']
+
+
+def train_one_process(run: Path, *extra: str, devices=2):
+  r = subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'train', *TINY, *extra,
+                      f'hydra.run.dir={run}'], env=_env(devices), capture_output=True,
+                     text=True, timeout=600)
+  assert r.returncode == 0, r.stderr[-3000:]
+
+
+def _files(run: Path) -> set[str]:
+  return {str(p.relative_to(run)) for p in run.rglob('*') if p.is_file()}
+
+
+def _same_run(a: Path, b: Path):
+  """Same metrics (but timings), champions and checkpointed state, to the bit."""
+  import numpy as np
+  ma, mb = (runio.read_metrics(r) for r in (a, b))
+  drop = ('seconds', 'steps_per_s')
+  assert [{k: v for k, v in x.items() if k not in drop} for x in ma] == \
+         [{k: v for k, v in x.items() if k not in drop} for x in mb]
+  ca, cb = (runio.load_champions(r) for r in (a, b))
+  for k in ca:
+    np.testing.assert_array_equal(ca[k], cb[k], err_msg=k)
+  ka, kb = (checkpoint.latest(r) for r in (a, b))
+  assert ka.generation == kb.generation
+  with np.load(ka.path / 'state.npz') as za, np.load(kb.path / 'state.npz') as zb:
+    assert za.files == zb.files
+    for k in za.files:
+      np.testing.assert_array_equal(za[k], zb[k], err_msg=k)
+  return ma
+
+
+@pytest.fixture(scope='module')
+def two_process_run(tmp_path_factory):
+  """Two processes × 1 device (process 0 → a/, process 1 → b/) and 1 process × 2 devices."""
+  tmp = tmp_path_factory.mktemp('processes')
+  a, b, one = tmp / 'a', tmp / 'b', tmp / 'one'
+  out = train_processes(tmp, [[*TINY, f'hydra.run.dir={a}'], [*TINY, f'hydra.run.dir={b}']])
+  for code, log in out:
+    assert code == 0, log[-3000:]
+  train_one_process(one)
+  return a, b, one, out
+
+
+def test_two_processes_on_localhost_match_one_process_and_only_process_0_writes(
+    two_process_run):
+  """Process 0 was given a/, process 1 b/: b/ stays empty, so process 1 wrote nothing.
+
+  Against one process on two devices the results are identical to the bit: each device
+  runs the same per-device program on the same seed in both layouts, and gathering over
+  processes only moves bytes. (Against a single device they agree to float32 round-off
+  only, as the sharded tests above show.)
+  """
+  a, b, one, out = two_process_run
+  assert b.is_dir() and _files(b) == set()  # Hydra made the folder; nothing was written in it
+  assert _files(a) == _files(one)
+  assert {'config.json', 'model.xml', 'metrics.jsonl', 'champions.npz',
+          '.hydra/config.yaml'} <= _files(a)
+  rows = _same_run(a, one)
+  assert [(r['generation'], r['seed']) for r in rows] == [(0, 0), (0, 1), (1, 0), (1, 1)]
+  assert 'on cpu (2 processes, 2 devices)' in out[0][1]
+  assert 'process 1 of 2 joined; only process 0 writes the run folder' in out[1][1]
+  assert 'mjxevo: done' not in out[1][1]  # one voice: process 1 does not log the run
+
+
+def test_processes_that_see_different_checkpoints_refuse_together(two_process_run, tmp_path):
+  a = two_process_run[0]
+  shared, other = tmp_path / 'shared', tmp_path / 'elsewhere'
+  shutil.copytree(a, shared)
+  out = train_processes(tmp_path, [[*TINY, 'resume=true', f'hydra.run.dir={shared}'],
+                                   [*TINY, 'resume=true', f'hydra.run.dir={other}']])
+  want = (f'mjxevo: error: the processes see different checkpoints in {{}} (process 0: '
+          'generation 2, process 1: generation 0 (no checkpoint)); the run folder must be one '
+          'folder that every host shares')
+  for (code, log), run in zip(out, (shared, other)):
+    assert code == 2, log[-3000:]
+    assert log.strip().splitlines()[-1] == want.format(run)
+  assert runio.read_metrics(shared) == runio.read_metrics(a)  # refused: left as it was
+
+
+def test_one_device_over_two_processes_is_refused_by_both(tmp_path):
+  args = [*TINY, 'run.devices=one', f'hydra.run.dir={tmp_path / "run"}']
+  for code, log in train_processes(tmp_path, [args, args]):
+    assert code == 2, log[-3000:]
+    assert log.strip().splitlines()[-1] == (
+        'mjxevo: error: run.devices=one: this run has 2 processes, each of which must hold a '
+        'part of it; use run.devices=all')
+
+
+@pytest.mark.slow
+def test_two_processes_resume_from_the_shared_checkpoint_like_one(two_process_run, tmp_path):
+  a, _, one, _ = two_process_run
+  shared, single = tmp_path / 'shared', tmp_path / 'single'
+  shutil.copytree(a, shared)
+  shutil.copytree(one, single)
+  more = ['generations=3', 'resume=true']
+  out = train_processes(tmp_path, [[*TINY, *more, f'hydra.run.dir={shared}']] * 2)
+  for code, log in out:
+    assert code == 0, log[-3000:]
+  assert 'resuming at generation 2' in out[0][1]
+  train_one_process(single, *more)
+  assert len(_same_run(shared, single)) == 6
+
+
+def test_a_distributed_run_needs_one_named_run_folder():
+  r = subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'train', *TINY],
+                     env=_env(1, MJXEVO_COORDINATOR='127.0.0.1:1', MJXEVO_NUM_PROCESSES='2',
+                              MJXEVO_PROCESS_ID='0'),
+                     capture_output=True, text=True, timeout=120)
+  assert r.returncode == 2 and r.stderr.count('\n') == 1, r.stderr
+  assert 'needs one run folder that all of them name: add hydra.run.dir=PATH' in r.stderr
+
+
+RUN = RunConfig()
+SLURM_STEP = {'SLURM_JOB_ID': '77', 'SLURM_STEP_NODELIST': 'node[001-002]', 'SLURM_NTASKS': '4',
+              'SLURM_PROCID': '3', 'SLURM_LOCALID': '1'}
+
+
+def test_plan_takes_the_config_then_the_environment():
+  env = {'MJXEVO_COORDINATOR': 'node001:1234', 'MJXEVO_NUM_PROCESSES': '2',
+         'MJXEVO_PROCESS_ID': '1'}
+  assert distributed.plan(RUN, {}) is None
+  assert distributed.plan(RUN, env) == ('node001:1234', 2, 1)
+  mine = dataclasses.replace(RUN, coordinator='[::1]:99', num_processes=3, process_id=0)
+  assert distributed.plan(mine, env) == ('[::1]:99', 3, 0)
+  assert distributed.plan(dataclasses.replace(RUN, distributed='off'), env) is None
+  # Under an srun step of several tasks JAX reads coordinator, count and rank from SLURM;
+  # one task, or a batch script outside any step (no SLURM_STEP_NODELIST), is a lone run.
+  assert distributed.plan(RUN, SLURM_STEP) == (None, None, None)
+  assert distributed.plan(RUN, {**SLURM_STEP, 'SLURM_NTASKS': '1'}) is None
+  assert distributed.plan(RUN, {k: v for k, v in SLURM_STEP.items()
+                                if k != 'SLURM_STEP_NODELIST'}) is None
+  assert distributed.plan(dataclasses.replace(RUN, distributed='on'), {}) == (None, None, None)
+  assert distributed.plan(RUN, {'MJXEVO_DISTRIBUTED': '1'}) == (None, None, None)
+
+
+@pytest.mark.parametrize('run, env, message', [
+    ({}, {'MJXEVO_COORDINATOR': 'node001'},
+     "MJXEVO_COORDINATOR='node001': expected host:port, e.g. node001:12345 (port 1..65535)"),
+    ({}, {'MJXEVO_COORDINATOR': 'h:1', 'MJXEVO_NUM_PROCESSES': 'two'},
+     "MJXEVO_NUM_PROCESSES='two': expected an integer 1..100000"),
+    ({}, {'MJXEVO_COORDINATOR': 'h:1', 'MJXEVO_NUM_PROCESSES': '2', 'MJXEVO_PROCESS_ID': '2'},
+     'MJXEVO_PROCESS_ID=2: allowed 0..1 for 2 processes'),
+    ({}, {'MJXEVO_COORDINATOR': 'h:1', 'MJXEVO_PROCESS_ID': '0'},
+     'run.coordinator=h:1: run.num_processes is not set (nor MJXEVO_NUM_PROCESSES), and no '
+     'SLURM step to read it from'),
+    ({'num_processes': 2}, {},
+     "run.num_processes=2: a run of several processes needs run.coordinator=host:port (or "
+     "MJXEVO_COORDINATOR), process 0's address"),
+])
+def test_plan_refuses_bad_values_in_one_line(run, env, message):
+  with pytest.raises(ConfigError) as e:
+    distributed.plan(dataclasses.replace(RUN, **run), env)
+  assert str(e.value) == message
+
+
+def test_process_id_beyond_the_process_count_is_refused():
+  with pytest.raises(ConfigError) as e:
+    config.from_dict({'run': {'num_processes': 2, 'process_id': 2}})
+  assert str(e.value) == ('run.process_id=2: allowed: -1 (from the environment) or 0..1 '
+                          '(run.num_processes=2)')
