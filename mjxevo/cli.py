@@ -160,6 +160,14 @@ def cmd_train(argv: list[str]):
   if hydra_writes and run_dir is not None and (run_dir / '.hydra').is_dir():
     record = {p: p.read_bytes() for p in (run_dir / '.hydra').glob('*.yaml')}
 
+  # configs/hydra/launcher/ holds mjxevo's defaults for the submitit and Ray launchers under
+  # the plugins' own names, so that `hydra/launcher=ray` gets them; Hydra 1.3 then checks
+  # each file against the plugin's schema (a misspelt key is refused), which is what we
+  # want, and prints a deprecation note about that matching, which is not for our users.
+  import warnings
+  warnings.filterwarnings('ignore', message=r"\s*'hydra/launcher/\w+' is validated against "
+                                            'ConfigStore schema')
+
   @hydra.main(config_path=configs_dir(), config_name='config', version_base=None)
   def app(node):
     from mjxevo import loop
