@@ -1,7 +1,7 @@
 """`mjxevo bench`: MJX against the CPU MuJoCo peer, side by side, for one experiment.
 
     mjxevo bench [OVERRIDES...] [--quick] [--json PATH] [--steps N] [--sizes 200,2000,4000]
-                 [--cpu-sizes ...] [--no-cpu] [--no-mjx-cpu] [--repeats K]
+                 [--cpu-sizes ...] [--no-cpu] [--no-mjx-cpu] [--repeats K] [--devices 1,2,4]
 
 For the composed config (hydra-style overrides, e.g. `experiment=flat controller=modular`):
 (a) MJX on the current JAX backend at 200 robots (one population), 2,000 (10 runs) and
@@ -10,6 +10,12 @@ peer (mujoco.batch over all cores, the same controller code jitted on the CPU); 
 on the JAX CPU backend when the default backend is an accelerator. Each row: compile
 seconds, robot-steps/s, seconds per generation (the run time scaled to the paper's 6,000
 steps), peak device memory where the backend reports it, and the divergence rate.
+
+``--devices 1,2,4`` adds (d): MJX robot-steps/s against device count. Each count runs in a
+subprocess of its own, since the device count is fixed when JAX starts: on the CPU backend
+with that many virtual devices (``--xla_force_host_platform_device_count``), on an
+accelerator with the first that many; the robots are split over them by a NamedSharding
+on a distributed.make_mesh mesh, as ``run.devices=all`` splits a run.
 
 The genomes are the controller's random initial population (§4.1), seeds 0, 1, …, the
 workload of a first generation. Benchmarks, not tests: nothing here asserts a speed.
@@ -85,6 +91,67 @@ def bench_mjx(cfg, n: int, steps: int, repeats: int = 2, device=None) -> dict:
               mean_fitness=float(out.fitness.mean()), run_s_all=times)
 
 
+def bench_mjx_sharded(cfg, n: int, steps: int, devices: int, repeats: int = 2) -> dict:
+  """bench_mjx with the n robots split over the first ``devices`` devices."""
+  from jax.sharding import NamedSharding, PartitionSpec as P
+  from mjxevo import distributed, train
+  from mjxevo.sim import mjx_rollout
+  if n % devices:
+    raise ValueError(f'--devices {devices}: {n} robots cannot be split evenly; use sizes '
+                     f'that are multiples of every device count')
+  cfg = _cfg_with_steps(cfg.replace(sim=dataclasses.replace(cfg.sim, backend='mjx')), steps)
+  mesh = distributed.make_mesh(devices)
+  exp = train.make_experiment(cfg)
+  g = jax.device_put(jnp.asarray(_genomes(exp, n)),
+                     NamedSharding(mesh, P(distributed.AXIS)))
+  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
+  t = time.perf_counter()
+  compiled = f.lower(g).compile()
+  compile_s = time.perf_counter() - t
+  times = []
+  for _ in range(repeats):
+    t = time.perf_counter()
+    out = jax.tree.map(np.asarray, compiled(g))
+    times.append(time.perf_counter() - t)
+  d = mesh.devices.flat[0]
+  virtual = ' virtual' if d.platform == 'cpu' and devices > 1 else ''
+  return _row('mjx', f'{d.platform}:{d.device_kind} ×{devices}{virtual}', n, steps, compile_s,
+              min(times), out.diverged.sum(), _peak_bytes(d), devices=devices,
+              mean_fitness=float(out.fitness.mean()), run_s_all=times)
+
+
+_DEVICE_WORKER = r"""
+import json, sys
+sys.path.insert(0, {root!r})
+from benchmarks import harness
+from mjxevo import cli
+a = json.loads(sys.argv[1])
+cfg = cli.compose(a['overrides'])
+rows = [harness.bench_mjx_sharded(cfg, n, a['steps'], a['devices'], a['repeats'])
+        for n in a['sizes']]
+print(json.dumps({{'rows': rows, 'device_count': __import__('jax').device_count()}}))
+"""
+
+
+def bench_devices(overrides: list[str], sizes: list[int], steps: int, devices: int,
+                  repeats: int = 2) -> list[dict]:
+  """Rows of bench_mjx_sharded for ``devices`` devices, measured in a fresh subprocess."""
+  import subprocess
+  root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+  flags = [f for f in os.environ.get('XLA_FLAGS', '').split()
+           if not f.startswith('--xla_force_host_platform_device_count')]
+  env = {**os.environ,
+         'XLA_FLAGS': ' '.join([*flags, f'--xla_force_host_platform_device_count={devices}'])}
+  payload = json.dumps({'overrides': overrides, 'sizes': sizes, 'steps': steps,
+                        'devices': devices, 'repeats': repeats})
+  r = subprocess.run([sys.executable, '-c', _DEVICE_WORKER.format(root=root), payload],
+                     env=env, capture_output=True, text=True)
+  if r.returncode:
+    tail = (r.stderr.strip().splitlines() or ['no output'])[-1]
+    raise RuntimeError(f'bench --devices {devices}: the subprocess failed: {tail}')
+  return json.loads(r.stdout.strip().splitlines()[-1])['rows']
+
+
 def bench_cpu(cfg, n: int, steps: int, threads: int = 0) -> dict:
   """The CPU MuJoCo peer (mujoco.batch) on the same robots and genomes."""
   from mjxevo import train
@@ -123,16 +190,22 @@ def versions() -> dict:
 
 def _table(rows: list[dict]) -> str:
   cpu = {r['robots']: r['robot_steps_per_s'] for r in rows if r['backend'] == 'mujoco'}
+  one = {r['robots']: r['robot_steps_per_s'] for r in rows if r.get('devices') == 1}
   head = (f'{"backend":7} {"device":28} {"robots":>6} {"steps":>5} {"compile s":>9} '
-          f'{"robot-steps/s":>13} {"s/gen@6000":>10} {"peak MiB":>8} {"diverged":>8} {"×CPU MuJoCo":>11}')
+          f'{"robot-steps/s":>13} {"s/gen@6000":>10} {"peak MiB":>8} {"diverged":>8} {"×CPU MuJoCo":>11}'
+          f' {"devices":>7} {"×1 device":>9}')
   lines = [head, '-' * len(head)]
   for r in rows:
     peak = '-' if r['peak_device_bytes'] is None else f'{r["peak_device_bytes"] / 2**20:.0f}'
     ratio = cpu.get(r['robots'])
     ratio = '-' if ratio is None else f'{r["robot_steps_per_s"] / ratio:.2f}'
+    devices = r.get('devices')
+    scale = one.get(r['robots']) if devices else None
+    scale = '-' if scale is None else f'{r["robot_steps_per_s"] / scale:.2f}'
     lines.append(f'{r["backend"]:7} {r["device"][:28]:28} {r["robots"]:6d} {r["steps"]:5d} '
                  f'{r["compile_s"]:9.1f} {r["robot_steps_per_s"]:13.4g} '
-                 f'{r["s_per_generation"]:10.3g} {peak:>8} {r["diverged_rate"]:8.2%} {ratio:>11}')
+                 f'{r["s_per_generation"]:10.3g} {peak:>8} {r["diverged_rate"]:8.2%} {ratio:>11}'
+                 f' {devices or "-":>7} {scale:>9}')
   return '\n'.join(lines)
 
 
@@ -153,7 +226,12 @@ def parse(argv: list[str]):
   p.add_argument('--repeats', type=int, default=2, help='timed MJX runs per size (min taken)')
   p.add_argument('--no-cpu', action='store_true', help='skip the CPU MuJoCo peer')
   p.add_argument('--no-mjx-cpu', action='store_true', help='skip MJX on the CPU backend')
+  p.add_argument('--devices', type=_ints, default=[],
+                 help='device counts: MJX at --sizes split over each many devices (virtual '
+                      'CPU devices on the CPU backend), each count in its own subprocess')
   a = p.parse_args(argv)
+  if any(d < 1 for d in a.devices):
+    p.error(f'--devices {",".join(map(str, a.devices))}: counts must be >= 1')
   if a.quick:
     a.steps = a.steps or 200
     a.sizes = a.sizes or [16, 64]
@@ -162,6 +240,10 @@ def parse(argv: list[str]):
   a.sizes = a.sizes or [200, 2000, 4000]
   a.cpu_sizes = a.cpu_sizes or a.sizes
   a.mjx_cpu_sizes = a.mjx_cpu_sizes or [200]
+  uneven = [(n, d) for d in a.devices for n in a.sizes if n % d]
+  if uneven:
+    p.error(f'--sizes {uneven[0][0]} cannot be split evenly over --devices {uneven[0][1]}; use '
+            'sizes that are multiples of every device count')
   return a
 
 
@@ -174,6 +256,11 @@ def run(cfg, a, log=print) -> dict:
     for n in a.cpu_sizes:
       rows.append(bench_cpu(cfg, n, a.steps, a.threads))
       log(f'bench: mujoco {n} robots: {rows[-1]["robot_steps_per_s"]:.4g} robot-steps/s')
+  for d in a.devices:
+    rows.extend(bench_devices(a.overrides, a.sizes, a.steps, d, a.repeats))
+    log(f'bench: mjx on {d} device(s): ' + ', '.join(
+        f'{r["robots"]} robots {r["robot_steps_per_s"]:.4g}' for r in rows[-len(a.sizes):])
+        + ' robot-steps/s')
   if not a.no_mjx_cpu and jax.default_backend() != 'cpu':
     for n in a.mjx_cpu_sizes:
       rows.append(bench_mjx(cfg, n, a.steps, 1, device=jax.devices('cpu')[0]))

@@ -36,3 +36,29 @@ def test_quick_harness_writes_json(tmp_path, capsys):
   assert data['versions']['jax'] and data['versions']['mujoco']
   assert data['config']['controller'] == 'modular'
   assert '×CPU MuJoCo' in table and 'mujoco' in table
+
+
+def test_devices_rows_split_the_robots_and_agree_with_one_device(tmp_path, capsys):
+  """--devices 2: the same robots on two virtual CPU devices, measured in a subprocess."""
+  out = tmp_path / 'bench.json'
+  harness.cmd_bench(['--sizes', '4', '--steps', '30', '--devices', '2', '--no-cpu',
+                     '--repeats', '1', '--json', str(out), 'controller=modular'])
+  table = capsys.readouterr().out
+  one, two = json.loads(out.read_text())['rows']
+  assert 'devices' not in one and two['devices'] == 2
+  assert two['device'] == 'cpu:cpu ×2 virtual' and two['robots'] == 4 and two['steps'] == 30
+  for f in FIELDS:
+    assert two[f] > 0, f
+  # Same genomes, split over two devices: the same episodes up to float32 round-off
+  # (measured 9e-7 relative at 4 robots × 30 steps; longer episodes amplify it).
+  assert abs(two['mean_fitness'] - one['mean_fitness']) <= 1e-5 * abs(one['mean_fitness'])
+  assert 'devices' in table and '×2 virtual' in table
+
+
+def test_devices_that_do_not_divide_the_sizes_are_refused(capsys):
+  import pytest
+  with pytest.raises(SystemExit):
+    harness.parse(['--sizes', '6', '--devices', '4'])
+  assert capsys.readouterr().err.strip().splitlines()[-1].endswith(
+      '--sizes 6 cannot be split evenly over --devices 4; use sizes that are multiples of '
+      'every device count')
