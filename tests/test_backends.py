@@ -5,8 +5,16 @@ ls_iterations 50); MJX runs at the project's settings (configs/sim/default.yaml)
 criteria: the hand-designed controller's fitness within 5%, the mean fitness of 200 random
 genomes within 5%, and a Spearman rank correlation above 0.9 over them. benchmarks/NOTES.md
 holds the measured agreement at each setting tried.
+
+The step is the C engine's (float64 MJX tracks mj_step to 1e-12 over 5 s episodes); what keeps
+float32 MJX from the random-genome criteria is mirror symmetry. A modular genome drives a
+left-right symmetric robot symmetrically, the C engine's float64 keeps that symmetry exactly,
+and float32 rounding breaks it; a symmetry-broken robot travels farther. The C engine given
+noise of float32 size misses the criteria against itself (test_c_engine_under_float32_noise).
 """
 import dataclasses
+
+import mujoco.batch
 
 import jax
 import jax.numpy as jnp
@@ -84,6 +92,75 @@ def test_plain_mjx_step_differs_with_clamped_servos():
   assert np.max(np.abs(np.asarray(plain.qvel) - d.qvel)) > 0.1
 
 
+def _sliding_state():
+  """Four feet on the ground, legs 6–9° off vertical (MJX's own frame is the fixed one
+  below 30°), the body sliding and turning so that friction acts; servos unclamped."""
+  exp = make_exp()
+  m = table.compile_model(exp.spec)
+  m.opt.iterations, m.opt.ls_iterations = REF_ITERATIONS, REF_LS_ITERATIONS
+  d = mujoco.MjData(m)
+  d.qpos[7:] = [0.4, 0.4, -0.3, -0.3]
+  for _ in range(150):  # settles on its feet
+    mujoco.mj_step(m, d)
+  d.qvel[0:2], d.qvel[5] = [0.3, 0.1], 0.5
+  d.ctrl[:] = [0.5, -0.25, 0.25, -0.5]
+  mujoco.mj_forward(m, d)
+  assert d.ncon == 4 and np.all(np.abs(d.actuator_force) < 11.0)
+  return exp, m, d
+
+
+def test_contact_frames_are_the_c_engine_s():
+  """Capsule–plane tangents along the capsule axis' projection, as mjc_PlaneCapsule."""
+  exp, m, d = _sliding_state()
+  ours = jax.jit(mjx_rollout.forward)(mjx.put_model(m), mjx.put_data(m, d))
+  c = ours._impl.contact
+  active = np.flatnonzero(np.asarray(c.dist) < 0)
+  assert len(active) == d.ncon
+  for i, k in enumerate(active):  # both list contacts in geom order
+    assert tuple(np.asarray(c.geom[k])) == (d.contact.geom1[i], d.contact.geom2[i])
+    np.testing.assert_allclose(np.asarray(c.frame[k]).ravel(), d.contact.frame[i], atol=1e-6)
+  tangent = d.contact.frame[:, 3:6]  # 0.98 along x: MJX's fixed frame would be (0, 1, 0)
+  assert np.all(np.abs(tangent[:, 0]) > 0.95)
+
+
+def test_physics_step_matches_c_engine_in_contact():
+  """Sliding feet: the corrected step is the C step to float32 round-off (measured 4e-7
+  rad/s); mjx.step, whose pyramids are turned ~80°, is 0.03 rad/s off."""
+  exp, m, d = _sliding_state()
+  mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+  ours, plain = jax.jit(exp.sim.step)(mx, dx), jax.jit(mjx.step)(mx, dx)
+  mujoco.mj_step(m, d)
+  assert np.max(np.abs(np.asarray(ours.qvel) - d.qvel)) < 1e-5
+  assert np.max(np.abs(np.asarray(plain.qvel) - d.qvel)) > 0.01
+
+
+@pytest.mark.slow
+def test_float64_step_tracks_c_engine_over_an_episode():
+  """In float64 the step is the C step: 5 s of a random genome stay within 1e-9 of mj_step
+  (measured 1e-12), where float32 parts at 1e-6 within a second."""
+  exp = make_exp()
+  cpu = mujoco_cpu.make_simulator(exp.cfg, exp.spec, exp.controller)
+  genome = exp.controller.init(jax.random.PRNGKey(0), 1)
+  params = jax.tree.map(np.asarray, jax.vmap(exp.controller.prepare)(genome))
+  m = table.compile_model(exp.spec)
+  m.opt.iterations, m.opt.ls_iterations = REF_ITERATIONS, REF_LS_ITERATIONS
+  d = mujoco.MjData(m)
+  mujoco.mj_forward(m, d)
+  with jax.enable_x64(True):
+    mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+    step = jax.jit(exp.sim.step)
+    worst, touching = 0.0, 0
+    for _ in range(500):
+      d.ctrl[:] = cpu.policy(params, 0.0, d.qpos[cpu.qpos_adr][None].astype(np.float32))[0]
+      mujoco.mj_step(m, d)
+      touching += d.ncon > 0
+      ctrl = cpu.policy(params, 0.0, np.asarray(dx.qpos)[cpu.qpos_adr][None].astype(np.float32))
+      dx = step(mx, dx.replace(ctrl=jnp.asarray(ctrl[0], jnp.float64)))
+      worst = max(worst, float(np.max(np.abs(np.asarray(dx.qpos) - d.qpos))))
+  assert touching > 300  # most of the steps had feet on the ground
+  assert worst < 1e-9, worst
+
+
 # ----------------------------------------------------------------------------- episodes
 
 
@@ -111,19 +188,70 @@ def test_random_genomes_no_divergence(random_agreement):
 
 
 def test_random_genomes_distribution_close(random_agreement):
-  """What holds now: the same order of distance and a clear positive rank correlation."""
+  """What holds at 5 s: measured mean ratio 1.17, Spearman 0.82 (benchmarks/NOTES.md §1)."""
   ours, ref = random_agreement
-  assert 0.8 < ours.fitness.mean() / ref.fitness.mean() < 1.5
-  assert spearman(ours.fitness, ref.fitness) > 0.4
+  assert 1.0 < ours.fitness.mean() / ref.fitness.mean() < 1.3
+  assert spearman(ours.fitness, ref.fitness) > 0.75
 
 
-@pytest.mark.xfail(strict=True, reason='known gap (benchmarks/NOTES.md): MJX orients the '
-                   'pyramidal friction cone by a fixed tangent frame, the C engine by the '
-                   'capsule axis; random genomes travel ~20% farther on MJX, Spearman ~0.65')
+@pytest.mark.xfail(strict=True, reason='float32 breaks the mirror symmetry that the C engine '
+                   'keeps in float64; symmetric random genomes then travel farther (measured '
+                   '5 s: ratio 1.17, Spearman 0.82). Float64 MJX passes: '
+                   'test_float64_mjx_meets_issue_criteria')
 def test_random_genomes_agree_issue_criteria(random_agreement):
   ours, ref = random_agreement
   assert abs(ours.fitness.mean() / ref.fitness.mean() - 1) < 0.05
   assert spearman(ours.fitness, ref.fitness) > 0.9
+
+
+@pytest.mark.slow
+def test_float64_mjx_meets_issue_criteria():
+  """The issue's criteria, 200 random genomes × 10 s, met by MJX in float64 at a converged
+  solver (iterations 8, ls 16; measured ratio 0.995, Spearman 0.950; ~2 min on 2 cores).
+  At 4/8 the solver is not converged, in float64 too (0.947, 0.80), as the C engine's."""
+  with jax.enable_x64(True):
+    exp = make_exp(episode_s=10.0, iterations=8, ls_iterations=16)
+    g = np.asarray(exp.controller.init(jax.random.PRNGKey(0), 200))
+    ours = mjx_fitness(exp, g)
+  ref = mujoco_cpu.evaluate(reference(exp), g)
+  assert not ours.diverged.any() and not ref.diverged.any()
+  assert abs(ours.fitness.mean() / ref.fitness.mean() - 1) < 0.05
+  assert spearman(ours.fitness, ref.fitness) > 0.9
+
+
+def _noisy_c_fitness(sim: mujoco_cpu.CpuSimulator, genomes, eps: float):
+  """mujoco_cpu.evaluate's episode (no divergence test) with relative noise of size eps
+  added to every velocity every step, from a fixed seed."""
+  n = len(genomes)
+  params = jax.tree.map(np.asarray, jax.jit(jax.vmap(sim.controller.prepare))(genomes))
+  b = mujoco.batch.Batch(sim.model, n, sim.threads)
+  b.reset()
+  qpos, qvel, ctrl = b.bind('qpos'), b.bind('qvel'), b.bind('ctrl')
+  xy0 = qpos[:, :2].copy()
+  rng = np.random.default_rng(0)
+  for k in range(sim.cfg.sim.steps):
+    qvel[:] += eps * rng.standard_normal(qvel.shape) * (1.0 + np.abs(qvel))
+    ctrl[:] = sim.policy(params, k * sim.cfg.sim.dt, qpos[:, sim.qpos_adr].astype(np.float32))
+    b.step()
+  return np.abs(qpos[:, :2] - xy0).max(1)
+
+
+def test_c_engine_under_float32_noise():
+  """Why float32 cannot meet the random-genome criteria: the C engine misses them against
+  itself when its velocities get noise of float32 size (1e-7; measured ratio 1.19, Spearman
+  0.83 at 10 s), and meets them at 1e-13 (1.000, 1.00). The modular genomes are symmetric;
+  broken symmetry grows and the robot travels farther."""
+  exp = make_exp(episode_s=10.0)
+  sim = reference(exp)
+  g = np.asarray(exp.controller.init(jax.random.PRNGKey(0), 200))
+  clean = mujoco_cpu.evaluate(sim, g)
+  assert not clean.diverged.any()
+  f32 = _noisy_c_fitness(sim, g, 1e-7)
+  assert f32.mean() / clean.fitness.mean() > 1.1
+  assert spearman(f32, clean.fitness) < 0.9
+  f64 = _noisy_c_fitness(sim, g, 1e-13)
+  assert abs(f64.mean() / clean.fitness.mean() - 1) < 0.01
+  assert spearman(f64, clean.fitness) > 0.99
 
 
 @pytest.mark.slow

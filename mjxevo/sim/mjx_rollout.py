@@ -5,13 +5,16 @@ per step leaves the scan. MJX never checks for divergence, so every step each ro
 state is tested (NaN/inf, |qvel| > diverge_speed, |z| > diverge_height); a robot that
 fails is frozen at its last good state and scored 0 (fitness.score).
 
-The step is ``mjx.step`` except for one correction (:func:`physics_step`): MJX's
-implicitfast integrator keeps the velocity derivative of a force-limited actuator even
-when its force is clamped, where MuJoCo's C engine drops it (a clamped force does not
-depend on velocity). Our servos saturate most of the time under random controllers, so
-uncorrected MJX was different physics: mean distance of 200 random genomes 33% above CPU
-MuJoCo's, rank correlation 0.57 (benchmarks/NOTES.md). Corrected, one step matches the C
-engine to 1e-15 in float64 (tests/test_backends.py).
+The step is ``mjx.step`` with two corrections (:func:`physics_step`), each where MJX
+3.17 differs from MuJoCo's C engine. (1) MJX's implicitfast integrator keeps the velocity
+derivative of a force-limited actuator even when its force is clamped, where the C engine
+drops it (a clamped force does not depend on velocity); our servos saturate most of the
+time under random controllers, so this was artificial damping. (2) MJX orients the
+tangents of a capsule–plane contact by a fixed frame when the capsule is within 30° of
+vertical, the C engine along the capsule axis' projection; pyramidal friction cones then
+pointed differently on every standing foot. Corrected, one step matches the C engine to
+1e-13 in float64 and 5 s episodes stay within 1e-12 of it (tests/test_backends.py,
+benchmarks/NOTES.md §1).
 """
 from __future__ import annotations
 
@@ -22,10 +25,16 @@ import jax.numpy as jnp
 import numpy as np
 import mujoco
 from mujoco import mjx
-# Private MJX pieces reused by physics_step, so that it differs from mjx.step only in the
-# derivative it corrects (checked against the C engine in tests/test_backends.py).
+# Private MJX pieces reused by forward and physics_step, so that they differ from
+# mjx.forward and mjx.step only in what they correct (checked against the C engine in
+# tests/test_backends.py).
+from mujoco.mjx._src import collision_driver as _mjx_collision
+from mujoco.mjx._src import constraint as _mjx_constraint
 from mujoco.mjx._src import derivative as _mjx_derivative
 from mujoco.mjx._src import forward as _mjx_forward
+from mujoco.mjx._src import sensor as _mjx_sensor
+from mujoco.mjx._src import smooth as _mjx_smooth
+from mujoco.mjx._src import solver as _mjx_solver
 from mujoco.mjx._src import support as _mjx_support
 
 from mjxevo import fitness
@@ -67,16 +76,28 @@ def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
   model = mjx.put_model(mj_model)
   # Jitted: eager mjx.forward dispatches op by op and took 38–100 s on a 2-core CPU.
-  data0 = jax.jit(mjx.forward)(model, mjx.make_data(model))
+  data0 = jax.jit(forward)(model, mjx.make_data(model))
   return Simulator(model, data0, spec.qpos_adr, controller, cfg, make_step(mj_model))
 
 
+# As ints: a jax array compared with a pybind enum is a scalar False, not elementwise.
+_PLANE, _CAPSULE = int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)
+_EULER = int(mujoco.mjtIntegrator.mjINT_EULER)
+_IMPLICITFAST = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+
+
 def make_step(mj_model):
-  """physics_step where it corrects mjx.step (implicitfast, force-limited actuators)."""
-  implicit = mj_model.opt.integrator == mujoco.mjtIntegrator.mjINT_IMPLICITFAST
-  if not (implicit and mj_model.nu and np.any(mj_model.actuator_forcelimited)):
-    return mjx.step
+  """physics_step where it corrects mjx.step: capsule–plane contact frames, and
+  implicitfast with force-limited actuators; mjx.step where neither applies."""
+  frames = has_plane_capsule(mj_model)
+  integrator = int(mj_model.opt.integrator)
   limited = np.asarray(mj_model.actuator_forcelimited, bool)
+  clamp = integrator == _IMPLICITFAST and limited.any()
+  if not (frames or clamp):
+    return mjx.step
+  if integrator not in (_IMPLICITFAST, _EULER):
+    raise ValueError(f'integrator {mujoco.mjtIntegrator(integrator).name}: physics_step '
+                     'supports implicitfast and Euler (sim.integrator)')
   lo, hi = (np.where(limited, mj_model.actuator_forcerange[:, i], np.nan) for i in (0, 1))
 
   def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
@@ -85,13 +106,79 @@ def make_step(mj_model):
   return step
 
 
+def has_plane_capsule(mj_model) -> bool:
+  """Whether any plane and capsule geom may collide (contype/conaffinity)."""
+  t, ct, ca = mj_model.geom_type, mj_model.geom_contype, mj_model.geom_conaffinity
+  plane, cap = t == _PLANE, t == _CAPSULE
+  meet = ((ct[:, None] & ca[None, :]) | (ca[:, None] & ct[None, :])) != 0
+  return bool(np.any(meet[np.ix_(plane, cap)]))
+
+
+def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+  """Capsule–plane contact frames as the C engine makes them.
+
+  mjc_PlaneCapsule (engine_collision_primitive.c) passes the capsule axis as the tangent
+  hint and mju_makeFrame projects it on the plane, however short the projection; MJX's
+  plane_capsule (mjx/_src/collision_primitive.py) falls back to the fixed frame of the
+  normal when the projection is shorter than 0.5, i.e. for a capsule within 30° of
+  vertical, which a standing leg always is. The pyramidal cone's edges lie along the
+  tangents, so the two engines had different friction on every standing foot
+  (benchmarks/NOTES.md §1). Only the tangents change; the normal, points and depths of
+  both engines are the same.
+  """
+  c = d._impl.contact
+  if c.geom.shape[0] == 0:
+    return d
+  types = jnp.asarray(m.geom_type)[c.geom]
+  mask = (types[:, 0] == _PLANE) & (types[:, 1] == _CAPSULE)
+  n = c.frame[:, 0]
+  axis = d.geom_xmat[c.geom[:, 1], :, 2]
+  t = axis - n * jnp.sum(n * axis, -1, keepdims=True)
+  norm = jnp.linalg.norm(t, axis=-1, keepdims=True)
+  # An exactly vertical capsule has no projection (the C engine then takes (1, 0, 0));
+  # MJX's fixed frame is kept there: a set of measure zero, and no division by ~0.
+  ok = mask & (norm[:, 0] > 1e-6)
+  t = t / jnp.where(norm > 1e-6, norm, 1.0)
+  frame = jnp.stack([n, t, jnp.cross(n, t)], axis=1)
+  frame = jnp.where(ok[:, None, None], frame, c.frame)
+  return d.tree_replace({'_impl.contact': c.replace(frame=frame)})
+
+
+def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+  """mjx.forward (mjx/_src/forward.py, its fwd_position inlined) with the C engine's
+  capsule–plane contact frames set between collision and the constraint rows."""
+  d = _mjx_smooth.kinematics(m, d)
+  d = _mjx_smooth.com_pos(m, d)
+  d = _mjx_smooth.camlight(m, d)
+  d = _mjx_smooth.tendon(m, d)
+  d = _mjx_smooth.crb(m, d)
+  d = _mjx_smooth.tendon_armature(m, d)
+  d = _mjx_smooth.factor_m(m, d)
+  d = _mjx_collision.collision(m, d)
+  d = plane_capsule_frames(m, d)
+  d = _mjx_constraint.make_constraint(m, d)
+  d = _mjx_smooth.transmission(m, d)
+  d = _mjx_sensor.sensor_pos(m, d)
+  d = _mjx_forward.fwd_velocity(m, d)
+  d = _mjx_sensor.sensor_vel(m, d)
+  d = _mjx_forward.fwd_actuation(m, d)
+  d = _mjx_forward.fwd_acceleration(m, d)
+  if d._impl.efc_J.size == 0:
+    return d.replace(qacc=d.qacc_smooth)
+  d = _mjx_solver.solve(m, d)
+  return _mjx_sensor.sensor_acc(m, d)
+
+
 def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi) -> mjx.Data:
-  """mjx.step with implicitfast as in MuJoCo's C engine (mjd_actuator_vel).
+  """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames), and
+  implicitfast as in mjd_actuator_vel.
 
   A clamped actuator force (at or beyond its forcerange; NaN bounds: not limited) has no
   velocity derivative, so its row of the actuator moment is left out of qDeriv.
   """
-  d = mjx.forward(m, d)
+  d = forward(m, d)
+  if int(m.opt.integrator) == _EULER:
+    return _mjx_forward.euler(m, d)
   f = d.actuator_force
   clamped = (f <= force_lo) | (f >= force_hi)  # False where the bounds are NaN
   moment = d._impl.actuator_moment
