@@ -301,3 +301,8 @@ def test_resume_free_keys_are_the_documented_ones():
   cfg = DEFAULT.replace(run=dataclasses.replace(DEFAULT.run, checkpoint_every=3, resume=True,
                                                 generations_per_call=4))
   assert cfg.results_hash() == DEFAULT.results_hash()
+  # where the processes of a distributed run are changes neither hash
+  cfg = DEFAULT.replace(run=dataclasses.replace(
+      DEFAULT.run, distributed='on', coordinator='node001:1234', num_processes=4, process_id=3))
+  assert cfg.results_hash() == DEFAULT.results_hash()
+  assert cfg.resume_hash() == DEFAULT.resume_hash()
