@@ -86,8 +86,7 @@ def _simulator_on(device, cfg: Config, spec: table.RobotSpec, controller) -> mjx
   from mujoco import mjx
   mj_model = table.compile_model(spec)
   model = mjx.put_model(mj_model, device=device)
-  forward = getattr(mjx_rollout, 'forward', mjx.forward)  # the module's own where it has one
-  data0 = jax.jit(forward)(model, mjx.make_data(model, device=device))
+  data0 = jax.jit(mjx_rollout.forward)(model, mjx.make_data(model, device=device))
   return mjx_rollout.Simulator(model, data0, spec.qpos_adr, controller, cfg,
                                mjx_rollout.make_step(mj_model))
 
