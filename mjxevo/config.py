@@ -49,6 +49,10 @@ class RobotConfig:
   joint_damping: float = 0.05
   armature: float = 0.01
   friction: float = 1.0
+  # 'capsule': the leg capsule touches the floor (two contacts per leg, one at each end);
+  # 'sphere': a sphere of the leg's radius at its tip touches the floor and the capsule
+  # only the bumps (one floor contact per leg, benchmarks/NOTES.md §1).
+  foot: str = 'capsule'
 
 
 @dataclass(frozen=True)
@@ -484,6 +488,7 @@ def validate(cfg: Config) -> Config:
   _check(r.legs >= 4 and r.legs % 2 == 0 and r.legs <= 12, 'robot.legs', r.legs,
          'allowed: an even number from 4 to 12 (rows of two legs)')
   _check(r.hip in ('hinge', 'universal'), 'robot.hip', r.hip, "allowed: 'hinge', 'universal'")
+  _check(r.foot in ('capsule', 'sphere'), 'robot.foot', r.foot, "allowed: 'capsule', 'sphere'")
   _positive('robot', r, ['body_length', 'body_width', 'body_height', 'body_mass', 'leg_length',
                          'leg_radius', 'leg_mass', 'servo_kv', 'torque_limit', 'max_speed',
                          'friction'])

@@ -55,6 +55,7 @@ BAD_RANGE = {
     'robot.hand_kp': negative(),
     'robot.joint_damping': negative(),
     'robot.armature': negative(),
+    'robot.foot': other_text('capsule', 'sphere'),
     'terrain.kind': other_text('flat', 'bumps'),
     **{f'terrain.{k}': nonpositive() for k in (
         'bump_first', 'bump_spacing', 'bump_height', 'bump_width')},

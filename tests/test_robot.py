@@ -207,6 +207,50 @@ def test_only_legs_and_body_touch_the_bumps():
   assert not any(collide(a, b) for a in robot for b in robot if a < b)
 
 
+def test_sphere_feet_touch_the_floor_and_the_legs_only_the_bumps():
+  """robot.foot=sphere: one floor contact per leg (a sphere at the tip); the capsule still
+  meets the walls, so a leg swung into a bump is stopped by it as before."""
+  _, spec, m = model_of('bumps', 'robot.foot=sphere')
+
+  def collide(a, b):
+    return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or
+                (m.geom_contype[b] & m.geom_conaffinity[a]))
+
+  name = lambda g: m.geom(g).name
+  floor = m.geom('floor').id
+  bumps = [g for g in range(m.ngeom) if name(g).startswith('bump')]
+  legs = [m.geom(f'{n}_leg').id for n in spec.leg_names]
+  spheres = [m.geom(f'{n}_foot').id for n in spec.leg_names]
+  robot = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0]
+  assert len(robot) == 1 + 2 * spec.n_legs
+  assert not any(collide(floor, g) for g in legs)
+  assert all(collide(floor, g) for g in spheres + [m.geom('torso').id])
+  assert all(collide(b, g) for b in bumps for g in robot)
+  assert not any(collide(a, b) for a in robot for b in robot if a < b)
+  assert not any(collide(a, b) for a in bumps + [floor] for b in bumps if a < b)
+  # The sphere is the capsule's lower cap: same place, same radius, no mass of its own.
+  for n in spec.leg_names:
+    leg, foot = m.geom(f'{n}_leg'), m.geom(f'{n}_foot')
+    np.testing.assert_allclose(foot.pos, leg.pos - [0, 0, leg.size[1]], atol=1e-12)
+    assert foot.size[0] == leg.size[0]
+  _, _, capsule = model_of('bumps')
+  np.testing.assert_allclose(m.body_mass, capsule.body_mass, rtol=1e-12)
+  np.testing.assert_allclose(m.body_inertia, capsule.body_inertia, rtol=1e-12)
+
+
+def test_sphere_feet_make_one_floor_contact_per_leg():
+  cfg, spec, m = model_of('flat', 'robot.foot=sphere')
+  _, _, capsule = model_of('flat')
+  d, dc = mujoco.MjData(m), mujoco.MjData(capsule)
+  for model, data in ((m, d), (capsule, dc)):
+    for _ in range(100):  # drops onto its four vertical legs and settles
+      mujoco.mj_step(model, data)
+  assert d.ncon == spec.n_legs and dc.ncon == spec.n_legs  # the upper capsule ends are up
+  assert {m.geom(g).name for g in d.contact.geom2} == {f'{n}_foot' for n in spec.leg_names}
+  # Resting on the same spheres, the two robots stand at the same height.
+  assert d.qpos[2] == pytest.approx(dc.qpos[2], abs=1e-6)
+
+
 # ---------------------------------------------------------------------------- stability
 
 

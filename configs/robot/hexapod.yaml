@@ -21,3 +21,4 @@ hand_kp: 10.0
 joint_damping: 0.05
 armature: 0.01
 friction: 1.0
+foot: capsule

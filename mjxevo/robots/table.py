@@ -16,9 +16,12 @@ torque clamp torque_limit, command clamp ±max_speed); the hand-designed control
 its desired angles into velocity commands (controllers.py).
 
 Contacts are filtered to the pairs that matter, since MJX evaluates every candidate pair
-every step: robot geoms have contype=1/conaffinity=2, the ground (and bumps) contype=2/
-conaffinity=1, so the robot touches the world but never itself, and world geoms never
-touch each other. The bumps (§4.3) are walls of segments, each a static box, with MJX
+every step: robot geoms have contype=1/conaffinity=2, the ground contype=2/conaffinity=1,
+so the robot touches the world but never itself, and world geoms never touch each other.
+With ``foot='sphere'`` a massless sphere at each leg's tip is the foot and the leg capsule
+(contype=8/conaffinity=4) touches only the bumps (contype=6/conaffinity=1): one floor
+contact per leg instead of two, the capsule's upper end touching the floor only if the
+body does. The bumps (§4.3) are walls of segments, each a static box, with MJX
 told to collide only the few segments near the robot (BUMP_SEGMENT, _mjx_culling).
 """
 from __future__ import annotations
@@ -32,6 +35,9 @@ from mjxevo.config import RobotConfig, TerrainConfig
 
 ROBOT_CONTACT = 'contype="1" conaffinity="2"'
 WORLD_CONTACT = 'contype="2" conaffinity="1"'
+# foot='sphere': (8 & 1) | (2 & 4) = 0 with the floor, (6 & 4) with the bumps.
+LEG_CONTACT = 'contype="8" conaffinity="4"'
+BUMP_CONTACT = 'contype="6" conaffinity="1"'
 
 
 @dataclass(frozen=True)
@@ -74,8 +80,13 @@ def _leg_body(cfg: RobotConfig, name: str, x: float, y: float, z: float) -> str:
   side = 1.0 if name[0] == 'L' else -1.0
   L, r = cfg.leg_length, cfg.leg_radius
   joint_common = (f'damping="{cfg.joint_damping:g}" armature="{cfg.armature:g}"')
+  leg_contact = LEG_CONTACT if cfg.foot == 'sphere' else ROBOT_CONTACT
   geom = (f'<geom name="{name}_leg" type="capsule" fromto="0 0 0 0 0 {-L:.6g}" '
-          f'size="{r:g}" mass="{cfg.leg_mass:g}" rgba="0.85 0.45 0.2 1" {ROBOT_CONTACT}/>')
+          f'size="{r:g}" mass="{cfg.leg_mass:g}" rgba="0.85 0.45 0.2 1" {leg_contact}/>')
+  if cfg.foot == 'sphere':
+    # The capsule's lower cap, as a geom of its own: the same shape and inertia (mass 0).
+    geom += (f'<geom name="{name}_foot" type="sphere" pos="0 0 {-L:.6g}" size="{r:g}" '
+             f'mass="0" rgba="0.85 0.45 0.2 1" {ROBOT_CONTACT}/>')
   if cfg.hip == 'hinge':
     a = math.radians(cfg.tilt_deg)
     # Left: axis down-and-out (0, sin a, -cos a); right: the mirror line, with its sign
@@ -123,15 +134,16 @@ def _wall_boxes(t: TerrainConfig) -> list[tuple[float, float, float, float]]:
   return out
 
 
-def _bumps(t: TerrainConfig) -> str:
+def _bumps(t: TerrainConfig, foot: str = 'capsule') -> str:
   """§4.3: walls forming concentric squares at bump_first, +spacing, … from the centre."""
   if t.kind != 'bumps':
     return ''
+  contact = BUMP_CONTACT if foot == 'sphere' else WORLD_CONTACT
   hh = t.bump_height / 2
   v = lambda *xs: ' '.join(f'{x:.10g}' for x in xs)  # segments abut to 1e-9 m, not 1e-4
   return ''.join(
       f'<geom name="bump{i}" type="box" pos="{v(x, y, hh)}" size="{v(sx, sy, hh)}" '
-      f'rgba="0.5 0.5 0.55 1" {WORLD_CONTACT}/>'
+      f'rgba="0.5 0.5 0.55 1" {contact}/>'
       for i, (x, y, sx, sy) in enumerate(_wall_boxes(t)))
 
 
@@ -143,7 +155,8 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
   most ⌊2(r+R)/seg⌋ + 1 times; a corner joins two walls, and rings ``bump_spacing`` apart
   add ⌊2(r+R)/spacing⌋ more. For the shipped robots that is 4 per geom (r = 0.27 m for a
   leg, 0.59 m for the body; R ≈ 1 m). Contacts kept (the deepest): two per leg on the
-  floor and four on walls, four for the body on each.
+  floor and four on walls, four for the body on each (a sphere foot: one on the floor and
+  its few on walls, within the same count).
   """
   if t.kind != 'bumps':
     return ''
@@ -155,7 +168,8 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
                     (cfg.body_height / 2) ** 2))
   reach = 2 * (r + big_r)
   per_geom = 2 * (math.floor(reach / seg) + 1) * (math.floor(reach / t.bump_spacing) + 1)
-  pairs, contacts = per_geom * (cfg.legs + 1), 6 * cfg.legs + 8
+  geoms = cfg.legs * (2 if cfg.foot == 'sphere' else 1) + 1
+  pairs, contacts = per_geom * geoms, 6 * cfg.legs + 8
   return (f'<custom><numeric name="max_geom_pairs" data="{pairs}"/>'
           f'<numeric name="max_contact_points" data="{contacts}"/></custom>')
 
@@ -194,7 +208,7 @@ def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float =
     <light pos="0 0 10" dir="0 0 -1" directional="true"/>
     <geom name="floor" type="plane" size="0 0 0.05" material="grid"
           friction="{cfg.friction:g} 0.005 0.0001" {WORLD_CONTACT}/>
-    {_bumps(terrain)}
+    {_bumps(terrain, cfg.foot)}
     <body name="torso" pos="0 0 {z0:.6g}">
       <camera name="track" mode="trackcom" pos="-1.5 -3.5 2.0" xyaxes="0.92 -0.39 0 0.2 0.48 0.85"/>
       <freejoint name="root"/>
