@@ -256,16 +256,21 @@ def test_c_engine_under_float32_noise():
 
 @pytest.mark.slow
 def test_paper_episode_agreement():
-  """The criteria at the paper's 60 s episodes (slow: ~2 min of MJX on 2 cores)."""
+  """The paper's 60 s episodes (slow: ~3 min on 2 cores). The hand trot agrees; random
+  genomes travel 1.9× as far on MJX as on the C engine (measured 1.91), and 1.87× as far on
+  the C engine given float32-size noise: at 60 s nearly every symmetric gait has broken on
+  MJX, so float32 MJX agrees with the noisy C engine, not with the exactly symmetric one."""
   exp = make_exp(episode_s=60.0)
   g = np.asarray(exp.controller.init(jax.random.PRNGKey(1), 200))
   ours, ref = mjx_fitness(exp, g), mujoco_cpu.evaluate(reference(exp), g)
+  noisy = _noisy_c_fitness(reference(exp), g, 1e-7)
   hand = make_exp('hand', episode_s=60.0)
   h_ours = mjx_fitness(hand, np.zeros((1, 0), np.float32)).fitness[0]
   h_ref = mujoco_cpu.evaluate(reference(hand), np.zeros((1, 0), np.float32)).fitness[0]
   assert abs(h_ours / h_ref - 1) < 0.05
   assert ours.diverged.mean() < 0.001
-  assert 0.8 < ours.fitness.mean() / ref.fitness.mean() < 1.5
+  assert 1.6 < ours.fitness.mean() / ref.fitness.mean() < 2.2
+  assert abs(ours.fitness.mean() / noisy.mean() - 1) < 0.1
 
 
 # ----------------------------------------------------------------------------- CPU backend

@@ -65,9 +65,16 @@ def test_absurd_state_is_divergence(exp, genomes):
   assert np.all(np.asarray(o.diverged)) and np.all(np.asarray(o.fitness) == 0)
 
 
-def test_record_agrees_with_episode(exp, genomes, outcomes):
-  tr = jax.jit(lambda g: mjx_rollout.record(exp.sim, g, 10))(jnp.asarray(genomes[0]))
+def test_record_agrees_with_episode(exp, genomes):
+  """record steps one robot as episode does, unbatched (the same program up to the
+  sampling). Against a vmapped batch it agrees only to float32 round-off amplified over
+  the episode: for this genome 12% at 1.5 s with the C engine's capsule–plane frames, which
+  a near-vertical leg's float32 axis sets poorly, 5e-6 with MJX's own fixed frames
+  (mjx_rollout.plane_capsule_frames; benchmarks/NOTES.md §1)."""
+  g = jnp.asarray(genomes[0])
+  tr = jax.jit(lambda g: mjx_rollout.record(exp.sim, g, 10))(g)
+  one = jax.jit(lambda g: mjx_rollout.episode(exp.sim, g))(g)
   assert tr.qpos.shape == (STEPS // 10, exp.sim.model.nq)
   assert tr.angles.shape == (STEPS // 10, exp.spec.n_legs, exp.spec.n_joints)
-  np.testing.assert_allclose(float(tr.outcome.fitness), outcomes['state'].fitness[0], rtol=1e-5)
-  np.testing.assert_allclose(np.asarray(tr.qpos[-1, :2]), outcomes['state'].final_xy[0], atol=1e-5)
+  np.testing.assert_allclose(float(tr.outcome.fitness), float(one.fitness), rtol=1e-6)
+  np.testing.assert_allclose(np.asarray(tr.qpos[-1, :2]), np.asarray(one.final_xy), atol=1e-6)
