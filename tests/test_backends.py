@@ -125,7 +125,7 @@ def test_contact_frames_are_the_c_engine_s():
 
 def test_physics_step_matches_c_engine_in_contact():
   """Sliding feet: the corrected step is the C step to float32 round-off (measured 4e-7
-  rad/s); mjx.step, whose pyramids are turned ~80°, is 0.03 rad/s off."""
+  rad/s); mjx.step, whose pyramids are turned by 8–11° (mod 90°), is 0.03 rad/s off."""
   exp, m, d = _sliding_state()
   mx, dx = mjx.put_model(m), mjx.put_data(m, d)
   ours, plain = jax.jit(exp.sim.step)(mx, dx), jax.jit(mjx.step)(mx, dx)
