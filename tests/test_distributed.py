@@ -47,12 +47,33 @@ def run_on_devices(n, modes):
 
 
 def assert_close(a, b):
+  """Agreement to float32 round-off, not bitwise: why identity is out of reach (issue 6).
+
+  Measured on this CPU backend (AVX-512, 2 virtual devices; population 8, 2 seeds, 1 s
+  episodes), evaluating the same 16 genomes:
+  - GSPMD's partitioned program is not the cause: jit on seed-sharded input and a
+    ``shard_map`` of the same evaluation agree to the bit.
+  - A device of a 2-device run computes differently from one device given the same 8
+    genomes, because of Eigen's multi-threaded dot kernels (XLA's intra-op pool is shared
+    by the devices); with ``--xla_cpu_multi_thread_eigen=false`` the two agree to the bit.
+  - Even single-threaded, a robot's float32 result depends on the batch it is evaluated in:
+    against batches of 8, batches of 12/16/20/24/32 differ in 8/6/13/7/32 of their lanes,
+    by up to 6e-5 relative (multi-threaded, one genome copied into 16 lanes: lanes 8-15
+    leave lane 0's trajectory at step 13 of 100). No padding or shard size (multiples of
+    8 or 16) removes this. The op was not isolated: each MJX stage jitted alone, plain and
+    batched dots and the transcendental ops are lane-invariant; the dependence appears only
+    in the whole fused episode, whose emitted code depends on the batch shape.
+  A single-device run evaluates seeds × population robots in one batch, a run over k
+  devices k batches of 1/k of it, so they round differently, and contact dynamics amplify
+  round-off over an episode: one evaluation's fitnesses differed by up to 8e-5 (relative),
+  best and mean by up to 4e-5 after two generations. Identity would need both
+  single-threaded Eigen and the single-device run evaluating in device-sized chunks
+  (lax.map over k batches of 1/k: bitwise equal to the k-device run, measured), i.e. a
+  single-device program that runs its batch in sequential pieces (on a GPU, a fraction of
+  the batch at a time) for a test's sake; not done.
+  """
   import numpy as np
   for k in ('best', 'mean', 'champion_fitness', 'champion'):
-    # XLA compiles a partitioned program differently (per-device batch shapes), so float32
-    # ops may round differently, and contact dynamics amplify round-off over an episode:
-    # measured on 2 virtual CPU devices, means differed by up to 4e-5 (relative) after two
-    # generations of 1 s episodes. Agreement is to that level, not bitwise (issue 6).
     np.testing.assert_allclose(a[k], b[k], rtol=1e-3, atol=1e-5, err_msg=k)
   assert a['diverged'] == b['diverged']
 
