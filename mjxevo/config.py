@@ -76,7 +76,7 @@ class SimConfig:
   episode_s: float = 60.0
   solver: str = 'newton'  # 'newton' | 'cg'
   iterations: int = 4
-  ls_iterations: int = 8
+  ls_iterations: int = 4  # benchmarks/NOTES.md §2b: 8 ran 4 trips that changed nothing
   integrator: str = 'implicitfast'  # 'euler' | 'implicitfast'
   cone: str = 'pyramidal'
   fitness: str = 'final'  # 'final': Chebyshev distance at the end; 'max': over the episode

@@ -209,7 +209,8 @@ def test_hand_controller_walks_forward_on_mjx(experiment):
 
 
 # Full-length MJX episodes: what `mjxevo eval experiment=X controller=hand --json` reports.
-# MJX on CPU measured: flat 17.2, bumps 10.3, hexapod 25.6, universal 32.6 m.
+# MJX on CPU measured (contact-frame fix, 2026-12-12): flat 18.1, bumps 10.3, hexapod 24.5,
+# universal 33.2 m.
 MJX_HAND = {'flat': (14.0, 21.0), 'bumps': (9.5, 15.0), 'hexapod': (20.0, 32.0),
             'universal': (27.0, 40.0)}
 

@@ -4,7 +4,7 @@ dt: 0.01
 episode_s: 60.0
 solver: newton
 iterations: 4
-ls_iterations: 8
+ls_iterations: 4  # a cap; the search stops at its tolerance first (NOTES.md §2b): 1.3× on the GPU
 integrator: implicitfast
 cone: pyramidal
 fitness: final

@@ -175,7 +175,7 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
 
 
 def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float = 0.01,
-          solver: str = 'newton', iterations: int = 4, ls_iterations: int = 8,
+          solver: str = 'newton', iterations: int = 4, ls_iterations: int = 4,
           integrator: str = 'implicitfast', cone: str = 'pyramidal') -> RobotSpec:
   """Generates the MJCF of the robot on its terrain."""
   terrain = terrain or TerrainConfig()
