@@ -68,24 +68,30 @@ def _row(name, device, n, steps, compile_s, run_s, diverged, peak=None, **extra)
   }
 
 
+def _compile_and_time(exp, g, repeats: int):
+  """(compile seconds, seconds of each timed run, the last Outcome in numpy) of evaluating
+  genomes `g` (placed where they should run: jit follows the data)."""
+  from mjxevo.sim import mjx_rollout
+  t = time.perf_counter()
+  compiled = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g)).lower(g).compile()
+  compile_s = time.perf_counter() - t
+  times = []
+  for _ in range(repeats):
+    t = time.perf_counter()
+    out = jax.tree.map(np.asarray, compiled(g))
+    times.append(time.perf_counter() - t)
+  return compile_s, times, out
+
+
 def bench_mjx(cfg, n: int, steps: int, repeats: int = 2, device=None) -> dict:
   """MJX evaluation of n robots for `steps` steps on `device` (default: the default one)."""
   from mjxevo import train
-  from mjxevo.sim import mjx_rollout
   cfg = _cfg_with_steps(cfg.replace(sim=dataclasses.replace(cfg.sim, backend='mjx')), steps)
   device = device or jax.devices()[0]
   with jax.default_device(device):
     exp = train.make_experiment(cfg)
     g = jax.device_put(jnp.asarray(_genomes(exp, n)), device)
-    f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
-    t = time.perf_counter()
-    compiled = f.lower(g).compile()
-    compile_s = time.perf_counter() - t
-    times = []
-    for _ in range(repeats):
-      t = time.perf_counter()
-      out = jax.tree.map(np.asarray, compiled(g))
-      times.append(time.perf_counter() - t)
+    compile_s, times, out = _compile_and_time(exp, g, repeats)
   return _row('mjx', f'{device.platform}:{device.device_kind}', n, steps, compile_s,
               min(times), out.diverged.sum(), _peak_bytes(device),
               mean_fitness=float(out.fitness.mean()), run_s_all=times)
@@ -95,7 +101,6 @@ def bench_mjx_sharded(cfg, n: int, steps: int, devices: int, repeats: int = 2) -
   """bench_mjx with the n robots split over the first ``devices`` devices."""
   from jax.sharding import NamedSharding, PartitionSpec as P
   from mjxevo import distributed, train
-  from mjxevo.sim import mjx_rollout
   if n % devices:
     raise ValueError(f'--devices {devices}: {n} robots cannot be split evenly; use sizes '
                      f'that are multiples of every device count')
@@ -104,15 +109,7 @@ def bench_mjx_sharded(cfg, n: int, steps: int, devices: int, repeats: int = 2) -
   exp = train.make_experiment(cfg)
   g = jax.device_put(jnp.asarray(_genomes(exp, n)),
                      NamedSharding(mesh, P(distributed.AXIS)))
-  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
-  t = time.perf_counter()
-  compiled = f.lower(g).compile()
-  compile_s = time.perf_counter() - t
-  times = []
-  for _ in range(repeats):
-    t = time.perf_counter()
-    out = jax.tree.map(np.asarray, compiled(g))
-    times.append(time.perf_counter() - t)
+  compile_s, times, out = _compile_and_time(exp, g, repeats)
   d = mesh.devices.flat[0]
   virtual = ' virtual' if d.platform == 'cpu' and devices > 1 else ''
   return _row('mjx', f'{d.platform}:{d.device_kind} ×{devices}{virtual}', n, steps, compile_s,
