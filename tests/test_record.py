@@ -1,4 +1,4 @@
-"""Recording champions on MJX (mjxevo.analysis.record), `mjxevo eval --record` and `mjxevo gait`.
+"""Recording champions (analysis.record, on MJX or CPU MuJoCo), `mjxevo eval --record`, `gait`.
 
 Each MJX compile costs 10-20 s on a 2-core CPU, so the module's run folder is written
 without training (a real config, model and champions.npz of two random genomes, as
@@ -6,6 +6,7 @@ loop.run leaves them) and recorded once; the recorder compiled by the fixture is
 (record._recorder caches it per config and rate). That the recording of a *trained*
 champion reproduces its saved fitness is checked end to end in test_report (slow).
 """
+import dataclasses
 import json
 import shutil
 
@@ -210,3 +211,27 @@ def test_hand_designed_trot_is_labelled_trot():
   rel = (np.array(report.phases) - np.array([0.0, 0.5, 0.5, 0.0]) + 0.5) % 1.0 - 0.5
   assert np.max(np.abs(rel)) < 0.05  # diagonal pairs together, half a period apart
   assert rec.fitness > 1.0 and not rec.diverged  # and it walks
+
+
+def test_run_trained_on_cpu_mujoco_is_recorded_on_cpu_mujoco(tmp_path):
+  """sim.backend=mujoco: the champion is re-simulated on the C engine that scored it (MJX's
+  float32 episodes part from it: benchmarks/NOTES.md §1), so its recording reproduces the
+  saved fitness to the bit and its path is the one that fitness measures."""
+  from mjxevo.sim import mujoco_cpu
+  cfg = CFG.replace(sim=dataclasses.replace(CFG.sim, backend='mujoco'))
+  d = tmp_path / 'flat-modular-cpu'
+  d.mkdir()
+  exp = train.make_experiment(cfg)
+  genomes = np.asarray(exp.controller.init(jax.random.PRNGKey(3), 2))
+  scored = mujoco_cpu.evaluate(exp.sim, genomes)
+  runio.write_config(d, cfg, exp.spec.xml)
+  runio.save_champions(d, cfg.run.seeds, genomes, scored.fitness, GENERATION)
+  recs = record.record_run(d, EVERY, progress=False)
+  n = cfg.sim.steps // EVERY
+  for seed, rec in recs.items():
+    assert rec.qpos.shape == (n, 11) and rec.ctrl.shape == (n, 4) and not rec.diverged
+    np.testing.assert_allclose(rec.time, 0.02 * np.arange(1, n + 1), rtol=1e-6)
+    np.testing.assert_array_equal(rec.angles[:, :, 0], rec.qpos[:, 7:11])
+    assert rec.fitness == scored.fitness[seed]
+    np.testing.assert_array_equal(rec.final_xy, rec.qpos[-1, :2])
+  assert recs[0].fitness != recs[1].fitness

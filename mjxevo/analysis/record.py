@@ -1,4 +1,4 @@
-"""Champion trajectories: recorded on MJX, saved in the run folder, loaded for analysis.
+"""Champion trajectories: re-simulated, saved in the run folder, loaded for analysis.
 
     RUN_DIR/recordings/seed{S}.npz    one per champion (written atomically)
 
@@ -7,7 +7,8 @@ leg angles and servo commands, and the episode's outcome, so that gait analysis,
 video and the HTML viewer never need to re-simulate. It also stores the champions'
 genome and the run's results hash, so a recording of an older champion (a run still in
 progress, or resumed) or of another config is recognised as stale and recorded again.
-Recordings are made on MJX whatever `sim.backend` trained the run.
+Recordings are made on the backend that trained the run (`sim.backend`: MJX, or CPU
+MuJoCo), whose episodes reproduce the saved fitness.
 
 The paper judges gaits by eye from leg-angle plots and videos (§4.1 end, §4.2, Fig. 4, 8);
 this is what they are drawn from.
@@ -97,10 +98,15 @@ def _recorder(sim_cfg: Config, every: int):
 
 
 def simulate(cfg: Config, genomes: np.ndarray, every: int = 1):
-  """Trajectories (numpy, leading axis = genome) of `genomes` (n, G) under `cfg`."""
+  """Trajectories (numpy, leading axis = genome) of `genomes` (n, G) under `cfg`, on the
+  backend that trained it (`sim.backend`)."""
   import jax
   import jax.numpy as jnp
   every = check_every(every, cfg.sim.steps)
+  if cfg.sim.backend == 'mujoco':
+    from mjxevo.sim import mujoco_cpu
+    sim = _experiment(_sim_config(cfg)).sim
+    return mujoco_cpu.record(sim, np.asarray(genomes, np.float32), every)
   f = _recorder(_sim_config(cfg), every)
   return jax.tree.map(np.asarray, f(jnp.asarray(genomes, jnp.float32)))
 

@@ -103,11 +103,36 @@ def _healthy(cfg: Config, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
   return finite & sane
 
 
+class Trajectory(NamedTuple):
+  """As mjx_rollout.Trajectory, in numpy, with a leading robot axis."""
+
+  time: np.ndarray  # (N, T), as vmap makes it
+  qpos: np.ndarray  # (N, T, nq)
+  angles: np.ndarray  # (N, T, legs, joints)
+  ctrl: np.ndarray  # (N, T, nu)
+  outcome: Outcome
+
+
 def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
   """(N, G) genomes → Outcome of N robots, each for ``steps`` (default sim.steps) steps."""
+  return _episodes(sim, genomes, sim.cfg.sim.steps if steps is None else steps)[0]
+
+
+def record(sim: CpuSimulator, genomes, every: int = 1) -> Trajectory:
+  """The episodes of `genomes`, sampled after every ``every``-th step as on MJX
+  (mjx_rollout.record): a run trained on CPU MuJoCo is recorded on CPU MuJoCo, since the
+  two engines' float32 round-off sends chaotic episodes apart (benchmarks/NOTES.md §1)."""
+  out, (qpos, ctrl) = _episodes(sim, genomes, sim.cfg.sim.steps, every)
+  time = np.arange(1, qpos.shape[1] + 1) * every * sim.cfg.sim.dt
+  time = np.broadcast_to(time, qpos.shape[:2])
+  return Trajectory(time, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
+
+
+def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
+  """(Outcome, samples): samples are (qpos (N, T, nq), ctrl (N, T, nu)) after every
+  ``every``-th step when every > 0 (a diverged robot's: its last good state), else None."""
   import mujoco.batch
   cfg, dt = sim.cfg, sim.cfg.sim.dt
-  steps = cfg.sim.steps if steps is None else steps
   cpu = cpu_device()
   genomes = jax.device_put(jnp.asarray(genomes, jnp.float32), cpu)
   n = genomes.shape[0]
@@ -123,6 +148,11 @@ def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
   warn0 = b.warning[..., 1].sum(-1).copy()  # (lastinfo, number) per warning type
   alive = np.arange(n)
   xy = xy0.copy()  # last good position of each robot
+  samples = None
+  if every:
+    good = qpos.copy()  # last good state of each robot
+    samples = (np.zeros((n, steps // every, qpos.shape[1])),
+               np.zeros((n, steps // every, ctrl.shape[1]), np.float32))
   for k in range(steps):
     angles = qpos[:, sim.qpos_adr].astype(np.float32)
     ctrl[:] = sim.policy(params, k * dt, angles)
@@ -137,9 +167,17 @@ def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
       # kept (the failing step's is not used) and it is scored 0.
       alive = np.flatnonzero(~bad)
       if not alive.size:
+        if every:  # all frozen: the rest of the recording is their last good state
+          samples[0][:, k // every:] = good[:, None]
+          samples[1][:, k // every:] = ctrl[:, None]
         break
     xy = np.where(bad[:, None], xy, qpos[:, :2])
     best = np.maximum(best, np.abs(xy - xy0).max(1))
+    if every:
+      good = np.where(bad[:, None], good, qpos)
+      if (k + 1) % every == 0:
+        samples[0][:, k // every] = good
+        samples[1][:, k // every] = ctrl
   final = np.abs(xy - xy0).max(1)
   score = np.asarray(fitness.score(final, best, bad, cfg.sim.fitness))
-  return Outcome(score.astype(np.float32), bad, xy)
+  return Outcome(score.astype(np.float32), bad, xy), samples
