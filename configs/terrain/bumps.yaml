@@ -11,7 +11,8 @@
 # - A better gait crosses: the four-beat walk (cell_system pattern 'walk', legs a quarter
 #   period apart, three feet always down) at period 1.25 s clears walls up to 0.07 m at
 #   full speed: 24.9 m at 0.05 m against 25.0 m on flat (CPU), MJX 25.0 m, past three
-#   walls. `mjxevo eval experiment=bumps controller=hand controller.hand_pattern=walk
+#   walls (re-measured after the contact-frame fix, at ls_iterations 4: 23.0 m against
+#   22.9 m on flat, CPU; MJX 22.7 m; still three walls). `mjxevo eval experiment=bumps controller=hand controller.hand_pattern=walk
 #   controller.hand_period=1.25`. Pronk, pace and bound at periods 1.25–3 s cross no wall
 #   of 0.04 m; of 512 open-loop patterns (phases in quarters, ±direction, 4 periods) 70
 #   cross a 0.05 m wall placed 2 m away. An evolved modular controller (CPU GA, population 100, 40
