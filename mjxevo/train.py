@@ -66,29 +66,10 @@ def make_experiment(cfg: Config) -> Experiment:
   controller = controllers.make_controller(cfg, spec)
   if s.backend == 'mujoco':
     sim = mujoco_cpu.make_simulator(cfg, spec, controller)
-  elif jax.process_count() > 1:
-    sim = _simulator_on(jax.local_devices()[0], cfg, spec, controller)
-  else:
-    sim = mjx_rollout.make_simulator(cfg, spec, controller)
+  else:  # several processes: on this one's own device (make_simulator says why)
+    device = jax.local_devices()[0] if jax.process_count() > 1 else None
+    sim = mjx_rollout.make_simulator(cfg, spec, controller, device=device)
   return Experiment(cfg, spec, controller, sim)
-
-
-def _simulator_on(device, cfg: Config, spec: table.RobotSpec, controller) -> mjx_rollout.Simulator:
-  """mjx_rollout.make_simulator's simulator, put on ``device``.
-
-  MJX puts a model it is given no device for on ``jax.devices()[0]``, which in a run of
-  several processes (distributed.py) is process 0's and cannot be written from the others.
-  The model and initial data are constants of the compiled step, so where they are made
-  does not matter, only that this process can make them. This mirrors make_simulator step
-  for step (the two-process test compares it with a one-process run); it can go once
-  make_simulator takes a device.
-  """
-  from mujoco import mjx
-  mj_model = table.compile_model(spec)
-  model = mjx.put_model(mj_model, device=device)
-  data0 = jax.jit(mjx_rollout.forward)(model, mjx.make_data(model, device=device))
-  return mjx_rollout.Simulator(model, data0, spec.qpos_adr, controller, cfg,
-                               mjx_rollout.make_step(mj_model))
 
 
 def init_state(exp: Experiment, seed: int) -> EvoState:

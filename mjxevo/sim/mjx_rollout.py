@@ -71,12 +71,19 @@ class Simulator(NamedTuple):
 
 
 def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
-                   mj_model=None) -> Simulator:
-  """``mj_model`` overrides the model compiled from ``spec`` (e.g. other solver settings)."""
+                   mj_model=None, device=None) -> Simulator:
+  """``mj_model`` overrides the model compiled from ``spec`` (e.g. other solver settings).
+
+  ``device``: where the model and initial state are made (default: MJX's choice,
+  ``jax.devices()[0]``). In a run of several processes that is process 0's device, which
+  the others cannot write, so train.make_experiment passes this process's own; the model
+  and initial state are constants of the compiled step, so where they are made does not
+  change results (tests/test_distributed.py compares two processes with one).
+  """
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
-  model = mjx.put_model(mj_model)
+  model = mjx.put_model(mj_model, device=device)
   # Jitted: eager mjx.forward dispatches op by op and took 38–100 s on a 2-core CPU.
-  data0 = jax.jit(forward)(model, mjx.make_data(model))
+  data0 = jax.jit(forward)(model, mjx.make_data(model, device=device))
   return Simulator(model, data0, spec.qpos_adr, controller, cfg, make_step(mj_model))
 
 
