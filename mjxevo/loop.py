@@ -27,6 +27,14 @@ from mjxevo.config import Config
 from mjxevo.runio import RunError, WriteError
 
 
+def _champion(x) -> float | None:
+  """A seed's champion fitness, or None while it has none: every robot so far diverged,
+  and a diverged robot is never the champion (train.make_advance); None is JSON's null,
+  where -inf would make metrics.jsonl invalid JSON."""
+  x = float(x)
+  return x if np.isfinite(x) else None
+
+
 def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
   seeds = cfg.run.seeds
   n_gen = m['best'].shape[1]
@@ -37,7 +45,7 @@ def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
           'generation': start + g,
           'seed': int(seed),
           'best': float(m['best'][si, g]),
-          'champion': float(m['champion_fitness'][si, g]),
+          'champion': _champion(m['champion_fitness'][si, g]),
           'mean': float(m['mean'][si, g]),
           'std': float(m['std'][si, g]),
           'diverged': int(m['diverged'][si, g]),
@@ -190,18 +198,20 @@ class _Reporter:
     self.bar, self.tb = _progress(cfg, total, start), _tensorboard(cfg, run_dir, start)
 
   def __call__(self, prev: int, done: int, rows: list[dict], steps_per_s: float):
-    best = max(r['champion'] for r in rows)
+    found = [r['champion'] for r in rows if r['champion'] is not None]
+    best = 'none yet' if not found else f'{max(found):.4f}'
     every, total = self.cfg.run.log_every, self.cfg.evolution.generations
     if self.bar is not None:
       self.bar.update(done - prev)
-      self.bar.set_postfix(best=f'{best:.3f}', steps_s=f'{steps_per_s:.3g}')
+      self.bar.set_postfix(best=best, steps_s=f'{steps_per_s:.3g}')
     elif done // every > prev // every or done == total:
-      self.log(f'mjxevo: generation {done}/{total}: champion {best:.4f}, '
+      self.log(f'mjxevo: generation {done}/{total}: champion {best}, '
                f'{sum(r["diverged"] for r in rows)} diverged')
     if self.tb is not None:
       for r in rows:
         for k in ('best', 'mean', 'std', 'diverged', 'champion'):
-          self.tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
+          if r[k] is not None:
+            self.tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
 
   def close(self):
     for x in (self.bar, self.tb):
@@ -306,11 +316,12 @@ def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, t_run: 
       'run_dir': str(run_dir),
       'generations': total,
       'resumed_from': begin.generation if cfg.run.resume else None,
-      'champion_fitness': [float(x) for x in np.asarray(champion_fitness)],
+      'champion_fitness': [_champion(x) for x in np.asarray(champion_fitness)],
       'seconds_per_generation': t_run / max(ran, 1),
       'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
   }
-  log(f'mjxevo: done: champions {np.round(summary["champion_fitness"], 3).tolist()}; '
+  shown = [None if x is None else round(x, 3) for x in summary['champion_fitness']]
+  log(f'mjxevo: done: champions {shown}; '
       f'{summary["seconds_per_generation"]:.2f} s/generation, '
       f'{summary["robot_steps_per_s"]:.3g} robot-steps/s')
   return summary

@@ -7,6 +7,7 @@ change of speed gets its joint kicked to ~160 rad/s in a step, past sim.diverge_
 while one that asks for little stays stable; about 10 random robots in 16 diverge. A slow
 test drives every robot past the limits (kv 10^6).
 """
+import json
 import math
 
 import jax
@@ -75,12 +76,18 @@ def test_champion_is_never_a_diverged_robot(unstable_run):
 
 @pytest.mark.slow
 def test_every_robot_nan_still_completes(tmp_path):
-  """kv 10^6: every robot blows up within its first steps; all are scored 0, nothing NaN."""
+  """kv 10^6: every robot blows up within its first steps; all are scored 0, nothing NaN.
+  A diverged robot is never the champion, so no seed has one: null in metrics.jsonl (strict
+  JSON, no -Infinity) and in the summary."""
   cfg = config.from_dict({**UNSTABLE.to_dict(), 'robot': {'servo_kv': 1e6, 'torque_limit': 1e6},
                           'evolution': {'population': 4, 'generations': 2}})
-  loop.run(cfg, tmp_path / 'run', log=lambda *_: None)
-  rows = runio.read_metrics(tmp_path / 'run')
-  assert len(rows) == 4
+  summary = loop.run(cfg, tmp_path / 'run', log=lambda *_: None)
+  def strict(token):
+    raise AssertionError(f'metrics.jsonl holds {token}, which is not JSON')
+  lines = (tmp_path / 'run' / 'metrics.jsonl').read_text().splitlines()
+  rows = [json.loads(line, parse_constant=strict) for line in lines]
+  assert rows == runio.read_metrics(tmp_path / 'run') and len(rows) == 4
   for r in rows:
     assert r['diverged'] == 4 and r['best'] == r['mean'] == r['std'] == 0.0
-    assert math.isfinite(r['champion'])
+    assert r['champion'] is None
+  assert summary['champion_fitness'] == [None] * len(cfg.run.seeds)

@@ -203,7 +203,9 @@ def champion_table(run_dir: Path) -> np.ndarray:
   n_gen = max(int(r['generation']) for r in rows) + 1
   out = np.full((len(seeds), n_gen), np.nan)
   for r in rows:
-    out[seeds.index(int(r['seed'])), int(r['generation'])] = float(r['champion'])
+    champion = r['champion']  # None while every robot of the seed has diverged
+    out[seeds.index(int(r['seed'])), int(r['generation'])] = (
+        np.nan if champion is None else float(champion))
   return out
 
 
