@@ -147,10 +147,9 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
   best = np.zeros(n, np.float64)
   warn0 = b.warning[..., 1].sum(-1).copy()  # (lastinfo, number) per warning type
   alive = np.arange(n)
-  xy = xy0.copy()  # last good position of each robot
+  good = qpos.copy()  # last good state of each robot: its position scores it
   samples = None
   if every:
-    good = qpos.copy()  # last good state of each robot
     samples = (np.zeros((n, steps // every, qpos.shape[1])),
                np.zeros((n, steps // every, ctrl.shape[1]), np.float32))
   for k in range(steps):
@@ -171,13 +170,12 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
           samples[0][:, k // every:] = good[:, None]
           samples[1][:, k // every:] = ctrl[:, None]
         break
-    xy = np.where(bad[:, None], xy, qpos[:, :2])
-    best = np.maximum(best, np.abs(xy - xy0).max(1))
-    if every:
-      good = np.where(bad[:, None], good, qpos)
-      if (k + 1) % every == 0:
-        samples[0][:, k // every] = good
-        samples[1][:, k // every] = ctrl
+    good = np.where(bad[:, None], good, qpos)
+    best = np.maximum(best, np.abs(good[:, :2] - xy0).max(1))
+    if every and (k + 1) % every == 0:
+      samples[0][:, k // every] = good
+      samples[1][:, k // every] = ctrl
+  xy = good[:, :2]
   final = np.abs(xy - xy0).max(1)
   score = np.asarray(fitness.score(final, best, bad, cfg.sim.fitness))
   return Outcome(score.astype(np.float32), bad, xy), samples
