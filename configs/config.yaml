@@ -30,6 +30,7 @@ run:
   keep_checkpoints: 3
   devices: one          # all: shard the runs over every local (and, distributed, remote) device
   shard: seeds          # seeds: whole populations per device; population: robots split
+  eval_chunks: 0        # evaluate in this many chunks, in turn per device (0: one per device)
   # Several processes (hosts) as one run (README, Scaling out); none of these change results.
   distributed: auto     # auto: with a coordinator or under a multi-task srun step; on; off
   coordinator: ''       # host:port of process 0 ('': MJXEVO_COORDINATOR)

@@ -116,7 +116,8 @@ class EvolutionConfig:
 @dataclass(frozen=True)
 class RunConfig:
   """What to run, how to report and checkpoint it; nothing here changes results but the
-  seeds (and, in the last bits, generations_per_call: see Config.resume_hash)."""
+  seeds (and, in the last bits, generations_per_call and eval_chunks: see
+  Config.resume_hash)."""
 
   seeds: tuple[int, ...] = (0,)
   generations_per_call: int = 1  # generations scanned inside one compiled call
@@ -128,6 +129,11 @@ class RunConfig:
   resume: bool = False  # continue the run in the run folder from its newest checkpoint
   devices: str = 'one'  # 'one' | 'all': shard the runs over every device (distributed.py)
   shard: str = 'seeds'  # with devices=all: split whole populations ('seeds') or robots
+  # Evaluate a generation's seeds × population robots in this many equal chunks, one after
+  # another on each device (k/n each on n devices): bounds device memory, and the same k
+  # evaluates every robot alike on any device count dividing it, to the bit on the CPU with
+  # single-threaded Eigen (train.evaluate_population; README, Scaling out). 0: one per device.
+  eval_chunks: int = 0
   # Several processes (hosts) as one run, JAX's multi-controller runtime (distributed.py).
   # 'auto': when a coordinator is given (here or MJXEVO_COORDINATOR) or under an srun step
   # of several tasks; 'on': always (JAX finds the cluster: SLURM, Open MPI, ...); 'off': never.
@@ -542,6 +548,13 @@ def validate(cfg: Config) -> Config:
   _check(u.devices in ('one', 'all'), 'run.devices', u.devices, "allowed: 'one', 'all'")
   _check(u.shard in ('seeds', 'population'), 'run.shard', u.shard,
          "allowed: 'seeds', 'population'")
+  _in_range('run.eval_chunks', u.eval_chunks, 0, 1_000_000)
+  robots = len(u.seeds) * e.population
+  _check(u.eval_chunks == 0 or robots % u.eval_chunks == 0, 'run.eval_chunks', u.eval_chunks,
+         f'must divide the {len(u.seeds)} × {e.population} = {robots} robots of a generation')
+  _check(u.shard != 'population' or u.eval_chunks == 0 or e.population % u.eval_chunks == 0,
+         'run.eval_chunks', u.eval_chunks,
+         f'with run.shard=population must divide evolution.population ({e.population})')
   _check(u.distributed in ('auto', 'on', 'off'), 'run.distributed', u.distributed,
          "allowed: 'auto', 'on', 'off'")
   check_coordinator('run.coordinator', u.coordinator)

@@ -13,8 +13,13 @@ from mjxevo.config import Config
 from mjxevo.sim import mjx_rollout, mujoco_cpu
 
 
-def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
-  """Fitness of each genome (rows), with the seconds the (compiled) call took."""
+def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray, seeds: int = 0) -> dict:
+  """Fitness of each genome (rows), with the seconds the (compiled) call took.
+
+  ``seeds`` > 0: the rows are a run's seeds × population robots, evaluated in the chunks of
+  ``run.eval_chunks`` as in training (train.evaluate_population), so that each lane gets
+  the program it had there; 0: one batch.
+  """
   genomes = jnp.asarray(genomes, jnp.float32)
   if genomes.ndim != 2 or genomes.shape[1] != exp.controller.genome_size:
     raise ValueError(f'genomes of shape {genomes.shape}, expected (n, {exp.controller.genome_size})')
@@ -23,7 +28,12 @@ def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
   if on_cpu:
     out = mujoco_cpu.evaluate(exp.sim, np.asarray(genomes))
   else:
-    out = jax.tree.map(np.asarray, jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))(genomes))
+    if seeds:
+      out = jax.jit(lambda g: train.evaluate_population(exp, g.reshape(seeds, -1, g.shape[1])))(
+          genomes)
+      out = jax.tree.map(lambda x: np.asarray(x).reshape(len(genomes), *x.shape[2:]), out)
+    else:
+      out = jax.tree.map(np.asarray, jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))(genomes))
   return {'backend': 'mujoco' if on_cpu else 'mjx', 'fitness': out.fitness.tolist(),
           'diverged': out.diverged.tolist(),
           'final_xy': out.final_xy.tolist(), 'seconds': time.perf_counter() - t}
@@ -36,8 +46,10 @@ def evaluate_run(run_dir: Path) -> dict:
   (vectorized and remainder code paths) and between compiled programs, and contacts amplify
   it. Measured after a 30-generation quick run (20 s episodes): the champion scored 4.78 in
   lane 0, where the elite always sits in training, and 4.18–4.78 in the other 63 lanes. So
-  the champion fills the seeds × population batch: its lane-0 result reproduces the saved
-  fitness, and the spread over lanes says how much of it is round-off luck.
+  the champion fills the seeds × population batch, cut into training's ``run.eval_chunks``:
+  its lane-0 result reproduces the saved fitness of a run trained on one device (a sharded
+  run's only where it equals one: tests/test_distributed.py), and the spread over lanes
+  says how much of it is round-off luck.
   """
   cfg = runio.read_config(run_dir)
   exp = train.make_experiment(cfg)
@@ -45,7 +57,7 @@ def evaluate_run(run_dir: Path) -> dict:
   genomes = champs['genomes']
   lanes = 1 if exp.on_host else cfg.evolution.population
   batch = np.repeat(genomes[:, None], lanes, axis=1).reshape(-1, genomes.shape[1])
-  res = evaluate_genomes(exp, batch)
+  res = evaluate_genomes(exp, batch, seeds=0 if exp.on_host else len(genomes))
   fit = np.asarray(res['fitness']).reshape(len(genomes), lanes)
   res = {**res, 'fitness': fit[:, 0].tolist(),
          'diverged': np.asarray(res['diverged']).reshape(len(genomes), lanes)[:, 0].tolist(),

@@ -108,20 +108,86 @@ def make_advance(exp: Experiment):
   return advance
 
 
-def make_step(exp: Experiment, generations: int):
+def _devices(state: EvoState) -> int:
+  """Devices the run state is sharded over (1: unsharded)."""
+  sharding = getattr(state.population, 'sharding', None)
+  return len(sharding.device_set) if sharding is not None else 1
+
+
+def check_chunks(cfg: Config, devices: int):
+  """Every device must get an equal share of run.eval_chunks (config.validate checks the rest)."""
+  k = cfg.run.eval_chunks
+  if k % devices:
+    raise ConfigError(f'run.eval_chunks={k}: a run over {devices} devices needs a multiple of '
+                      f'{devices} (each device evaluates an equal share of the chunks)')
+
+
+def evaluate_population(exp: Experiment, population: jax.Array,
+                        devices: int = 1) -> mjx_rollout.Outcome:
+  """Outcome (seeds, population) of every robot of an (S, P, G) population.
+
+  The robots of every seed are evaluated as flat batches rather than under a vmap over
+  seeds: a second batch axis made every step of XLA's CPU program 30% slower
+  (benchmarks/NOTES.md). ``run.eval_chunks`` = k cuts the seeds × population robots into k
+  chunks along ``run.shard``: chunk g is the g-th 1/k of the flat batch (``seeds``) or the
+  g-th 1/k of every seed's population (``population``). Each chunk is one vmapped batch;
+  over n devices, device d evaluates chunks d·k/n … (d+1)·k/n − 1 — exactly its shard of
+  the run state, so no genome leaves its device — one after another (``lax.map``).
+
+  Why chunks: a device holds one chunk's episode state at a time, which bounds memory for
+  big populations; and XLA's CPU code for the episode depends on the batch size, so a robot
+  rounds alike only in batches of one size. With the same k every robot is evaluated in
+  the same per-chunk program whatever the device count, and a single-device run equals a
+  run over any n dividing k to the bit (with single-threaded Eigen on the CPU;
+  tests/test_distributed.py). k = 0 means one chunk per device.
+  """
+  s, p, _ = population.shape
+  k = exp.cfg.run.eval_chunks or devices
+  c = k // devices  # chunks per device
+  by_population = exp.cfg.run.shard == 'population'
+
+  def to_chunks(x):  # (s, p, ...) → (c, devices · b, ...): row j holds every device's chunk j
+    t = x.shape[2:]
+    if by_population:  # chunk g: robots g·p/k … of every seed, seed-major
+      x = jnp.swapaxes(x.reshape(s, k, p // k, *t), 0, 1)
+    return jnp.swapaxes(x.reshape(devices, c, -1, *t), 0, 1).reshape(c, -1, *t)
+
+  def from_chunks(x):  # the inverse, for (c, devices · b, ...) outcomes
+    t = x.shape[2:]
+    x = jnp.swapaxes(x.reshape(c, devices, -1, *t), 0, 1)
+    if by_population:
+      x = jnp.swapaxes(x.reshape(k, s, p // k, *t), 0, 1)
+    return x.reshape(s, p, *t)
+
+  chunks = to_chunks(population)
+  # Reshapes and transposes only, so that under sharding a device's chunks stay on it (the
+  # partitioner keeps them local; a gather by index would not be).
+  out = jax.lax.map(lambda x: mjx_rollout.evaluate(exp.sim, x), chunks) if c > 1 else \
+      jax.tree.map(lambda x: x[None], mjx_rollout.evaluate(exp.sim, chunks[0]))
+  return jax.tree.map(from_chunks, out)
+
+
+def make_step(exp: Experiment, generations: int, devices: int = 1, mesh=None):
   """jit(scan over ``generations`` of (evaluate all seeds' robots, vmap(advance) over seeds)).
 
-  The robots of every seed are evaluated as one flat batch of seeds × population rather
-  than under a vmap over seeds: a second batch axis made every step of XLA's CPU program
-  30% slower (benchmarks/NOTES.md). Selection and mutation stay vmapped over seeds, so the
+  Evaluation is ``evaluate_population`` on the ``devices`` the state is sharded over (the
+  ``mesh`` it is placed on, if any). Selection and mutation stay vmapped over seeds, so the
   seeds remain independent runs. The old state is donated.
   """
   advance = jax.vmap(make_advance(exp))
+  # run.shard=population: a population's fitness spans the devices, and a mean or std over
+  # it would be summed per device and then across them, in another order than on one
+  # device (1e-7 apart, measured); replicated first (seeds × population floats), every
+  # device reduces the whole row as a single device does.
+  gather = mesh is not None and devices > 1 and exp.cfg.run.shard == 'population'
+  whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec()) if gather else None
 
   def generation(state: EvoState):
-    s, p = state.population.shape[:2]
-    out = mjx_rollout.evaluate(exp.sim, state.population.reshape(s * p, -1))
-    return advance(state, out.fitness.reshape(s, p), out.diverged.reshape(s, p))
+    out = evaluate_population(exp, state.population, devices)
+    fit, diverged = out.fitness, out.diverged
+    if gather:
+      fit, diverged = jax.lax.with_sharding_constraint((fit, diverged), whole)
+    return advance(state, fit, diverged)
 
   def many(state):
     state, metrics = jax.lax.scan(lambda st, _: generation(st), state, None, length=generations)
@@ -167,7 +233,10 @@ def compile_step(exp: Experiment, state: EvoState, generations: int):
   if exp.on_host:
     compiled = _HostStep(exp, state, generations)
   else:
-    compiled = make_step(exp, generations).lower(state).compile()
+    devices = _devices(state)
+    check_chunks(exp.cfg, devices)
+    mesh = getattr(state.population.sharding, 'mesh', None)
+    compiled = make_step(exp, generations, devices, mesh).lower(state).compile()
   return compiled, time.perf_counter() - t
 
 

@@ -40,9 +40,9 @@ def test_unknown_command_and_missing_run_folder(tmp_path):
 
 
 def test_train_then_eval_json(tmp_path):
-  run = tmp_path / 'run'
+  run = tmp_path / 'run'  # in 2 chunks, which eval takes from the run's config
   r = mjxevo('train', 'generations=2', 'population=4', 'sim.episode_s=0.5', 'seeds=[3]',
-             'run.progress=false', f'hydra.run.dir={run}', timeout=300)
+             'run.eval_chunks=2', 'run.progress=false', f'hydra.run.dir={run}', timeout=300)
   assert r.returncode == 0, r.stderr
   r = mjxevo('eval', str(run), '--json', timeout=300)
   assert r.returncode == 0, r.stderr

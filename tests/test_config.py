@@ -97,6 +97,8 @@ BAD_RANGE = {
     'run.resume': st.sampled_from([0, 1, 'yes', None]),
     'run.devices': other_text('one', 'all'),
     'run.shard': other_text('seeds', 'population'),
+    # must divide the 1 seed × 200 robots of the default config
+    'run.eval_chunks': st.one_of(ints_outside(0, 10**6), st.sampled_from([3, 7, 400, 999_999])),
     'run.distributed': other_text('auto', 'on', 'off'),
     'run.coordinator': st.one_of(
         st.sampled_from(['localhost', 'node:', ':1234', 'node:0', 'node:65536', 'node:http',

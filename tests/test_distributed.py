@@ -19,27 +19,37 @@ sys.path.insert(0, {tests!r})
 import numpy as np
 from conftest import small_config
 from mjxevo import train, distributed
-cfg = small_config(evolution={{'population': 8, 'generations': 2}}, sim={{'episode_s': 1.0}})
-exp = train.make_experiment(cfg)
 out = {{}}
-for mode in {modes!r}:
+for mode in {modes!r}:  # 'single' or a shard axis, then ':k' for run.eval_chunks=k
+  where, _, chunks = mode.partition(':')
+  run = {{'eval_chunks': int(chunks or 0), 'shard': 'seeds' if where == 'single' else where}}
+  if where == 'single' and {axis!r}:
+    run['shard'] = {axis!r}  # a single device cuts its chunks along run.shard too
+  cfg = small_config(evolution={{'population': 8, 'generations': {gens}}},
+                     sim={{'episode_s': 1.0}}, run=run)
+  exp = train.make_experiment(cfg)
   st = train.init_states(exp)
-  if mode != 'single':
-    st = distributed.place(st, distributed.make_mesh('all'), mode)
-  c, _ = train.compile_step(exp, st, 2)
+  if where != 'single':
+    st = distributed.place(st, distributed.make_mesh('all'), where)
+  c, _ = train.compile_step(exp, st, {gens})
   r = train.run_call(c, st)
   out[mode] = {{k: np.asarray(v).tolist() for k, v in r.metrics.items()}}
   out[mode]['champion'] = np.asarray(r.state.champion).tolist()
+  out[mode]['population'] = np.asarray(r.state.population).tolist()
   out[mode]['sharding'] = str(r.state.population.sharding.spec
                               if hasattr(r.state.population.sharding, 'spec') else 'single')
 print(json.dumps(out))
 '''
 
+# XLA's CPU dots on one thread: Eigen's multi-threaded kernels round differently when the
+# devices of one process share XLA's thread pool (see assert_close).
+ONE_THREAD = '--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1'
 
-def run_on_devices(n, modes):
-  env = {**os.environ, 'XLA_FLAGS': f'--xla_force_host_platform_device_count={n}',
-         'JAX_PLATFORMS': 'cpu'}
-  code = SCRIPT.format(tests=str(Path(__file__).parent), modes=list(modes))
+
+def run_on_devices(n, modes, gens=2, flags='', axis=''):
+  env = {**os.environ, 'JAX_PLATFORMS': 'cpu',
+         'XLA_FLAGS': f'--xla_force_host_platform_device_count={n} {flags}'.strip()}
+  code = SCRIPT.format(tests=str(Path(__file__).parent), modes=list(modes), gens=gens, axis=axis)
   r = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
                      timeout=600)
   assert r.returncode == 0, r.stderr[-2000:]
@@ -47,7 +57,7 @@ def run_on_devices(n, modes):
 
 
 def assert_close(a, b):
-  """Agreement to float32 round-off, not bitwise: why identity is out of reach (issue 6).
+  """Agreement to float32 round-off, not bitwise, by default: why (issue 6).
 
   Measured on this CPU backend (AVX-512, 2 virtual devices; population 8, 2 seeds, 1 s
   episodes), evaluating the same 16 genomes:
@@ -56,26 +66,32 @@ def assert_close(a, b):
   - A device of a 2-device run computes differently from one device given the same 8
     genomes, because of Eigen's multi-threaded dot kernels (XLA's intra-op pool is shared
     by the devices); with ``--xla_cpu_multi_thread_eigen=false`` the two agree to the bit.
-  - Even single-threaded, a robot's float32 result depends on the batch it is evaluated in:
-    against batches of 8, batches of 12/16/20/24/32 differ in 8/6/13/7/32 of their lanes,
-    by up to 6e-5 relative (multi-threaded, one genome copied into 16 lanes: lanes 8-15
-    leave lane 0's trajectory at step 13 of 100). No padding or shard size (multiples of
-    8 or 16) removes this. The op was not isolated: each MJX stage jitted alone, plain and
-    batched dots and the transcendental ops are lane-invariant; the dependence appears only
-    in the whole fused episode, whose emitted code depends on the batch shape.
-  A single-device run evaluates seeds × population robots in one batch, a run over k
-  devices k batches of 1/k of it, so they round differently, and contact dynamics amplify
-  round-off over an episode: one evaluation's fitnesses differed by up to 8e-5 (relative),
-  best and mean by up to 4e-5 after two generations. Identity would need both
-  single-threaded Eigen and the single-device run evaluating in device-sized chunks
-  (lax.map over k batches of 1/k: bitwise equal to the k-device run, measured), i.e. a
-  single-device program that runs its batch in sequential pieces (on a GPU, a fraction of
-  the batch at a time) for a test's sake; not done.
+  - Even single-threaded, a robot's float32 result depends on the size of the batch it is
+    evaluated in: against batches of 8, batches of 12/16/20/24/32 differ in 8/6/13/7/32 of
+    their lanes, by up to 6e-5 relative (multi-threaded, one genome copied into 16 lanes:
+    lanes 8-15 leave lane 0's trajectory at step 13 of 100). No padding or shard size
+    (multiples of 8 or 16) removes this. The op was not isolated: each MJX stage jitted
+    alone, plain and batched dots and the transcendental ops are lane-invariant; the
+    dependence appears only in the whole fused episode, whose emitted code depends on the
+    batch shape.
+  A single-device run of the default ``run.eval_chunks=0`` (one chunk per device)
+  evaluates seeds × population robots in one batch, a run over k devices k batches of 1/k
+  of it, so they round differently, and contact dynamics amplify round-off over an
+  episode: best and mean differ by up to 4e-5 (relative) after two generations. The same
+  ``run.eval_chunks`` on both removes the second cause, single-threaded Eigen the first:
+  then they are equal to the bit (test_chunked_single_device_run_equals_sharded_run).
   """
   import numpy as np
   for k in ('best', 'mean', 'champion_fitness', 'champion'):
     np.testing.assert_allclose(a[k], b[k], rtol=1e-3, atol=1e-5, err_msg=k)
   assert a['diverged'] == b['diverged']
+
+
+def assert_same(a, b):
+  """Metrics, champions and next populations identical to the bit."""
+  import numpy as np
+  for k in ('best', 'mean', 'std', 'champion_fitness', 'diverged', 'champion', 'population'):
+    np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
 
 
 def test_seed_sharded_run_matches_single_device():
@@ -84,11 +100,40 @@ def test_seed_sharded_run_matches_single_device():
   assert_close(out['seeds'], out['single'])
 
 
+def test_chunked_single_device_run_equals_sharded_run():
+  """One device evaluating 2 chunks = 2 devices evaluating 1 each, over 3 generations.
+
+  With single-threaded Eigen (ONE_THREAD) each chunk runs the program each device of the
+  sharded run runs, on the same 8 robots, in the same lanes. Measured 2026-12-12 (this
+  2-core CPU): both equal to the bit in every metric, champion and population over 3
+  generations, for run.shard=seeds and =population; the unchunked single-device run differs
+  from them from the first generation on (best of seed 1 by 1.4e-5 relative, mean by
+  2.5e-6). The
+  sharded run's genomes never leave their device (XLA's partitioned program has no
+  collective before the episode). With XLA's default multi-threaded Eigen the chunked run
+  still differs from the sharded one (after 3 generations best by 1.1e-6, mean by 9.4e-4,
+  std by 3.1e-2 relative; champions and populations equal).
+  """
+  out = run_on_devices(2, ['single:2', 'seeds'], gens=3, flags=ONE_THREAD)
+  assert out['seeds']['sharding'] in ("PartitionSpec('devices',)", "P('devices',)")
+  assert len(out['seeds']['best'][0]) == 3
+  assert_same(out['single:2'], out['seeds'])
+
+
 @pytest.mark.slow
 def test_population_sharded_run_matches_single_device():
   out = run_on_devices(2, ['single', 'population'])
   assert out['population']['sharding'] in ("PartitionSpec(None, 'devices')", "P(None, 'devices')")
   assert_close(out['population'], out['single'])
+
+
+@pytest.mark.slow
+def test_chunked_single_device_run_equals_population_sharded_run():
+  """As above with run.shard=population: a chunk is half of each seed's population."""
+  out = run_on_devices(2, ['single:2', 'population'], gens=3, flags=ONE_THREAD,
+                       axis='population')
+  assert out['population']['sharding'] in ("PartitionSpec(None, 'devices')", "P(None, 'devices')")
+  assert_same(out['single:2'], out['population'])
 
 
 UNEVEN = r'''
@@ -120,6 +165,25 @@ def test_uneven_seed_or_population_split_and_bad_axis_are_refused_clearly():
   assert lines[-2].startswith("run.shard='rows': allowed")
   assert lines[-1] == ('evolution.population=7 cannot be split evenly over 2 devices; use a '
                        'multiple of 2')
+
+
+def test_eval_chunks_that_do_not_fit_are_refused_in_one_line():
+  from mjxevo import train
+  with pytest.raises(ConfigError) as e:
+    config.from_dict({'evolution': {'population': 8}, 'run': {'seeds': [0, 1], 'eval_chunks': 3}})
+  assert str(e.value) == 'run.eval_chunks=3: must divide the 2 × 8 = 16 robots of a generation'
+  with pytest.raises(ConfigError) as e:
+    config.from_dict({'evolution': {'population': 8}, 'run': {
+        'seeds': [0, 1], 'eval_chunks': 16, 'shard': 'population'}})
+  assert str(e.value) == ('run.eval_chunks=16: with run.shard=population must divide '
+                          'evolution.population (8)')
+  cfg = config.from_dict({'evolution': {'population': 8}, 'run': {'seeds': [0, 1, 2, 3],
+                                                                  'eval_chunks': 2}})
+  train.check_chunks(cfg, 2)
+  with pytest.raises(ConfigError) as e:
+    train.check_chunks(cfg, 4)
+  assert str(e.value) == ('run.eval_chunks=2: a run over 4 devices needs a multiple of 4 (each '
+                          'device evaluates an equal share of the chunks)')
 
 
 def test_mesh_choices():
