@@ -32,16 +32,16 @@ info)
   date -u | tee -a $R/gpu.txt; pack ;;
 train1)  # issue 3: one seed at the paper's settings (population 200, 60 s, 6,000 steps)
   for e in ${EXPS:-hexapod universal bumps}; do
-    train ${e}-mod1 ${T1:-150} experiment=$e controller=modular seeds=[0] generations=2
+    train ${e}-mod1 ${T1:-150} experiment=$e controller=modular seeds=[0] generations=2 ${TOVR:-}
   done ;;
 train10)  # Figure 6's unit: 10 seeds in one call
   for c in ${CTRLS:-modular nonmodular}; do for e in ${EXPS:-hexapod universal bumps}; do
-    train ${e}-${c}10 ${T10:-150} experiment=$e controller=$c seeds=[0,1,2,3,4,5,6,7,8,9] generations=2
+    train ${e}-${c}10 ${T10:-150} experiment=$e controller=$c seeds=[0,1,2,3,4,5,6,7,8,9] generations=2 ${TOVR:-}
   done; done ;;
 profile)  # issue 8: kernels per step, busy against wall time
   for e in ${PEXPS:-flat}; do
     echo "== profile $e" | tee -a $R/summary.log
-    timeout ${TP:-120} python3 -m benchmarks.profile_step experiment=$e --robots 200,2000 --steps 200 \
+    timeout ${TP:-120} python3 -m benchmarks.profile_step experiment=$e ${POVR:-} --robots 200,2000 --steps 200 \
       --json $R/profile-$e.json 2>&1 | quiet | tee $R/profile-$e.log | head -24 | tee -a $R/summary.log
     pack
   done ;;
@@ -51,9 +51,24 @@ flags)  # issue 8: XLA's command buffers (CUDA graphs) around the while loops
   bench nocb ${TB:-90} "--xla_gpu_enable_command_buffer=" --steps 1000 --sizes 200,2000
   bench ls4 ${TB:-90} "" sim.ls_iterations=4 --steps 1000 --sizes 200,2000
   bench ls4cb ${TB:-90} "$CB_WHILE" sim.ls_iterations=4 --steps 1000 --sizes 200,2000 ;;
+ls8)  # the step as of the H100 round (MJX's line search, cap 8), on this machine
+  bench ls8 ${TB:-90} "" sim.linesearch=mjx sim.ls_iterations=8 --steps 1000 --sizes 200,2000 ;;
+exact)  # issue 8: sim.linesearch=exact (sim/solver.py) against MJX's line search, same machine
+  bench ls4 ${TB:-90} "" --steps 1000 --sizes 200,2000,4000
+  bench exact ${TB:-90} "" sim.linesearch=exact --steps 1000 --sizes 200,2000,4000
+  bench exact-sphere ${TB:-90} "" sim.linesearch=exact robot.foot=sphere --steps 1000 --sizes 200,2000,4000 ;;
+linsolve)  # issue 8: how the Newton and implicit systems are solved, with linesearch=exact
+  for ls in ${LINSOLVES:-cholesky unrolled elimination}; do
+    bench exact-$ls ${TB:-90} "" sim.linesearch=exact sim.linsolve=$ls --steps 1000 --sizes 200,2000,4000
+  done ;;
+peer)  # the CPU MuJoCo peer on all host cores, same work as the MJX rows
+  echo "== peer" | tee -a $R/summary.log
+  timeout ${TB:-90} python3 -m mjxevo.cli bench ${PEEROVR:-} --steps 1000 --sizes 200,2000,4000 \
+    --no-mjx-cpu --json $R/bench-peer.json 2>&1 | quiet | tee $R/bench-peer.log \
+    | tail -6 | tee -a $R/summary.log; pack ;;
 diverge)  # issue 8: 10,000 random genomes × 6,000 steps, divergence count
   for e in ${DEXPS:-flat hexapod universal bumps}; do
-    bench diverge-$e ${TD:-120} "${DFLAGS:-}" experiment=$e --steps 6000 --sizes 10000 --repeats 1
+    bench diverge-$e ${TD:-120} "${DFLAGS:-}" experiment=$e ${DOVR:-} --steps 6000 --sizes 10000 --repeats 1
   done ;;
 esac; done
 pack

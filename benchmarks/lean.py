@@ -92,10 +92,11 @@ VARIANTS = {
     'train_5gen_state': trainstep(5),
     'plain_iter2_ls4': plain('state', iterations=2, ls_iterations=4),
     'plain_iter1': plain('state', iterations=1),
-    'plain_cg': plain('state', solver='cg'),
+    'plain_cg': plain('state', solver='cg', linesearch='mjx'),
     'plain_mjx_step': plain('state', mjx_step=True),
-    'plain_elliptic': plain('state', cone='elliptic'),
-    'plain_elliptic_16': plain('state', cone='elliptic', iterations=16, ls_iterations=16),
+    'plain_elliptic': plain('state', cone='elliptic', linesearch='mjx'),
+    'plain_elliptic_16': plain('state', cone='elliptic', iterations=16, ls_iterations=16,
+                               linesearch='mjx'),
     'plain_unroll8': plain('state', unroll=8),
 }
 

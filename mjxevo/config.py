@@ -77,6 +77,10 @@ class SimConfig:
   solver: str = 'newton'  # 'newton' | 'cg'
   iterations: int = 4
   ls_iterations: int = 4  # benchmarks/NOTES.md §2b: 8 ran 4 trips that changed nothing
+  # benchmarks/NOTES.md §2c: 'exact' (sim/solver.py) steps 3× as fast on the GPU as 'mjx'
+  # (MJX's own zoom search, ls_iterations trips); linsolve applies to 'exact' only.
+  linesearch: str = 'exact'  # 'exact' | 'mjx'
+  linsolve: str = 'elimination'  # 'elimination' | 'cholesky'
   integrator: str = 'implicitfast'  # 'euler' | 'implicitfast'
   cone: str = 'pyramidal'
   fitness: str = 'final'  # 'final': Chebyshev distance at the end; 'max': over the episode
@@ -514,11 +518,20 @@ def validate(cfg: Config) -> Config:
   _check(s.solver in ('newton', 'cg'), 'sim.solver', s.solver, "allowed: 'newton', 'cg'")
   _in_range('sim.iterations', s.iterations, 1, 1000)
   _in_range('sim.ls_iterations', s.ls_iterations, 1, 1000)
+  _check(s.linesearch in ('exact', 'mjx'), 'sim.linesearch', s.linesearch,
+         "allowed: 'exact', 'mjx'")
+  _check(s.linsolve in ('elimination', 'cholesky'), 'sim.linsolve', s.linsolve,
+         "allowed: 'elimination', 'cholesky'")
   _check(s.integrator in ('euler', 'implicitfast'), 'sim.integrator', s.integrator,
          "allowed: 'euler', 'implicitfast'")
   _check(s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone,
          "allowed: 'pyramidal', 'elliptic'")
   _check(s.fitness in ('final', 'max'), 'sim.fitness', s.fitness, "allowed: 'final', 'max'")
+  if s.backend == 'mjx' and s.linesearch == 'exact':  # its cost is piecewise quadratic only so
+    _check(s.solver == 'newton', 'sim.solver', s.solver,
+           "sim.linesearch=exact needs 'newton' (or set sim.linesearch=mjx)")
+    _check(s.cone == 'pyramidal', 'sim.cone', s.cone,
+           "sim.linesearch=exact needs 'pyramidal' (or set sim.linesearch=mjx)")
   _check(s.backend in ('mjx', 'mujoco'), 'sim.backend', s.backend, "allowed: 'mjx', 'mujoco'")
   _in_range('sim.unroll', s.unroll, 1, 1000)
   _check(0 <= s.threads <= 4096, 'sim.threads', s.threads, 'allowed: 0..4096 (0: all cores)')

@@ -153,6 +153,12 @@ def write_config(run_dir: Path, cfg: Config, xml: str):
   atomic_write_bytes(Path(run_dir) / 'model.xml', xml.encode())
 
 
+# Keys added after runs were written: a saved config without one ran as the value here, not
+# as today's default (sim.linesearch: MJX's own solver until 2026-12-12, benchmarks/NOTES.md
+# §2c), so that such a run resumes and re-evaluates on the physics it was trained on.
+SETTINGS_BEFORE_KEY = {('sim', 'linesearch'): 'mjx'}
+
+
 def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
   """The Config of a config.json (or checkpoint) document; RunError if it is not one."""
   fmt = doc.get('format') if isinstance(doc, dict) else None
@@ -161,8 +167,12 @@ def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
                    f'version reads {", ".join(map(str, formats))})')
   if not isinstance(doc.get('config'), dict):
     raise RunError(f'{where}: corrupt (no config)')
+  raw = doc['config']
+  for (section, key), then in SETTINGS_BEFORE_KEY.items():
+    if isinstance(raw.get(section), dict) and key not in raw[section]:
+      raw = {**raw, section: {**raw[section], key: then}}
   try:
-    return config_lib.from_dict(doc['config'])
+    return config_lib.from_dict(raw)
   except ConfigError as e:
     raise RunError(f'{where}: its config is not valid for this mjxevo ({e})') from None
 

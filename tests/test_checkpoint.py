@@ -323,3 +323,15 @@ def test_crash_point_kills_at_the_named_hit(tmp_path):
   env['MJXEVO_CRASH_AT'] = 'elsewhere'
   p = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True)
   assert p.returncode == 0 and p.stdout.split() == ['0', '1', '2']
+
+
+def test_config_written_before_the_exact_line_search_keeps_mjx_s(tmp_path):
+  """A config.json from before sim.linesearch existed ran MJX's own solver; read back it
+  says so (resume and eval then step the physics it was trained on), not today's default."""
+  runio.write_config(tmp_path, CFG, '<mujoco/>')
+  path = tmp_path / 'config.json'
+  doc = json.loads(path.read_text())
+  assert runio.read_config(tmp_path).sim.linesearch == 'exact'
+  del doc['config']['sim']['linesearch'], doc['config']['sim']['linsolve']
+  path.write_text(json.dumps(doc))
+  assert runio.read_config(tmp_path).sim.linesearch == 'mjx'

@@ -68,6 +68,8 @@ BAD_RANGE = {
     'sim.ls_iterations': ints_outside(1, 1000),
     'sim.integrator': other_text('euler', 'implicitfast'),
     'sim.cone': other_text('pyramidal', 'elliptic'),
+    'sim.linesearch': other_text('exact', 'mjx'),
+    'sim.linsolve': other_text('elimination', 'cholesky'),
     'sim.fitness': other_text('final', 'max'),
     'sim.diverge_speed': nonpositive(),
     'sim.diverge_height': nonpositive(),

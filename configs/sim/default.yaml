@@ -4,7 +4,9 @@ dt: 0.01
 episode_s: 60.0
 solver: newton
 iterations: 4
-ls_iterations: 4  # a cap; the search stops at its tolerance first (NOTES.md §2b): 1.3× on the GPU
+ls_iterations: 4  # linesearch=mjx only: a cap; the search stops at its tolerance first (NOTES.md §2b)
+linesearch: exact  # exact: sim/solver.py, 3× as fast on the GPU; mjx: MJX's zoom search (NOTES.md §2c)
+linsolve: elimination  # linesearch=exact: how the Newton and implicit systems are solved (or cholesky)
 integrator: implicitfast
 cone: pyramidal
 fitness: final

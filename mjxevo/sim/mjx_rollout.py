@@ -18,6 +18,7 @@ benchmarks/NOTES.md §1).
 """
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -38,6 +39,7 @@ from mujoco.mjx._src import solver as _mjx_solver
 from mujoco.mjx._src import support as _mjx_support
 
 from mjxevo import fitness
+from mjxevo.sim import solver as _solver
 from mjxevo.config import Config
 from mjxevo.controllers import Controller
 from mjxevo.robots import table
@@ -83,8 +85,11 @@ def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
   model = mjx.put_model(mj_model, device=device)
   # Jitted: eager mjx.forward dispatches op by op and took 38–100 s on a 2-core CPU.
-  data0 = jax.jit(forward)(model, mjx.make_data(model, device=device))
-  return Simulator(model, data0, spec.qpos_adr, controller, cfg, make_step(mj_model))
+  step = make_step(mj_model, cfg.sim.linesearch, cfg.sim.linsolve)
+  solve = (functools.partial(_solver.solve, linsolve=cfg.sim.linsolve)
+           if cfg.sim.linesearch == 'exact' else None)
+  data0 = jax.jit(lambda m, d: forward(m, d, solve))(model, mjx.make_data(model, device=device))
+  return Simulator(model, data0, spec.qpos_adr, controller, cfg, step)
 
 
 # As ints: a jax array compared with a pybind enum is a scalar False, not elementwise.
@@ -93,22 +98,36 @@ _EULER = int(mujoco.mjtIntegrator.mjINT_EULER)
 _IMPLICITFAST = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
 
 
-def make_step(mj_model):
+def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'elimination'):
   """physics_step where it corrects mjx.step: capsule–plane contact frames, and
-  implicitfast with force-limited actuators; mjx.step where neither applies."""
+  implicitfast with force-limited actuators; mjx.step where neither applies.
+
+  ``linesearch='exact'``: the constraint solve of sim/solver.py (exact line search, the
+  Newton loop unrolled) instead of MJX's; the model must allow it (solver.supports).
+  """
   frames = has_plane_capsule(mj_model)
   integrator = int(mj_model.opt.integrator)
   limited = np.asarray(mj_model.actuator_forcelimited, bool)
   clamp = integrator == _IMPLICITFAST and limited.any()
-  if not (frames or clamp):
-    return mjx.step
+  if linesearch == 'exact':
+    why = _solver.supports(mj_model)
+    if why:
+      raise ValueError(why)
+    solve = functools.partial(_solver.solve, linsolve=linsolve)
+    spd = functools.partial(_solver.spd_solve, method=linsolve)
+  elif linesearch == 'mjx':
+    solve, spd = _mjx_solver.solve, None
+    if not (frames or clamp):
+      return mjx.step
+  else:
+    raise ValueError(f"sim.linesearch={linesearch!r}: allowed 'mjx', 'exact'")
   if integrator not in (_IMPLICITFAST, _EULER):
     raise ValueError(f'integrator {mujoco.mjtIntegrator(integrator).name}: physics_step '
                      'supports implicitfast and Euler (sim.integrator)')
   lo, hi = (np.where(limited, mj_model.actuator_forcerange[:, i], np.nan) for i in (0, 1))
 
   def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    return physics_step(m, d, lo, hi)
+    return physics_step(m, d, lo, hi, solve, spd)
 
   return step
 
@@ -151,9 +170,12 @@ def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   return d.tree_replace({'_impl.contact': c.replace(frame=frame)})
 
 
-def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+def forward(m: mjx.Model, d: mjx.Data, solve=None) -> mjx.Data:
   """mjx.forward (mjx/_src/forward.py, its fwd_position inlined) with the C engine's
-  capsule–plane contact frames set between collision and the constraint rows."""
+  capsule–plane contact frames set between collision and the constraint rows.
+
+  ``solve``: the constraint solver, (m, d) -> d (default MJX's; sim/solver.solve).
+  """
   d = _mjx_smooth.kinematics(m, d)
   d = _mjx_smooth.com_pos(m, d)
   d = _mjx_smooth.camlight(m, d)
@@ -172,18 +194,19 @@ def forward(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   d = _mjx_forward.fwd_acceleration(m, d)
   if d._impl.efc_J.size == 0:
     return d.replace(qacc=d.qacc_smooth)
-  d = _mjx_solver.solve(m, d)
+  d = (solve or _mjx_solver.solve)(m, d)
   return _mjx_sensor.sensor_acc(m, d)
 
 
-def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi) -> mjx.Data:
+def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
+                 spd_solve=None) -> mjx.Data:
   """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames), and
   implicitfast as in mjd_actuator_vel.
 
   A clamped actuator force (at or beyond its forcerange; NaN bounds: not limited) has no
   velocity derivative, so its row of the actuator moment is left out of qDeriv.
   """
-  d = forward(m, d)
+  d = forward(m, d, solve)
   if int(m.opt.integrator) == _EULER:
     return _mjx_forward.euler(m, d)
   f = d.actuator_force
@@ -192,8 +215,12 @@ def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi) -> mjx.Data:
   free = d.tree_replace({'_impl.actuator_moment': jnp.where(clamped[:, None], 0.0, moment)})
   qderiv = _mjx_derivative.deriv_smooth_vel(m, free)
   qm = _mjx_support.full_m(m, d) if _mjx_support.is_sparse(m) else d._impl.M
-  qh, _ = jax.scipy.linalg.cho_factor(qm - m.opt.timestep * qderiv)
-  qacc = jax.scipy.linalg.cho_solve((qh, False), d.qfrc_smooth + d.qfrc_constraint)
+  a, rhs = qm - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint
+  if spd_solve is None:
+    qh, _ = jax.scipy.linalg.cho_factor(a)
+    qacc = jax.scipy.linalg.cho_solve((qh, False), rhs)
+  else:
+    qacc = spd_solve(a, rhs)
   return _mjx_forward._advance(m, d, d.act_dot, qacc)
 
 

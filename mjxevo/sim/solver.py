@@ -1,0 +1,182 @@
+"""MJX's Newton constraint solver as straight-line code (``sim.linesearch=exact``).
+
+Why: on the GPU the MJX step is a chain of ~630 small kernels, and ~400 of them are the
+line search (benchmarks/NOTES.md §2b): MJX's zoom search (mjx/_src/solver.py
+``_linesearch``) is a scan of ``ls_iterations`` trips, each a ``lax.cond`` that under vmap
+computes every trip for every robot, and the Newton loop around it is a ``while_loop``
+whose every trip is a host round trip. Here both become straight-line code:
+
+- **Exact line search.** With pyramidal cones and no friction loss, the solver's cost
+  along the search direction p is a convex piecewise quadratic in the step α
+  (MuJoCo's Newton solver, engine_solver.c, minimises the same function):
+  f(α) = gauss(α) + Σ_i ½ D_i (Jaref_i + α Jv_i)² [Jaref_i + α Jv_i < 0], with
+  equality rows always active. Its derivative is piecewise linear and non-decreasing,
+  with breaks at b_i = −Jaref_i / Jv_i. Evaluating the derivative at every break (an
+  (nefc × nefc) elementwise product and sum: one fused kernel) brackets the minimiser
+  between two adjacent breaks, where the active set is fixed and the derivative linear:
+  one division gives the minimiser. MJX's and the C engine's searches stop within a
+  tolerance of the same point (``ls_tolerance``), so this is the limit they approach.
+- **Fixed trip count.** The Newton loop runs ``iterations`` trips, unrolled up to
+  ``UNROLL_MAX``; a robot whose solve has converged (MJX's own tests: improvement or
+  gradient below ``tolerance``) keeps its solution, as under MJX's vmapped ``while_loop``,
+  which also computes every trip for every robot of the batch until the slowest converges.
+- **Small SPD solves by elimination** (``sim.linsolve``, :func:`spd_solve`): the Newton
+  Hessians, and the implicit integrator's matrix in mjx_rollout.physics_step, without
+  cuSOLVER/cuBLAS calls (their pointer set-up and copies were ~12 kernels a solve).
+
+Together: 630 kernels a step → 171, 2.2–3.3× the robot-steps/s on an H100 (NOTES.md §2c).
+Everything else — warm start, constraint update, the Hessian's terms, the convergence tests —
+is MJX's own code (``mujoco.mjx._src.solver``), so the solution differs from MJX's only by
+where the line search stops and by round-off: in float64 at 100 iterations both are
+``mj_step``'s to 1e-13 (tests/test_solver.py). Re-check on a mujoco-mjx upgrade: this uses
+MJX's private solver pieces.
+"""
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import mujoco
+from mujoco import mjx
+from mujoco.mjx._src import solver as _mjx
+from mujoco.mjx._src import support as _support
+from mujoco.mjx._src.types import DisableBit
+
+
+# Newton loops of at most this many trips are unrolled (the project's 4; a GPU then runs the
+# step as one chain of kernels); longer ones are a scan, which compiles once.
+UNROLL_MAX = 8
+
+
+def supports(mj_model) -> str | None:
+  """None if the exact line search applies to this model, else why not (one line)."""
+  if mj_model.opt.solver != mujoco.mjtSolver.mjSOL_NEWTON:
+    return 'sim.linesearch=exact needs sim.solver=newton'
+  if mj_model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
+    return 'sim.linesearch=exact needs sim.cone=pyramidal (an elliptic cone is not piecewise quadratic)'
+  if np.any(mj_model.dof_frictionloss > 0) or np.any(mj_model.tendon_frictionloss > 0):
+    return 'sim.linesearch=exact does not support friction loss (its cost is not piecewise quadratic)'
+  return None
+
+
+def exact_step(jaref, jv, efc_d, always, g1, g2):
+  """argmin over α of g1 α + g2 α² + Σ_i ½ D_i (Jaref_i + α Jv_i)² [active_i(α)].
+
+  ``always``: rows that are active whatever their sign (equality rows). One robot; vmap
+  for more. Returns 0 where the direction is zero (g2 = 0 and no constraint slope).
+  """
+  djv = efc_d * jv
+  dtype = jaref.dtype
+
+  def slope(alpha):  # f'(α) at each α of a vector
+    x = jaref[None, :] + alpha[:, None] * jv[None, :]
+    act = (x < 0) | always[None, :]
+    return g1 + 2 * g2 * alpha + jnp.sum(jnp.where(act, djv[None, :] * x, 0.0), axis=-1)
+
+  breaks = (jv != 0) & ~always
+  b = jnp.where(breaks, -jaref / jnp.where(breaks, jv, 1), 0.0)
+  s = slope(b)
+  inf = jnp.asarray(jnp.inf, dtype)
+  lo = jnp.max(jnp.where(breaks & (s <= 0), b, -inf))
+  hi = jnp.min(jnp.where(breaks & (s >= 0), b, inf))
+  # A point strictly between lo and hi, where no row changes sides; the offset of 1 (or
+  # |bound|, so that it is not lost to rounding) only picks the side of a single bound.
+  fin_lo, fin_hi = jnp.isfinite(lo), jnp.isfinite(hi)
+  mid = jnp.where(fin_lo & fin_hi, 0.5 * (lo + hi),
+                  jnp.where(fin_lo, lo + jnp.maximum(1.0, jnp.abs(lo)),
+                            jnp.where(fin_hi, hi - jnp.maximum(1.0, jnp.abs(hi)), 0.0)))
+  act = ((jaref + mid * jv) < 0) | always
+  a = g1 + jnp.sum(jnp.where(act, djv * jaref, 0.0))
+  c = 2 * g2 + jnp.sum(jnp.where(act, djv * jv, 0.0))
+  alpha = jnp.where(c > 0, -a / jnp.where(c > 0, c, 1), 0.0)
+  # Rounding may put the linear piece's root a hair outside its bracket.
+  return jnp.clip(alpha, lo, hi)
+
+
+def spd_solve(a, b, method: str = 'elimination'):
+  """x with a x = b for one small symmetric positive definite matrix (vmap for more).
+
+  'cholesky': jax.scipy's factor and solve, as MJX (on the GPU cuSOLVER's batched potrf
+  and cuBLAS's trsm with their pointer set-up: ~12 kernels a solve). 'elimination':
+  Gauss–Jordan on [a | b] without pivoting (stable for SPD matrices), one fused rank-one
+  update per column: nv kernels (10–14 here), 1.5× the step's speed at 200 robots on an
+  H100 (benchmarks/NOTES.md §2c; a Cholesky written out entry by entry came between).
+  """
+  n = a.shape[-1]
+  if method == 'cholesky':
+    return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b)
+  if method == 'elimination':
+    aug = jnp.concatenate([a, b[:, None]], axis=1)
+    rows = jnp.arange(n)[:, None]
+    for k in range(n):
+      row = aug[k] / aug[k, k]
+      aug = jnp.where(rows == k, row[None, :], aug - aug[:, k:k + 1] * row[None, :])
+    return aug[:, n]
+  raise ValueError(f"sim.linsolve={method!r}: allowed 'cholesky', 'elimination'")
+
+
+def _update_gradient(m: mjx.Model, d: mjx.Data, ctx: _mjx.Context, linsolve: str):
+  """MJX's _update_gradient for Newton and pyramidal cones, its solve by spd_solve."""
+  impl = d._impl
+  grad = ctx.Ma - d.qfrc_smooth - ctx.qfrc_constraint
+  h = (impl.efc_J.T * impl.efc_D * ctx.active) @ impl.efc_J
+  h = _support.full_m(m, d) + h
+  h = 0.5 * (h + h.T)  # as MJX: symmetric to round-off before the factorisation
+  return ctx.replace(grad=grad, Mgrad=spd_solve(h, grad, linsolve))
+
+
+def _linesearch(m: mjx.Model, d: mjx.Data, ctx: _mjx.Context) -> _mjx.Context:
+  """MJX's _linesearch (same quadratics, same update), with the step from exact_step."""
+  impl = d._impl
+  mv = _support.mul_m(m, d, ctx.search)
+  jv = impl.efc_J @ ctx.search
+  # The Gauss term along the line, as MJX's quad_gauss[1:] (solver.py).
+  g1 = jnp.dot(ctx.search, ctx.Ma) - jnp.dot(ctx.search, d.qfrc_smooth)
+  g2 = 0.5 * jnp.dot(ctx.search, mv)
+  always = jnp.arange(ctx.Jaref.shape[0]) < impl.ne + impl.nf
+  alpha = exact_step(ctx.Jaref, jv, impl.efc_D, always, g1, g2)
+  return ctx.replace(qacc=ctx.qacc + alpha * ctx.search, Ma=ctx.Ma + alpha * mv,
+                     Jaref=ctx.Jaref + alpha * jv)
+
+
+def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
+  """mjx._src.solver.solve for Newton and pyramidal cones: exact line search, the Newton
+  loop unrolled to ``m.opt.iterations`` trips, the Newton systems solved by spd_solve."""
+  opt = m.opt
+
+  def unfinished(ctx):  # MJX's cond, less the trip count (the loop is unrolled)
+    improvement = _mjx._rescale(m, d, ctx.prev_cost - ctx.cost)
+    gradient = _mjx._rescale(m, d, _mjx.math.norm(ctx.grad))
+    return (improvement >= opt.tolerance) & (gradient >= opt.tolerance)
+
+  def body(ctx):  # MJX's body for Newton
+    ctx = _linesearch(m, d, ctx)
+    ctx = _mjx._update_constraint(m, d, ctx)
+    ctx = _update_gradient(m, d, ctx, linsolve)
+    return ctx.replace(search=-ctx.Mgrad, solver_niter=ctx.solver_niter + 1)
+
+  qacc = d.qacc_smooth
+  if not opt.disableflags & DisableBit.WARMSTART:
+    warm = _mjx.Context.create(m, d.replace(qacc=d.qacc_warmstart), grad=False)
+    smth = _mjx.Context.create(m, d.replace(qacc=d.qacc_smooth), grad=False)
+    qacc = jnp.where(warm.cost < smth.cost, d.qacc_warmstart, d.qacc_smooth)
+  d = d.replace(qacc=qacc)
+
+  ctx = _update_gradient(m, d, _mjx.Context.create(m, d, grad=False), linsolve)
+  ctx = ctx.replace(search=-ctx.Mgrad)  # as Context.create: the preconditioned gradient
+  def trip(ctx, _=None):
+    go = unfinished(ctx)
+    new = body(ctx)
+    return jax.tree.map(lambda n, o: jnp.where(go, n, o), new, ctx), None
+
+  if opt.iterations <= UNROLL_MAX:
+    for _ in range(int(opt.iterations)):
+      ctx, _ = trip(ctx)
+  else:  # e.g. MuJoCo's default 100 (tests): a scan, not a hundred copies to compile
+    ctx, _ = jax.lax.scan(trip, ctx, None, length=int(opt.iterations))
+
+  return d.tree_replace({
+      'qfrc_constraint': ctx.qfrc_constraint,
+      'qacc': ctx.qacc,
+      '_impl.efc_force': ctx.efc_force,
+  })
