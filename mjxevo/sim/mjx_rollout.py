@@ -84,11 +84,11 @@ def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
   """
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
   model = mjx.put_model(mj_model, device=device)
+  solve, _ = solvers(cfg.sim.linesearch, cfg.sim.linsolve)
   # Jitted: eager mjx.forward dispatches op by op and took 38–100 s on a 2-core CPU.
+  data0 = jax.jit(functools.partial(forward, solve=solve))(
+      model, mjx.make_data(model, device=device))
   step = make_step(mj_model, cfg.sim.linesearch, cfg.sim.linsolve)
-  solve = (functools.partial(_solver.solve, linsolve=cfg.sim.linsolve)
-           if cfg.sim.linesearch == 'exact' else None)
-  data0 = jax.jit(lambda m, d: forward(m, d, solve))(model, mjx.make_data(model, device=device))
   return Simulator(model, data0, spec.qpos_adr, controller, cfg, step)
 
 
@@ -96,6 +96,16 @@ def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
 _PLANE, _CAPSULE = int(mujoco.mjtGeom.mjGEOM_PLANE), int(mujoco.mjtGeom.mjGEOM_CAPSULE)
 _EULER = int(mujoco.mjtIntegrator.mjINT_EULER)
 _IMPLICITFAST = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
+
+
+def solvers(linesearch: str = 'exact', linsolve: str = 'elimination'):
+  """(constraint solve (m, d) -> d, spd_solve method of the implicit integrator) of
+  ``sim.linesearch``/``sim.linsolve``: sim/solver.py's, or MJX's own with its Cholesky."""
+  if linesearch == 'exact':
+    return functools.partial(_solver.solve, linsolve=linsolve), linsolve
+  if linesearch == 'mjx':
+    return _mjx_solver.solve, 'cholesky'
+  raise ValueError(f"sim.linesearch={linesearch!r}: allowed 'mjx', 'exact'")
 
 
 def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'elimination'):
@@ -109,18 +119,13 @@ def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'elimination'
   integrator = int(mj_model.opt.integrator)
   limited = np.asarray(mj_model.actuator_forcelimited, bool)
   clamp = integrator == _IMPLICITFAST and limited.any()
+  solve, spd = solvers(linesearch, linsolve)
   if linesearch == 'exact':
     why = _solver.supports(mj_model)
     if why:
       raise ValueError(why)
-    solve = functools.partial(_solver.solve, linsolve=linsolve)
-    spd = functools.partial(_solver.spd_solve, method=linsolve)
-  elif linesearch == 'mjx':
-    solve, spd = _mjx_solver.solve, None
-    if not (frames or clamp):
-      return mjx.step
-  else:
-    raise ValueError(f"sim.linesearch={linesearch!r}: allowed 'mjx', 'exact'")
+  elif not (frames or clamp):
+    return mjx.step
   if integrator not in (_IMPLICITFAST, _EULER):
     raise ValueError(f'integrator {mujoco.mjtIntegrator(integrator).name}: physics_step '
                      'supports implicitfast and Euler (sim.integrator)')
@@ -199,9 +204,10 @@ def forward(m: mjx.Model, d: mjx.Data, solve=None) -> mjx.Data:
 
 
 def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
-                 spd_solve=None) -> mjx.Data:
-  """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames), and
-  implicitfast as in mjd_actuator_vel.
+                 linsolve: str = 'cholesky') -> mjx.Data:
+  """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames, ``solve``
+  its constraint solver), and implicitfast as in mjd_actuator_vel (its matrix solved by
+  solver.spd_solve's ``linsolve``).
 
   A clamped actuator force (at or beyond its forcerange; NaN bounds: not limited) has no
   velocity derivative, so its row of the actuator moment is left out of qDeriv.
@@ -215,12 +221,8 @@ def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
   free = d.tree_replace({'_impl.actuator_moment': jnp.where(clamped[:, None], 0.0, moment)})
   qderiv = _mjx_derivative.deriv_smooth_vel(m, free)
   qm = _mjx_support.full_m(m, d) if _mjx_support.is_sparse(m) else d._impl.M
-  a, rhs = qm - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint
-  if spd_solve is None:
-    qh, _ = jax.scipy.linalg.cho_factor(a)
-    qacc = jax.scipy.linalg.cho_solve((qh, False), rhs)
-  else:
-    qacc = spd_solve(a, rhs)
+  qacc = _solver.spd_solve(qm - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint,
+                           linsolve)
   return _mjx_forward._advance(m, d, d.act_dot, qacc)
 
 
