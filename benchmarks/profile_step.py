@@ -70,15 +70,16 @@ def profile(cfg, robots: int, steps: int) -> dict:
   for name, ns in events:
     by_name[name][0] += 1
     by_name[name][1] += ns
-  top = sorted(by_name.items(), key=lambda kv: -kv[1][1])[:15]
+  ranked = sorted(by_name.items(), key=lambda kv: -kv[1][1])
   busy = sum(ns for _, ns in events) * 1e-9
   return {
       'robots': robots, 'steps': steps, 'device': jax.devices()[0].device_kind,
       'kernels_per_step': len(events) / steps, 'busy_ms_per_step': busy / steps * 1e3,
       'wall_ms_per_step': wall / steps * 1e3, 'distinct_kernels': len(by_name),
       'planes': planes[:8],
+      # Every kernel, costliest first (the table prints 15): where the launches go.
       'top': [{'name': n[:90], 'count_per_step': c / steps, 'ms_per_step': ns * 1e-6 / steps}
-              for n, (c, ns) in top],
+              for n, (c, ns) in ranked],
   }
 
 
@@ -100,7 +101,7 @@ def main(argv=None):
     if not r['kernels_per_step']:
       print('no device stream events; planes seen:', *r['planes'], sep='\n  ')
     print(f'\ncostliest kernels at {r["robots"]} robots (per step):')
-    for t in r['top']:
+    for t in r['top'][:15]:
       print(f'  {t["ms_per_step"]:8.4f} ms  ×{t["count_per_step"]:6.1f}  {t["name"]}')
   if a.json:
     with open(a.json, 'w') as f:

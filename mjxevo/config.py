@@ -26,6 +26,11 @@ class ConfigError(ValueError):
 # ---------------------------------------------------------------------------- sections
 
 
+# sim.linsolve (sim/solver.spd_solve): Gauss–Jordan elimination one column per update, or
+# by blocks of 2–4 columns (one fused GPU kernel per block); 'cholesky' is jax.scipy's.
+LINSOLVES = ('elimination', 'block2', 'block3', 'block4', 'cholesky')
+
+
 @dataclass(frozen=True)
 class RobotConfig:
   """The table robot of §3.1 (Figure 3); sizes in metres, masses in kg."""
@@ -65,6 +70,12 @@ class TerrainConfig:
   bump_count: int = 5
   bump_height: float = 0.1
   bump_width: float = 0.2
+  # Contact slots MJX keeps on the bumps (the deepest; it has no broad phase of its own):
+  # contacts_per_leg × legs + 8 for the body. 2: 16 for the quadruped, which never had more
+  # than 7 contacts within margin at once in 60 s episodes of hand-designed and random
+  # controllers (sim/walls.py measurements, benchmarks/NOTES.md §2e); each slot is 4
+  # pyramidal rows of every Newton iteration. Runs saved before the key used 6.
+  contacts_per_leg: int = 2
 
 
 @dataclass(frozen=True)
@@ -80,7 +91,10 @@ class SimConfig:
   # benchmarks/NOTES.md §2c: 'exact' (sim/solver.py) steps 3× as fast on the GPU as 'mjx'
   # (MJX's own zoom search, ls_iterations trips); linsolve applies to 'exact' only.
   linesearch: str = 'exact'  # 'exact' | 'mjx'
-  linsolve: str = 'elimination'  # 'elimination' | 'cholesky'
+  linsolve: str = 'block4'  # LINSOLVES: 'block4' (NOTES.md §2e) | 'block2' | 'block3' | 'elimination' | 'cholesky'
+  # Which wall segments (§4.3 bumps) are collided: 'walls' picks each geom's few by arithmetic
+  # (sim/walls.py), 'mjx' MJX's sort over all of them; the same contacts, flat ground unaffected.
+  broadphase: str = 'walls'  # 'walls' | 'mjx'
   integrator: str = 'implicitfast'  # 'euler' | 'implicitfast'
   cone: str = 'pyramidal'
   fitness: str = 'final'  # 'final': Chebyshev distance at the end; 'max': over the episode
@@ -512,6 +526,7 @@ def validate(cfg: Config) -> Config:
   _check(t.kind in ('flat', 'bumps'), 'terrain.kind', t.kind, "allowed: 'flat', 'bumps'")
   _positive('terrain', t, ['bump_first', 'bump_spacing', 'bump_height', 'bump_width'])
   _in_range('terrain.bump_count', t.bump_count, 0, 50)
+  _in_range('terrain.contacts_per_leg', t.contacts_per_leg, 1, 16)
   _check(0 < s.dt <= 0.05, 'sim.dt', s.dt, 'allowed: 0 < dt <= 0.05')
   _check(s.episode_s >= s.dt, 'sim.episode_s', s.episode_s, f'must be >= sim.dt ({s.dt})')
   _check(s.steps <= 1_000_000, 'sim.episode_s', s.episode_s, 'at most 10^6 steps')
@@ -520,8 +535,10 @@ def validate(cfg: Config) -> Config:
   _in_range('sim.ls_iterations', s.ls_iterations, 1, 1000)
   _check(s.linesearch in ('exact', 'mjx'), 'sim.linesearch', s.linesearch,
          "allowed: 'exact', 'mjx'")
-  _check(s.linsolve in ('elimination', 'cholesky'), 'sim.linsolve', s.linsolve,
-         "allowed: 'elimination', 'cholesky'")
+  _check(s.linsolve in LINSOLVES, 'sim.linsolve', s.linsolve,
+         'allowed: ' + ', '.join(map(repr, LINSOLVES)))
+  _check(s.broadphase in ('walls', 'mjx'), 'sim.broadphase', s.broadphase,
+         "allowed: 'walls', 'mjx'")
   _check(s.integrator in ('euler', 'implicitfast'), 'sim.integrator', s.integrator,
          "allowed: 'euler', 'implicitfast'")
   _check(s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone,

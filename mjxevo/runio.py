@@ -155,8 +155,11 @@ def write_config(run_dir: Path, cfg: Config, xml: str):
 
 # Keys added after runs were written: a saved config without one ran as the value here, not
 # as today's default (sim.linesearch: MJX's own solver until 2026-12-12, benchmarks/NOTES.md
-# §2c), so that such a run resumes and re-evaluates on the physics it was trained on.
-SETTINGS_BEFORE_KEY = {('sim', 'linesearch'): 'mjx'}
+# §2c; sim.broadphase: MJX's sort over every wall segment, before sim/walls.py;
+# terrain.contacts_per_leg: 6, i.e. 32 contact slots for the quadruped on the bumps), so that
+# such a run resumes and re-evaluates on the physics it was trained on.
+SETTINGS_BEFORE_KEY = {('sim', 'linesearch'): 'mjx', ('sim', 'broadphase'): 'mjx',
+                       ('terrain', 'contacts_per_leg'): 6}
 
 
 def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:

@@ -325,13 +325,19 @@ def test_crash_point_kills_at_the_named_hit(tmp_path):
   assert p.returncode == 0 and p.stdout.split() == ['0', '1', '2']
 
 
-def test_config_written_before_the_exact_line_search_keeps_mjx_s(tmp_path):
-  """A config.json from before sim.linesearch existed ran MJX's own solver; read back it
-  says so (resume and eval then step the physics it was trained on), not today's default."""
+@pytest.mark.parametrize('section, key, today, then', [
+    ('sim', 'linesearch', 'exact', 'mjx'),  # MJX's own solver (NOTES.md §2c)
+    ('sim', 'broadphase', 'walls', 'mjx'),  # MJX's sort over every wall segment
+    ('terrain', 'contacts_per_leg', 2, 6),  # 32 contact slots for the quadruped (§2e)
+])
+def test_config_written_before_a_key_keeps_what_it_ran(tmp_path, section, key, today, then):
+  """A config.json from before a physics key existed ran as runio.SETTINGS_BEFORE_KEY says:
+  read back it says so (resume and eval then step the physics it was trained on), not
+  today's default."""
   runio.write_config(tmp_path, CFG, '<mujoco/>')
   path = tmp_path / 'config.json'
   doc = json.loads(path.read_text())
-  assert runio.read_config(tmp_path).sim.linesearch == 'exact'
-  del doc['config']['sim']['linesearch'], doc['config']['sim']['linsolve']
+  assert getattr(getattr(runio.read_config(tmp_path), section), key) == today
+  del doc['config'][section][key]
   path.write_text(json.dumps(doc))
-  assert runio.read_config(tmp_path).sim.linesearch == 'mjx'
+  assert getattr(getattr(runio.read_config(tmp_path), section), key) == then

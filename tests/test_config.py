@@ -60,6 +60,7 @@ BAD_RANGE = {
     **{f'terrain.{k}': nonpositive() for k in (
         'bump_first', 'bump_spacing', 'bump_height', 'bump_width')},
     'terrain.bump_count': ints_outside(0, 50),
+    'terrain.contacts_per_leg': ints_outside(1, 16),
     'sim.backend': other_text('mjx', 'mujoco'),
     'sim.dt': floats_outside(0, 0.05, hi_ok=True),
     'sim.episode_s': st.one_of(nonpositive(), st.floats(10_001, 1e12)),  # > 10^6 steps
@@ -70,6 +71,7 @@ BAD_RANGE = {
     'sim.cone': other_text('pyramidal', 'elliptic'),
     'sim.linesearch': other_text('exact', 'mjx'),
     'sim.linsolve': other_text('elimination', 'cholesky'),
+    'sim.broadphase': other_text('walls', 'mjx'),
     'sim.fitness': other_text('final', 'max'),
     'sim.diverge_speed': nonpositive(),
     'sim.diverge_height': nonpositive(),

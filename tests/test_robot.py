@@ -181,6 +181,16 @@ def test_mjx_culling_keeps_every_pair_that_can_touch(robot):
   assert spec.n_legs * legs_near.max() <= k
 
 
+@pytest.mark.parametrize('robot, per_leg, slots', [
+    ('quadruped', None, 16), ('hexapod', None, 20), ('quadruped', 6, 32)])
+def test_bumps_contact_slots(robot, per_leg, slots):
+  """terrain.contacts_per_leg × legs + 8 contacts are kept on the bumps (6: the count before
+  the key existed)."""
+  extra = [] if per_leg is None else [f'terrain.contacts_per_leg={per_leg}']
+  _, _, m = model_of('bumps', f'robot={robot}', *extra)
+  assert int(m.numeric_data[m.numeric('max_contact_points').id]) == slots
+
+
 def test_flat_terrain_has_no_culling():
   _, _, m = model_of('flat')
   assert m.nnumeric == 0

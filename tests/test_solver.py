@@ -48,14 +48,20 @@ def test_exact_step_without_direction_is_zero():
   assert float(solver.exact_step(z, z, jnp.ones(4), z > 1, 0.0, 0.0)) == 0.0
 
 
-@pytest.mark.parametrize('method', ['elimination', 'cholesky'])
-def test_spd_solve(method):
-  r = np.random.default_rng(1)
-  q = r.normal(size=(14, 14))
-  a, b = q @ q.T + np.eye(14), r.normal(size=14)
+@pytest.mark.parametrize('method', solver.LINSOLVES)
+@pytest.mark.parametrize('n', [10, 13])  # 13: a last block smaller than the others
+def test_spd_solve(method, n):
+  r = np.random.default_rng(n)
+  q = r.normal(size=(n, n))
+  a, b = q @ q.T + np.eye(n), r.normal(size=n)
   with jax.enable_x64(True):
     x = np.asarray(solver.spd_solve(jnp.asarray(a), jnp.asarray(b), method))
   np.testing.assert_allclose(x, np.linalg.solve(a, b), rtol=1e-9, atol=1e-12)
+
+
+def test_spd_solve_refuses_unknown_method():
+  with pytest.raises(ValueError, match="'block2'"):
+    solver.spd_solve(jnp.eye(2), jnp.ones(2), 'lu')
 
 
 def test_supports_refuses_elliptic_cones():
@@ -77,7 +83,9 @@ def test_converged_solves_agree_with_mjx_s():
   mujoco.mj_step(m, ref)
   with jax.enable_x64(True):
     mx, dx = mjx.put_model(m), mjx.put_data(m, d)
-    out = {ls: np.asarray(jax.jit(mjx_rollout.make_step(m, ls))(mx, dx).qvel)
-           for ls in ('exact', 'mjx')}
+    # block3 (nv = 10: blocks of 3, 3, 3, 1) also solves M⁻¹·qfrc_smooth itself.
+    out = {ls: np.asarray(jax.jit(mjx_rollout.make_step(m, *ls.split('-')))(mx, dx).qvel)
+           for ls in ('exact', 'mjx', 'exact-block3')}
   assert np.max(np.abs(out['exact'] - out['mjx'])) < 1e-10
   assert np.max(np.abs(out['exact'] - ref.qvel)) < 1e-10  # measured 4.5e-14
+  assert np.max(np.abs(out['exact-block3'] - ref.qvel)) < 1e-10

@@ -5,3 +5,4 @@ bump_spacing: 5.0
 bump_count: 5
 bump_height: 0.1
 bump_width: 0.2
+contacts_per_leg: 2

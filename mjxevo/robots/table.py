@@ -154,9 +154,11 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
   geom's: along one wall, segment centres ``seg`` apart lie within r + R of a point at
   most ⌊2(r+R)/seg⌋ + 1 times; a corner joins two walls, and rings ``bump_spacing`` apart
   add ⌊2(r+R)/spacing⌋ more. For the shipped robots that is 4 per geom (r = 0.27 m for a
-  leg, 0.59 m for the body; R ≈ 1 m). Contacts kept (the deepest): two per leg on the
-  floor and four on walls, four for the body on each (a sphere foot: one on the floor and
-  its few on walls, within the same count).
+  leg, 0.59 m for the body; R ≈ 1 m). Contacts kept (the deepest):
+  ``terrain.contacts_per_leg`` per leg and 8 for the body. At the old 6 per leg that was
+  every floor contact (two per leg, four for the body) and four per geom on walls, but a
+  robot never has that many within margin at once, and every slot is four constraint rows
+  the solver carries each step (TerrainConfig.contacts_per_leg).
   """
   if t.kind != 'bumps':
     return ''
@@ -169,7 +171,7 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
   reach = 2 * (r + big_r)
   per_geom = 2 * (math.floor(reach / seg) + 1) * (math.floor(reach / t.bump_spacing) + 1)
   geoms = cfg.legs * (2 if cfg.foot == 'sphere' else 1) + 1
-  pairs, contacts = per_geom * geoms, 6 * cfg.legs + 8
+  pairs, contacts = per_geom * geoms, t.contacts_per_leg * cfg.legs + 8
   return (f'<custom><numeric name="max_geom_pairs" data="{pairs}"/>'
           f'<numeric name="max_contact_points" data="{contacts}"/></custom>')
 

@@ -40,6 +40,7 @@ from mujoco.mjx._src import support as _mjx_support
 
 from mjxevo import fitness
 from mjxevo.sim import solver as _solver
+from mjxevo.sim import walls as _walls
 from mjxevo.config import Config
 from mjxevo.controllers import Controller
 from mjxevo.robots import table
@@ -84,11 +85,12 @@ def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
   """
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
   model = mjx.put_model(mj_model, device=device)
-  solve, _ = solvers(cfg.sim.linesearch, cfg.sim.linsolve)
+  solve, _, mass = solvers(cfg.sim.linesearch, cfg.sim.linsolve)
+  collide = collider(mj_model, cfg.sim.broadphase)
   # Jitted: eager mjx.forward dispatches op by op and took 38–100 s on a 2-core CPU.
-  data0 = jax.jit(functools.partial(forward, solve=solve))(
+  data0 = jax.jit(functools.partial(forward, solve=solve, collide=collide, mass=mass))(
       model, mjx.make_data(model, device=device))
-  step = make_step(mj_model, cfg.sim.linesearch, cfg.sim.linsolve)
+  step = make_step(mj_model, cfg.sim.linesearch, cfg.sim.linsolve, cfg.sim.broadphase)
   return Simulator(model, data0, spec.qpos_adr, controller, cfg, step)
 
 
@@ -98,33 +100,52 @@ _EULER = int(mujoco.mjtIntegrator.mjINT_EULER)
 _IMPLICITFAST = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
 
 
-def solvers(linesearch: str = 'exact', linsolve: str = 'elimination'):
-  """(constraint solve (m, d) -> d, spd_solve method of the implicit integrator) of
-  ``sim.linesearch``/``sim.linsolve``: sim/solver.py's, or MJX's own with its Cholesky."""
+def solvers(linesearch: str = 'exact', linsolve: str = 'block4'):
+  """(constraint solve (m, d) -> d, spd_solve method of the implicit integrator, spd_solve
+  method of the unconstrained acceleration M⁻¹·qfrc_smooth or None for MJX's factor_m and
+  solve_m) of ``sim.linesearch``/``sim.linsolve``: sim/solver.py's, or MJX's own with its
+  Cholesky. The block eliminations, newer than 'elimination', take the last library
+  Cholesky of the step (MJX's, in fwd_position/fwd_acceleration) too; 'elimination' and
+  'cholesky' leave it to MJX, as when they were adopted (runs made with them resume
+  bitwise)."""
   if linesearch == 'exact':
-    return functools.partial(_solver.solve, linsolve=linsolve), linsolve
+    mass = linsolve if linsolve.startswith('block') else None
+    return functools.partial(_solver.solve, linsolve=linsolve), linsolve, mass
   if linesearch == 'mjx':
-    return _mjx_solver.solve, 'cholesky'
+    return _mjx_solver.solve, 'cholesky', None
   raise ValueError(f"sim.linesearch={linesearch!r}: allowed 'mjx', 'exact'")
 
 
-def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'elimination'):
+def collider(mj_model, broadphase: str = 'mjx'):
+  """The collision of ``sim.broadphase``: None (MJX's) for 'mjx' and on ground without
+  walls, where 'walls' changes nothing; sim/walls.py's for a model with walls."""
+  if broadphase == 'walls':
+    return _walls.make_collide(mj_model)
+  if broadphase == 'mjx':
+    return None
+  raise ValueError(f"sim.broadphase={broadphase!r}: allowed 'walls', 'mjx'")
+
+
+def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'block4',
+              broadphase: str = 'mjx'):
   """physics_step where it corrects mjx.step: capsule–plane contact frames, and
   implicitfast with force-limited actuators; mjx.step where neither applies.
 
   ``linesearch='exact'``: the constraint solve of sim/solver.py (exact line search, the
   Newton loop unrolled) instead of MJX's; the model must allow it (solver.supports).
+  ``broadphase='walls'``: the wall collision of sim/walls.py (:func:`collider`).
   """
   frames = has_plane_capsule(mj_model)
   integrator = int(mj_model.opt.integrator)
   limited = np.asarray(mj_model.actuator_forcelimited, bool)
   clamp = integrator == _IMPLICITFAST and limited.any()
-  solve, spd = solvers(linesearch, linsolve)
+  solve, spd, mass = solvers(linesearch, linsolve)
+  collide = collider(mj_model, broadphase)
   if linesearch == 'exact':
     why = _solver.supports(mj_model)
     if why:
       raise ValueError(why)
-  elif not (frames or clamp):
+  elif not (frames or clamp or collide):
     return mjx.step
   if integrator not in (_IMPLICITFAST, _EULER):
     raise ValueError(f'integrator {mujoco.mjtIntegrator(integrator).name}: physics_step '
@@ -132,7 +153,7 @@ def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'elimination'
   lo, hi = (np.where(limited, mj_model.actuator_forcerange[:, i], np.nan) for i in (0, 1))
 
   def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    return physics_step(m, d, lo, hi, solve, spd)
+    return physics_step(m, d, lo, hi, solve, spd, collide, mass)
 
   return step
 
@@ -175,11 +196,17 @@ def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   return d.tree_replace({'_impl.contact': c.replace(frame=frame)})
 
 
-def forward(m: mjx.Model, d: mjx.Data, solve=None) -> mjx.Data:
+def forward(m: mjx.Model, d: mjx.Data, solve=None, collide=None,
+            mass: str | None = None) -> mjx.Data:
   """mjx.forward (mjx/_src/forward.py, its fwd_position inlined) with the C engine's
   capsule–plane contact frames set between collision and the constraint rows.
 
   ``solve``: the constraint solver, (m, d) -> d (default MJX's; sim/solver.solve).
+  ``collide``: the collision, (m, d) -> d (default MJX's; sim/walls.make_collide).
+  ``mass``: None for MJX's Cholesky of M (factor_m, then solve_m in fwd_acceleration),
+  else the solver.spd_solve method that gives qacc_smooth instead (no qLD is made: only
+  MJX's CG solver and Euler with damping read it, and those factor M themselves or are
+  not used with sim.linesearch=exact).
   """
   d = _mjx_smooth.kinematics(m, d)
   d = _mjx_smooth.com_pos(m, d)
@@ -187,8 +214,9 @@ def forward(m: mjx.Model, d: mjx.Data, solve=None) -> mjx.Data:
   d = _mjx_smooth.tendon(m, d)
   d = _mjx_smooth.crb(m, d)
   d = _mjx_smooth.tendon_armature(m, d)
-  d = _mjx_smooth.factor_m(m, d)
-  d = _mjx_collision.collision(m, d)
+  if mass is None:
+    d = _mjx_smooth.factor_m(m, d)
+  d = (collide or _mjx_collision.collision)(m, d)
   d = plane_capsule_frames(m, d)
   d = _mjx_constraint.make_constraint(m, d)
   d = _mjx_smooth.transmission(m, d)
@@ -196,23 +224,35 @@ def forward(m: mjx.Model, d: mjx.Data, solve=None) -> mjx.Data:
   d = _mjx_forward.fwd_velocity(m, d)
   d = _mjx_sensor.sensor_vel(m, d)
   d = _mjx_forward.fwd_actuation(m, d)
-  d = _mjx_forward.fwd_acceleration(m, d)
+  if mass is None:
+    d = _mjx_forward.fwd_acceleration(m, d)
+  else:  # fwd_acceleration's sum of forces, its solve by spd_solve
+    qfrc_smooth = (d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied +
+                   _mjx_support.xfrc_accumulate(m, d))
+    d = d.replace(qfrc_smooth=qfrc_smooth,
+                  qacc_smooth=_solver.spd_solve(_dense_m(m, d), qfrc_smooth, mass))
   if d._impl.efc_J.size == 0:
     return d.replace(qacc=d.qacc_smooth)
   d = (solve or _mjx_solver.solve)(m, d)
   return _mjx_sensor.sensor_acc(m, d)
 
 
+def _dense_m(m: mjx.Model, d: mjx.Data) -> jax.Array:
+  return _mjx_support.full_m(m, d) if _mjx_support.is_sparse(m) else d._impl.M
+
+
 def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
-                 linsolve: str = 'cholesky') -> mjx.Data:
+                 linsolve: str = 'cholesky', collide=None,
+                 mass: str | None = None) -> mjx.Data:
   """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames, ``solve``
   its constraint solver), and implicitfast as in mjd_actuator_vel (its matrix solved by
   solver.spd_solve's ``linsolve``).
 
   A clamped actuator force (at or beyond its forcerange; NaN bounds: not limited) has no
   velocity derivative, so its row of the actuator moment is left out of qDeriv.
+  ``collide``, ``mass``: as in :func:`forward`.
   """
-  d = forward(m, d, solve)
+  d = forward(m, d, solve, collide, mass)
   if int(m.opt.integrator) == _EULER:
     return _mjx_forward.euler(m, d)
   f = d.actuator_force
@@ -220,8 +260,7 @@ def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
   moment = d._impl.actuator_moment
   free = d.tree_replace({'_impl.actuator_moment': jnp.where(clamped[:, None], 0.0, moment)})
   qderiv = _mjx_derivative.deriv_smooth_vel(m, free)
-  qm = _mjx_support.full_m(m, d) if _mjx_support.is_sparse(m) else d._impl.M
-  qacc = _solver.spd_solve(qm - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint,
+  qacc = _solver.spd_solve(_dense_m(m, d) - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint,
                            linsolve)
   return _mjx_forward._advance(m, d, d.act_dot, qacc)
 

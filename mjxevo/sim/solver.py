@@ -22,9 +22,11 @@ whose every trip is a host round trip. Here both become straight-line code:
   which also computes every trip for every robot of the batch until the slowest converges.
 - **Small SPD solves by elimination** (``sim.linsolve``, :func:`spd_solve`): the Newton
   Hessians, and the implicit integrator's matrix in mjx_rollout.physics_step, without
-  cuSOLVER/cuBLAS calls (their pointer set-up and copies were ~12 kernels a solve).
+  cuSOLVER/cuBLAS calls (their pointer set-up and copies were ~12 kernels a solve); with
+  the block eliminations (the default 'block4') also MJX's own factorisation of M.
 
-Together: 630 kernels a step → 171, 2.2–3.3× the robot-steps/s on an H100 (NOTES.md §2c).
+Together: 630 kernels a step → 171, 2.2–3.3× the robot-steps/s on an H100 (NOTES.md §2c);
+block4 another 6–9 % at 2,000 robots and more (§2e).
 Everything else — warm start, constraint update, the Hessian's terms, the convergence tests —
 is MJX's own code (``mujoco.mjx._src.solver``), so the solution differs from MJX's only by
 where the line search stops and by round-off: in float64 at 100 iterations both are
@@ -32,6 +34,8 @@ where the line search stops and by round-off: in float64 at 100 iterations both 
 MJX's private solver pieces.
 """
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -41,6 +45,8 @@ from mujoco import mjx
 from mujoco.mjx._src import solver as _mjx
 from mujoco.mjx._src import support as _support
 from mujoco.mjx._src.types import DisableBit
+
+from mjxevo.config import LINSOLVES  # the sim.linsolve values spd_solve takes
 
 
 # Newton loops of at most this many trips are unrolled (the project's 4; a GPU then runs the
@@ -101,18 +107,70 @@ def spd_solve(a, b, method: str = 'elimination'):
   Gauss–Jordan on [a | b] without pivoting (stable for SPD matrices), one fused rank-one
   update per column: nv kernels (10–14 here), 1.5× the step's speed at 200 robots on an
   H100 (benchmarks/NOTES.md §2c; a Cholesky written out entry by entry came between).
+  'blockK': the same elimination K columns at a time (:func:`_eliminate`), ⌈nv/K⌉ kernels,
+  each heavier; on an H100 block2 is the fastest step at 200 robots (0.855 M robot-steps/s
+  against 0.739 M for 'elimination') and block4, the default, at 2,000 and more (5.02 M
+  against 4.60 M), NOTES.md §2e.
   """
   n = a.shape[-1]
   if method == 'cholesky':
     return jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b)
   if method == 'elimination':
-    aug = jnp.concatenate([a, b[:, None]], axis=1)
+    block = 1
+  elif method in ('block2', 'block3', 'block4'):
+    block = int(method[-1])
+  else:
+    raise ValueError(f'sim.linsolve={method!r}: allowed ' + ', '.join(map(repr, LINSOLVES)))
+  aug = jnp.concatenate([a, b[:, None]], axis=1)
+  if block == 1:  # as it was adopted (bitwise: runs made with it resume unchanged)
     rows = jnp.arange(n)[:, None]
     for k in range(n):
       row = aug[k] / aug[k, k]
       aug = jnp.where(rows == k, row[None, :], aug - aug[:, k:k + 1] * row[None, :])
     return aug[:, n]
-  raise ValueError(f"sim.linsolve={method!r}: allowed 'cholesky', 'elimination'")
+  for k in range(0, n, block):
+    aug = _eliminate(aug, k, min(block, n - k))
+  return aug[:, n]
+
+
+def _eliminate(aug, k: int, size: int):
+  """One Gauss–Jordan step on [a | b] for pivot columns k … k+size−1 at once.
+
+  The pivot block P (a principal block of a Schur complement of an SPD matrix: SPD itself)
+  is inverted on its scalars, its rows become P⁻¹·rows and every other row loses
+  Σ_p aug[i, k+p]·(P⁻¹·rows)_p. Written as elementwise arithmetic on slices, with no
+  matrix products, so that XLA fuses the whole step into one kernel: one launch per block
+  instead of one per column. The kernel recomputes P⁻¹ and the pivot rows for every entry
+  it writes, so it is heavier (block2 at 200 robots: ~7.8 µs against ~1.7 µs for a column):
+  larger blocks pay where launches dominate less, i.e. at larger batches (NOTES.md §2e).
+  """
+  cols = range(k, k + size)
+  pinv = _small_inverse([[aug[i, j] for j in cols] for i in cols])
+  rows = [sum(pinv[p][q] * aug[k + q] for q in range(size)) for p in range(size)]
+  new = aug - sum(aug[:, k + p:k + p + 1] * rows[p][None, :] for p in range(size))
+  index = jnp.arange(aug.shape[0])[:, None]
+  for p in range(size):
+    new = jnp.where(index == k + p, rows[p][None, :], new)
+  return new
+
+
+def _small_inverse(p):
+  """Inverse of a size ≤ 4 SPD matrix given as nested lists of scalars, by Gauss–Jordan
+  on the scalars (straight-line scalar arithmetic that fuses into its consumer)."""
+  size = len(p)
+  a = [list(r) for r in p]
+  inv = [[jnp.ones_like(p[0][0]) if i == j else jnp.zeros_like(p[0][0]) for j in range(size)]
+         for i in range(size)]
+  for c in range(size):
+    piv = 1 / a[c][c]
+    a[c] = [x * piv for x in a[c]]
+    inv[c] = [x * piv for x in inv[c]]
+    for r in range(size):
+      if r != c:
+        f = a[r][c]
+        a[r] = [x - f * y for x, y in zip(a[r], a[c])]
+        inv[r] = [x - f * y for x, y in zip(inv[r], inv[c])]
+  return inv
 
 
 def _update_gradient(m: mjx.Model, d: mjx.Data, ctx: _mjx.Context, linsolve: str):
@@ -139,7 +197,7 @@ def _linesearch(m: mjx.Model, d: mjx.Data, ctx: _mjx.Context) -> _mjx.Context:
                      Jaref=ctx.Jaref + alpha * jv)
 
 
-def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
+def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'block4') -> mjx.Data:
   """mjx._src.solver.solve for Newton and pyramidal cones: exact line search, the Newton
   loop unrolled to ``m.opt.iterations`` trips, the Newton systems solved by spd_solve."""
   opt = m.opt
@@ -155,14 +213,15 @@ def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
     ctx = _update_gradient(m, d, ctx, linsolve)
     return ctx.replace(search=-ctx.Mgrad, solver_niter=ctx.solver_niter + 1)
 
-  qacc = d.qacc_smooth
+  # MJX's warm start, less one of its three Context.create: the context of the qacc chosen
+  # is the one already made for it (it depends on d only through qacc), so it is selected.
+  ctx = _mjx.Context.create(m, d.replace(qacc=d.qacc_smooth), grad=False)
   if not opt.disableflags & DisableBit.WARMSTART:
     warm = _mjx.Context.create(m, d.replace(qacc=d.qacc_warmstart), grad=False)
-    smth = _mjx.Context.create(m, d.replace(qacc=d.qacc_smooth), grad=False)
-    qacc = jnp.where(warm.cost < smth.cost, d.qacc_warmstart, d.qacc_smooth)
-  d = d.replace(qacc=qacc)
+    ctx = jax.tree.map(functools.partial(jnp.where, warm.cost < ctx.cost), warm, ctx)
+  d = d.replace(qacc=ctx.qacc)
 
-  ctx = _update_gradient(m, d, _mjx.Context.create(m, d, grad=False), linsolve)
+  ctx = _update_gradient(m, d, ctx, linsolve)
   ctx = ctx.replace(search=-ctx.Mgrad)  # as Context.create: the preconditioned gradient
   def trip(ctx, _=None):
     go = unfinished(ctx)
