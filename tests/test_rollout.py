@@ -27,11 +27,8 @@ def genomes(exp):
 
 @pytest.fixture(scope='module')
 def outcomes(exp, genomes):
-  out = {}
-  for freeze in ('state', 'all'):
-    f = jax.jit(lambda g, fr=freeze: mjx_rollout.evaluate(exp.sim, g, fr))
-    out[freeze] = jax.tree.map(np.asarray, f(jnp.asarray(genomes)))
-  return out
+  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g, 'state'))
+  return {'state': jax.tree.map(np.asarray, f(jnp.asarray(genomes)))}
 
 
 def test_diverged_robot_scored_zero_and_counted(outcomes):
@@ -42,11 +39,21 @@ def test_diverged_robot_scored_zero_and_counted(outcomes):
   assert np.all(o.fitness[[0, 1, 3]] > 0)
 
 
-def test_lean_freeze_matches_whole_data_freeze(outcomes):
-  """Freezing only the stepped state gives what selecting the whole Data gave."""
-  a, b = outcomes['state'], outcomes['all']
+def test_lean_freeze_matches_whole_data_freeze(genomes):
+  """Freezing only the stepped state gives what selecting the whole Data gave. In float64:
+  the two are different programs, and float32 round-off of two programs (their fusions
+  differ) grows through 150 steps of contact dynamics to 1e-4 (measured with block4;
+  float64: 2e-15)."""
+  with jax.enable_x64(True):
+    exp = train.make_experiment(small_config(sim={'episode_s': STEPS * 0.01}))
+    out = {fr: jax.tree.map(np.asarray, jax.jit(
+        lambda g, fr=fr: mjx_rollout.evaluate(exp.sim, g, fr))(jnp.asarray(genomes, jnp.float64)))
+           for fr in ('state', 'all')}
+  a, b = out['state'], out['all']
+  assert a.fitness.dtype == np.float64
   np.testing.assert_array_equal(a.diverged, b.diverged)
-  np.testing.assert_allclose(a.fitness, b.fitness, rtol=1e-6, atol=1e-7)
+  assert a.diverged.tolist() == [False, False, True, False]
+  np.testing.assert_allclose(a.fitness, b.fitness, rtol=1e-10, atol=1e-12)
 
 
 def test_diverged_neighbour_does_not_change_others(exp, genomes, outcomes):
