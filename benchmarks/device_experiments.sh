@@ -57,10 +57,14 @@ exact)  # issue 8: sim.linesearch=exact (sim/solver.py) against MJX's line searc
   bench ls4 ${TB:-90} "" --steps 1000 --sizes 200,2000,4000
   bench exact ${TB:-90} "" sim.linesearch=exact --steps 1000 --sizes 200,2000,4000
   bench exact-sphere ${TB:-90} "" sim.linesearch=exact robot.foot=sphere --steps 1000 --sizes 200,2000,4000 ;;
-linsolve)  # issue 8: how the Newton and implicit systems are solved, with linesearch=exact
-  for ls in ${LINSOLVES:-cholesky unrolled elimination}; do
+linsolve)  # issue 8: how the step's SPD systems are solved, with linesearch=exact (NOTES §2c, §2e)
+  for ls in ${LINSOLVES:-elimination block2 block3 block4}; do
     bench exact-$ls ${TB:-90} "" sim.linesearch=exact sim.linsolve=$ls --steps 1000 --sizes 200,2000,4000
   done ;;
+bumps)  # issue 8: the bumps' collision (sim/walls.py) and contact slots (NOTES §2e)
+  bench bumps-old ${TB:-90} "" experiment=bumps sim.broadphase=mjx terrain.contacts_per_leg=6 --steps 1000 --sizes 200,2000
+  bench bumps-walls6 ${TB:-90} "" experiment=bumps terrain.contacts_per_leg=6 --steps 1000 --sizes 200,2000
+  bench bumps-default ${TB:-90} "" experiment=bumps --steps 1000 --sizes 200,2000 ;;
 peer)  # the CPU MuJoCo peer on all host cores, same work as the MJX rows
   echo "== peer" | tee -a $R/summary.log
   timeout ${TB:-90} python3 -m mjxevo.cli bench ${PEEROVR:-} --steps 1000 --sizes 200,2000,4000 \

@@ -27,8 +27,9 @@ class ConfigError(ValueError):
 
 
 # sim.linsolve (sim/solver.spd_solve): Gauss–Jordan elimination one column per update, or
-# by blocks of 2–4 columns (one fused GPU kernel per block); 'cholesky' is jax.scipy's.
-LINSOLVES = ('elimination', 'block2', 'block3', 'block4', 'cholesky')
+# by blocks of 2–4 columns (one fused GPU kernel per block); 'cholesky' is jax.scipy's;
+# 'auto' (sim/mjx_rollout.solvers) is block4 on a GPU and elimination elsewhere.
+LINSOLVES = ('auto', 'elimination', 'block2', 'block3', 'block4', 'cholesky')
 
 
 @dataclass(frozen=True)
@@ -91,7 +92,7 @@ class SimConfig:
   # benchmarks/NOTES.md §2c: 'exact' (sim/solver.py) steps 3× as fast on the GPU as 'mjx'
   # (MJX's own zoom search, ls_iterations trips); linsolve applies to 'exact' only.
   linesearch: str = 'exact'  # 'exact' | 'mjx'
-  linsolve: str = 'block4'  # LINSOLVES: 'block4' (NOTES.md §2e) | 'block2' | 'block3' | 'elimination' | 'cholesky'
+  linsolve: str = 'auto'  # LINSOLVES; 'auto': block4 on a GPU, elimination on a CPU (NOTES §2e)
   # Which wall segments (§4.3 bumps) are collided: 'walls' picks each geom's few by arithmetic
   # (sim/walls.py), 'mjx' MJX's sort over all of them; the same contacts, flat ground unaffected.
   broadphase: str = 'walls'  # 'walls' | 'mjx'

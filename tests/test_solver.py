@@ -48,7 +48,7 @@ def test_exact_step_without_direction_is_zero():
   assert float(solver.exact_step(z, z, jnp.ones(4), z > 1, 0.0, 0.0)) == 0.0
 
 
-@pytest.mark.parametrize('method', solver.LINSOLVES)
+@pytest.mark.parametrize('method', solver.METHODS)
 @pytest.mark.parametrize('n', [10, 13])  # 13: a last block smaller than the others
 def test_spd_solve(method, n):
   r = np.random.default_rng(n)

@@ -6,7 +6,7 @@ solver: newton
 iterations: 4
 ls_iterations: 4  # linesearch=mjx only: a cap; the search stops at its tolerance first (NOTES.md §2b)
 linesearch: exact  # exact: sim/solver.py, 3× as fast on the GPU; mjx: MJX's zoom search (NOTES.md §2c)
-linsolve: block4  # linesearch=exact: the step's SPD solves, Gauss–Jordan 4 columns a kernel (NOTES.md §2e)
+linsolve: auto  # linesearch=exact: the step's SPD solves; auto: block4 on a GPU, elimination on a CPU (NOTES.md §2e)
 broadphase: walls  # bumps: each geom's candidate wall segments by arithmetic (sim/walls.py); mjx: MJX's sort
 integrator: implicitfast
 cone: pyramidal

@@ -100,14 +100,19 @@ _EULER = int(mujoco.mjtIntegrator.mjINT_EULER)
 _IMPLICITFAST = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
 
 
-def solvers(linesearch: str = 'exact', linsolve: str = 'block4'):
+def solvers(linesearch: str = 'exact', linsolve: str = 'auto'):
   """(constraint solve (m, d) -> d, spd_solve method of the implicit integrator, spd_solve
   method of the unconstrained acceleration M⁻¹·qfrc_smooth or None for MJX's factor_m and
   solve_m) of ``sim.linesearch``/``sim.linsolve``: sim/solver.py's, or MJX's own with its
   Cholesky. The block eliminations, newer than 'elimination', take the last library
   Cholesky of the step (MJX's, in fwd_position/fwd_acceleration) too; 'elimination' and
   'cholesky' leave it to MJX, as when they were adopted (runs made with them resume
-  bitwise)."""
+  bitwise). 'auto': block4 on a GPU, where it is the fastest step at 2,000 robots and more
+  (5.02 M robot-steps/s against 4.60 M for elimination on an H100), elimination elsewhere:
+  on a CPU the blocks' scalar arithmetic compiled 2.1× as long and ran 2.5× as slow
+  (benchmarks/NOTES.md §2e). The two differ by round-off only, as any two backends do."""
+  if linsolve == 'auto':
+    linsolve = 'block4' if jax.default_backend() == 'gpu' else 'elimination'
   if linesearch == 'exact':
     mass = linsolve if linsolve.startswith('block') else None
     return functools.partial(_solver.solve, linsolve=linsolve), linsolve, mass
@@ -126,7 +131,7 @@ def collider(mj_model, broadphase: str = 'mjx'):
   raise ValueError(f"sim.broadphase={broadphase!r}: allowed 'walls', 'mjx'")
 
 
-def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'block4',
+def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto',
               broadphase: str = 'mjx'):
   """physics_step where it corrects mjx.step: capsule–plane contact frames, and
   implicitfast with force-limited actuators; mjx.step where neither applies.

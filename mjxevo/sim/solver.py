@@ -23,7 +23,7 @@ whose every trip is a host round trip. Here both become straight-line code:
 - **Small SPD solves by elimination** (``sim.linsolve``, :func:`spd_solve`): the Newton
   Hessians, and the implicit integrator's matrix in mjx_rollout.physics_step, without
   cuSOLVER/cuBLAS calls (their pointer set-up and copies were ~12 kernels a solve); with
-  the block eliminations (the default 'block4') also MJX's own factorisation of M.
+  the block eliminations (the GPU default 'block4') also MJX's own factorisation of M.
 
 Together: 630 kernels a step → 171, 2.2–3.3× the robot-steps/s on an H100 (NOTES.md §2c);
 block4 another 6–9 % at 2,000 robots and more (§2e).
@@ -46,7 +46,10 @@ from mujoco.mjx._src import solver as _mjx
 from mujoco.mjx._src import support as _support
 from mujoco.mjx._src.types import DisableBit
 
-from mjxevo.config import LINSOLVES  # the sim.linsolve values spd_solve takes
+from mjxevo.config import LINSOLVES
+
+# The methods spd_solve takes: sim.linsolve's values less 'auto' (mjx_rollout.solvers picks).
+METHODS = tuple(m for m in LINSOLVES if m != 'auto')
 
 
 # Newton loops of at most this many trips are unrolled (the project's 4; a GPU then runs the
@@ -109,8 +112,8 @@ def spd_solve(a, b, method: str = 'elimination'):
   H100 (benchmarks/NOTES.md §2c; a Cholesky written out entry by entry came between).
   'blockK': the same elimination K columns at a time (:func:`_eliminate`), ⌈nv/K⌉ kernels,
   each heavier; on an H100 block2 is the fastest step at 200 robots (0.855 M robot-steps/s
-  against 0.739 M for 'elimination') and block4, the default, at 2,000 and more (5.02 M
-  against 4.60 M), NOTES.md §2e.
+  against 0.739 M for 'elimination') and block4, the GPU default, at 2,000 and more (5.02 M
+  against 4.60 M); on a CPU 'elimination' is faster (NOTES.md §2e).
   """
   n = a.shape[-1]
   if method == 'cholesky':
@@ -120,7 +123,7 @@ def spd_solve(a, b, method: str = 'elimination'):
   elif method in ('block2', 'block3', 'block4'):
     block = int(method[-1])
   else:
-    raise ValueError(f'sim.linsolve={method!r}: allowed ' + ', '.join(map(repr, LINSOLVES)))
+    raise ValueError(f'sim.linsolve={method!r}: allowed ' + ', '.join(map(repr, METHODS)))
   aug = jnp.concatenate([a, b[:, None]], axis=1)
   if block == 1:  # as it was adopted (bitwise: runs made with it resume unchanged)
     rows = jnp.arange(n)[:, None]
@@ -197,7 +200,7 @@ def _linesearch(m: mjx.Model, d: mjx.Data, ctx: _mjx.Context) -> _mjx.Context:
                      Jaref=ctx.Jaref + alpha * jv)
 
 
-def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'block4') -> mjx.Data:
+def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
   """mjx._src.solver.solve for Newton and pyramidal cones: exact line search, the Newton
   loop unrolled to ``m.opt.iterations`` trips, the Newton systems solved by spd_solve."""
   opt = m.opt
