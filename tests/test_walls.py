@@ -17,14 +17,13 @@ from mujoco import mjx
 from mujoco.mjx._src import collision_driver
 from mujoco.mjx._src import smooth
 
-from mjxevo import config
+from mjxevo import cli, config
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, walls
 
-ROBOTS = {'quadruped': config.RobotConfig(),
-          'hexapod': config.RobotConfig(legs=6, body_length=1.5, body_mass=6.0),
-          'universal': config.RobotConfig(hip='universal')}
-BUMPS = config.TerrainConfig(kind='bumps', bump_height=0.05)
+# The shipped robots and the bumps of configs/ (robot/*.yaml, terrain/bumps.yaml), not copies.
+ROBOTS = {r: cli.compose([f'robot={r}']).robot for r in ('quadruped', 'hexapod', 'universal')}
+BUMPS = cli.compose(['experiment=bumps']).terrain
 
 
 def model(robot='quadruped', foot='capsule', terrain=BUMPS):
