@@ -49,12 +49,12 @@ flags)  # issue 8: XLA's command buffers (CUDA graphs) around the while loops
   bench base ${TB:-90} "" --steps 1000 --sizes 200,2000
   bench cbwhile ${TB:-90} "$CB_WHILE" --steps 1000 --sizes 200,2000
   bench nocb ${TB:-90} "--xla_gpu_enable_command_buffer=" --steps 1000 --sizes 200,2000
-  bench ls4 ${TB:-90} "" sim.ls_iterations=4 --steps 1000 --sizes 200,2000
-  bench ls4cb ${TB:-90} "$CB_WHILE" sim.ls_iterations=4 --steps 1000 --sizes 200,2000 ;;
+  bench ls4 ${TB:-90} "" sim.linesearch=mjx sim.ls_iterations=4 --steps 1000 --sizes 200,2000
+  bench ls4cb ${TB:-90} "$CB_WHILE" sim.linesearch=mjx sim.ls_iterations=4 --steps 1000 --sizes 200,2000 ;;
 ls8)  # the step as of the H100 round (MJX's line search, cap 8), on this machine
   bench ls8 ${TB:-90} "" sim.linesearch=mjx sim.ls_iterations=8 --steps 1000 --sizes 200,2000 ;;
 exact)  # issue 8: sim.linesearch=exact (sim/solver.py) against MJX's line search, same machine
-  bench ls4 ${TB:-90} "" --steps 1000 --sizes 200,2000,4000
+  bench ls4 ${TB:-90} "" sim.linesearch=mjx --steps 1000 --sizes 200,2000,4000
   bench exact ${TB:-90} "" sim.linesearch=exact --steps 1000 --sizes 200,2000,4000
   bench exact-sphere ${TB:-90} "" sim.linesearch=exact robot.foot=sphere --steps 1000 --sizes 200,2000,4000 ;;
 linsolve)  # issue 8: how the step's SPD systems are solved, with linesearch=exact (NOTES §2c, §2e)
