@@ -38,6 +38,10 @@ train10)  # Figure 6's unit: 10 seeds in one call
   for c in ${CTRLS:-modular nonmodular}; do for e in ${EXPS:-hexapod universal bumps}; do
     train ${e}-${c}10 ${T10:-150} experiment=$e controller=$c seeds=[0,1,2,3,4,5,6,7,8,9] generations=2 ${TOVR:-}
   done; done ;;
+pair)  # Figure 6's unit with both evolved controllers in one call (controller=pair): 2 × 10 seeds
+  for e in ${EXPS:-flat bumps hexapod universal}; do
+    train ${e}-pair10 ${T10:-150} experiment=$e controller=pair seeds=[0,1,2,3,4,5,6,7,8,9] generations=2 ${TOVR:-}
+  done ;;
 profile)  # issue 8: kernels per step, busy against wall time
   for e in ${PEXPS:-flat}; do
     echo "== profile $e" | tee -a $R/summary.log
@@ -45,6 +49,12 @@ profile)  # issue 8: kernels per step, busy against wall time
       --json $R/profile-$e.json 2>&1 | quiet | tee $R/profile-$e.log | head -24 | tee -a $R/summary.log
     pack
   done ;;
+hlo)  # issue 8: the optimized GPU HLO of a 200-robot evaluation, to name the profile's fusions
+  echo "== hlo ${POVR:-}" | tee -a $R/summary.log
+  XLA_FLAGS="--xla_dump_to=/tmp/hlo --xla_dump_hlo_as_text" timeout ${TP:-120} python3 -m benchmarks.profile_step \
+    ${POVR:-} --robots 200 --steps 100 --json $R/profile-hlo.json 2>&1 | quiet | tail -30 | tee -a $R/summary.log
+  mkdir -p $R/hlo; for f in $(ls -S /tmp/hlo/*after_optimizations.txt | head -3); do gzip -c $f > $R/hlo/$(basename $f).gz; done
+  pack ;;
 flags)  # issue 8: XLA's command buffers (CUDA graphs) around the while loops
   bench base ${TB:-90} "" --steps 1000 --sizes 200,2000
   bench cbwhile ${TB:-90} "$CB_WHILE" --steps 1000 --sizes 200,2000
@@ -65,6 +75,10 @@ bumps)  # issue 8: the bumps' collision (sim/walls.py) and contact slots (NOTES 
   bench bumps-old ${TB:-90} "" experiment=bumps sim.broadphase=mjx terrain.contacts_per_leg=6 --steps 1000 --sizes 200,2000
   bench bumps-walls6 ${TB:-90} "" experiment=bumps terrain.contacts_per_leg=6 --steps 1000 --sizes 200,2000
   bench bumps-default ${TB:-90} "" experiment=bumps --steps 1000 --sizes 200,2000 ;;
+wide)  # issue 8: each experiment at 2,000 and 4,000 robots (both controllers of Figure 6 in one call)
+  for e in ${WEXPS:-bumps hexapod universal}; do
+    bench wide-$e ${TB:-90} "" experiment=$e ${WOVR:-} --steps 1000 --sizes 2000,4000
+  done ;;
 peer)  # the CPU MuJoCo peer on all host cores, same work as the MJX rows
   echo "== peer" | tee -a $R/summary.log
   timeout ${TB:-90} python3 -m mjxevo.cli bench ${PEEROVR:-} --steps 1000 --sizes 200,2000,4000 \

@@ -181,14 +181,34 @@ def _corrupt(path: Path, why: str) -> RunError:
                   'the one before it')
 
 
-def latest(run_dir: Path) -> Checkpoint | None:
-  """The newest checkpoint of the run, verified; None if there is none yet.
+def generations(run_dir: Path) -> list[int]:
+  """The generations of the run's published checkpoints, oldest first."""
+  return [g for _, g in _listed(folder(run_dir))]
+
+
+def discard_after(run_dir: Path, generation: int):
+  """Removes the checkpoints newer than ``generation`` (a pair's half that ran ahead of
+  the other before a crash: loop.py resumes both where both were saved)."""
+  root = folder(run_dir)
+  try:
+    for path, g in _listed(root):
+      if g > generation:
+        _discard(root, path)
+    fsync_dir(root)
+  except OSError as e:
+    raise WriteError(f'cannot remove checkpoints of {run_dir} after generation {generation}: '
+                     f'{e.strerror or e}') from None
+
+
+def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
+  """The newest checkpoint of the run (or that of ``generation``), verified; None if there
+  is none yet (or none of that generation).
 
   Hidden folders (saves or prunes that were cut short) are never considered. A published
   checkpoint that fails its checks raises RunError rather than falling back to an older
   one: that is not the trace of a crash but of damage, and the user should know.
   """
-  listed = _listed(folder(run_dir))
+  listed = [t for t in _listed(folder(run_dir)) if generation is None or t[1] == generation]
   if not listed:
     return None
   path, generation = listed[-1]

@@ -230,14 +230,18 @@ def cmd_resume(argv: list[str]):
     return cmd_train([o for o in old if key(o) not in replaced] + extra +
                      ['resume=true', f'hydra.run.dir={path}'])
   from mjxevo import loop, runio
-  if not (run_dir / 'config.json').is_file():
+  try:
+    pair = None if (run_dir / 'config.json').is_file() else runio.read_pair_config(run_dir)
+  except _user_errors() as e:
+    fail(str(e))
+  if pair is None and not (run_dir / 'config.json').is_file():
     fail(f'{run_dir}: not a run folder (no config.json, no .hydra/overrides.yaml)')
   if extra:
     fail(f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
          'it without overrides')
   try:
     import dataclasses
-    cfg = runio.read_config(run_dir)
+    cfg = pair or runio.read_config(run_dir)
     loop.run(cfg.replace(run=dataclasses.replace(cfg.run, resume=True)), run_dir)
   except _user_errors() as e:
     fail(str(e))

@@ -113,10 +113,14 @@ class SimConfig:
 class ControllerConfig:
   """§3.2–3.4: hand-designed trot, non-modular and modular networks."""
 
-  kind: str = 'modular'  # 'modular' | 'nonmodular' | 'hand'
+  kind: str = 'modular'  # 'modular' | 'nonmodular' | 'hand' | 'pair' (PAIR, trained together)
   hidden_per_output: int = 2  # Figure 5: each output reads its own two hidden units
   hand_period: float = 1.5  # s, hand-designed gait period (§3.2), calibrated: README
   hand_pattern: str = 'trot'  # a named phase pattern of the cell system (see symmetry.py)
+  # True in the configs of a pair run's two halves (pair_halves), never set by hand: their
+  # robots were evaluated in one batch with the other half's, so a half alone would not
+  # continue its numbers, and it resumes only with the pair.
+  paired: bool = False
 
 
 @dataclass(frozen=True)
@@ -225,6 +229,17 @@ class Config:
 # process_id) is free too: a run checkpointed on one cluster may resume on another. Like
 # the device count under run.devices=all, the process count sets the mesh, which can move
 # the last float32 bits (tests/test_distributed.py), not what is computed.
+# controller=pair: Figure 6 compares these two on the same robot; both populations are
+# evaluated in one batch (train.make_pair_step), so they run as one job.
+PAIR = ('modular', 'nonmodular')
+
+
+def pair_halves(cfg: 'Config') -> tuple['Config', ...]:
+  """The configs of a controller=pair run's halves: its own, with each controller of PAIR."""
+  return tuple(cfg.replace(controller=dataclasses.replace(cfg.controller, kind=k, paired=True))
+               for k in PAIR)
+
+
 RESUME_FREE = frozenset({
     'run.progress', 'run.tensorboard', 'run.log_every', 'run.checkpoint_every',
     'run.keep_checkpoints', 'run.resume', 'evolution.generations',
@@ -554,8 +569,16 @@ def validate(cfg: Config) -> Config:
   _in_range('sim.unroll', s.unroll, 1, 1000)
   _check(0 <= s.threads <= 4096, 'sim.threads', s.threads, 'allowed: 0..4096 (0: all cores)')
   _positive('sim', s, ['diverge_speed', 'diverge_height'])
-  _check(c.kind in ('modular', 'nonmodular', 'hand'), 'controller.kind', c.kind,
-         "allowed: 'modular', 'nonmodular', 'hand'")
+  _check(c.kind in ('modular', 'nonmodular', 'hand', 'pair'), 'controller.kind', c.kind,
+         "allowed: 'modular', 'nonmodular', 'hand', 'pair'")
+  _check(not c.paired or c.kind in PAIR, 'controller.paired', c.paired,
+         f'marks a half ({", ".join(PAIR)}) of a controller=pair run; it is not set by hand')
+  if c.kind == 'pair':  # train.make_pair_step: one jitted generation of both populations
+    _check(s.backend == 'mjx', 'sim.backend', s.backend,
+           "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
+           'the two controllers one after the other on CPU MuJoCo)')
+    _check(u.devices == 'one', 'run.devices', u.devices,
+           "controller=pair runs on one device: needs 'one'")
   _in_range('controller.hidden_per_output', c.hidden_per_output, 1, 64)
   _check(c.hand_period > 0, 'controller.hand_period', c.hand_period, 'must be > 0')
   _check(bool(c.hand_pattern), 'controller.hand_pattern', c.hand_pattern,

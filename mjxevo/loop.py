@@ -120,6 +120,36 @@ def plan_start(cfg: Config, run_dir: Path) -> Start:
   return Start(start, ckpt)
 
 
+def _check_pair_root(root: Path):
+  """A pair run's folder holds its halves' folders, not a run of its own."""
+  own = [n for n in ('config.json', checkpoint.DIRNAME, runio.METRICS) if (root / n).exists()]
+  if own:
+    raise RunError(f'{root} holds a single-controller run ({own[0]}); a controller=pair run '
+                   'needs a folder of its own')
+
+
+def _plan_pair(halves: list[tuple[Config, Path]], root: Path) -> list[Start]:
+  """Where each half of a pair run begins: the newest generation both have saved.
+
+  The halves' checkpoints are written one after the other, so a run killed between the two
+  leaves one half a checkpoint ahead; it goes back to the other's (each half keeps at
+  least two checkpoints, so it still holds it) and its newer one is discarded in _open.
+  """
+  begins = [plan_start(c, d) for c, d in halves]
+  g = min(b.generation for b in begins)
+  out = []
+  for (c, d), b in zip(halves, begins):
+    if b.generation > g:
+      ckpt = checkpoint.latest(d, g) if g else None
+      if g and ckpt is None:
+        raise RunError(f'cannot resume {root}: {d.name} is saved at generation {b.generation} '
+                       f'but no longer at {g}, where the other half is; the halves cannot be '
+                       'brought to one generation')
+      b = Start(g, ckpt)
+    out.append(b)
+  return out
+
+
 # ---------------------------------------------------------------------------- the loop
 
 
@@ -145,11 +175,21 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, write
     metrics.resume(begin.checkpoint.meta['metrics'], begin.generation)
   else:
     metrics.start()
+  if cfg.run.resume:  # a pair's half that was saved once more than the other (_plan_pair)
+    checkpoint.discard_after(run_dir, begin.generation)
   runio.write_config(run_dir, cfg, exp.spec.xml)
   if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
     runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
                          np.asarray(state.champion_fitness), begin.generation)
   return state, metrics
+
+
+def _preflight(runs: list[tuple[Config, Path]], exps, begins: list[Start]):
+  """What _open reads and checks of each half (checkpoint, metrics prefix), changing nothing."""
+  for (c, d), e, b in zip(runs, exps, begins):
+    if b.checkpoint is not None:
+      checkpoint.restore(b.checkpoint, train.init_states(e))
+      runio.MetricsLog(d).verify(b.checkpoint.meta['metrics'], b.generation)
 
 
 def _together(what: str, fn, *args):
@@ -191,32 +231,49 @@ def _prepare_folder(run_dir: Path) -> Path:
 
 
 class _Reporter:
-  """Progress bar, or a log line every run.log_every generations; TensorBoard if asked."""
+  """Progress bar, or a log line every run.log_every generations; TensorBoard if asked.
 
-  def __init__(self, cfg: Config, run_dir: Path, start: int, log):
+  ``runs``: (cfg, run folder) of each run the call advances (a pair run: its two halves).
+  """
+
+  def __init__(self, cfg: Config, runs: list[tuple[Config, Path]], start: int, log):
     self.cfg, self.log, total = cfg, log, cfg.evolution.generations
-    self.bar, self.tb = _progress(cfg, total, start), _tensorboard(cfg, run_dir, start)
+    self.kinds = [c.controller.kind for c, _ in runs] if len(runs) > 1 else ['']
+    self.bar = _progress(cfg, total, start)
+    self.tbs = [_tensorboard(cfg, d, start) for _, d in runs]
 
-  def __call__(self, prev: int, done: int, rows: list[dict], steps_per_s: float):
-    found = [r['champion'] for r in rows if r['champion'] is not None]
-    best = 'none yet' if not found else f'{max(found):.4f}'
+  def __call__(self, prev: int, done: int, rows: list[list[dict]], steps_per_s: float):
+    bests = []
+    for kind, rs in zip(self.kinds, rows):
+      found = [r['champion'] for r in rs if r['champion'] is not None]
+      bests.append((kind + ' ' if kind else '') + ('none yet' if not found else f'{max(found):.4f}'))
+    best = ', '.join(bests)
+    diverged = sum(r['diverged'] for rs in rows for r in rs)
     every, total = self.cfg.run.log_every, self.cfg.evolution.generations
     if self.bar is not None:
       self.bar.update(done - prev)
       self.bar.set_postfix(best=best, steps_s=f'{steps_per_s:.3g}')
     elif done // every > prev // every or done == total:
-      self.log(f'mjxevo: generation {done}/{total}: champion {best}, '
-               f'{sum(r["diverged"] for r in rows)} diverged')
-    if self.tb is not None:
-      for r in rows:
-        for k in ('best', 'mean', 'std', 'diverged', 'champion'):
-          if r[k] is not None:
-            self.tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
+      self.log(f'mjxevo: generation {done}/{total}: champion {best}, {diverged} diverged')
+    for tb, rs in zip(self.tbs, rows):
+      if tb is not None:
+        for r in rs:
+          for k in ('best', 'mean', 'std', 'diverged', 'champion'):
+            if r[k] is not None:
+              tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
 
   def close(self):
-    for x in (self.bar, self.tb):
+    for x in (self.bar, *self.tbs):
       if x is not None:
         x.close()
+
+
+def _runs(cfg: Config, run_dir: Path) -> list[tuple[Config, Path]]:
+  """(config, folder) of each run one call advances: the run, or a pair run's two halves,
+  each an ordinary run folder RUN_DIR/modular, RUN_DIR/nonmodular (config.pair_halves)."""
+  if cfg.controller.kind != 'pair':
+    return [(cfg, run_dir)]
+  return [(h, run_dir / h.controller.kind) for h in config_lib.pair_halves(cfg)]
 
 
 def run(cfg: Config, run_dir: Path, log=print) -> dict:
@@ -224,24 +281,48 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
 
   In a distributed run (distributed.py) every process calls this alike: each steps its
   shard of the state, all of them read the checkpoint to resume from, and only process 0
-  writes the run folder and logs.
+  writes the run folder and logs. ``controller=pair`` evolves the modular and the
+  non-modular controller side by side in one compiled generation (train.make_pair_step),
+  each into its own run folder under ``run_dir``; the summary then has one per half.
   """
   train.check_trainable(cfg)
   u = cfg.run
+  run_dir = Path(run_dir)
+  if cfg.controller.paired:
+    raise RunError(f'{run_dir} is the {cfg.controller.kind} half of a controller=pair run; '
+                   f'resume the two halves together: mjxevo resume {run_dir.parent}')
   distributed.check_run(u.devices, cfg.sim.backend)
   writer, processes = distributed.is_writer(), jax.process_count()
   if not writer:  # one voice: the other processes neither log nor draw progress bars
     log = _quiet
     cfg = cfg.replace(run=dataclasses.replace(u, progress=False, tensorboard=False))
-  run_dir = Path(run_dir)
+  pair = cfg.controller.kind == 'pair'
+
+  def prepare():
+    root = _prepare_folder(run_dir)
+    if pair:
+      _check_pair_root(root)
+    return root, [(c, _prepare_folder(d) if pair else d) for c, d in _runs(cfg, root)]
+
   if writer:
-    run_dir = _together('preparing the run folder', _prepare_folder, run_dir)
+    run_dir, runs = _together('preparing the run folder', prepare)
   else:
     _together('preparing the run folder', lambda: None)
-  begin = _together('checking the run folder', plan_start, cfg, run_dir)
-  _check_same_start(begin, run_dir)
-  exp = train.make_experiment(cfg)
-  state, metrics = _together('opening the run folder', _open, cfg, run_dir, exp, begin, writer)
+    runs = _runs(cfg, run_dir)
+  if pair:
+    begins = _together('checking the run folder', _plan_pair, runs, run_dir)
+  else:
+    begins = [_together('checking the run folder', plan_start, cfg, run_dir)]
+  for b in begins:
+    _check_same_start(b, run_dir)
+  begin = begins[0]
+  exps = [train.make_experiment(c) for c, _ in runs]
+  if pair:  # every half read and checked before either folder is changed
+    _together('checking the run folder', _preflight, runs, exps, begins)
+  opened = [_together('opening the run folder', _open, c, d, e, b, writer)
+            for (c, d), e, b in zip(runs, exps, begins)]
+  states, logs = [o[0] for o in opened], [o[1] for o in opened]
+  state, exp = (tuple(states), tuple(exps)) if pair else (states[0], exps[0])
   total = cfg.evolution.generations
   if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned
     state = distributed.place(state, distributed.make_mesh(u.devices), u.shard)
@@ -250,9 +331,12 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
            if begin.checkpoint else 'resume: no checkpoint yet, starting at generation 0')
   on = jax.default_backend() + (f' ({processes} processes, {jax.device_count()} devices)'
                                 if processes > 1 else '')
-  log(f'mjxevo: {cfg.experiment} / {cfg.controller.kind}: genome {exp.controller.genome_size} '
-      f'floats, {len(u.seeds)} seeds × {cfg.evolution.population} robots, '
-      f'{cfg.sim.steps} steps, on {on} → {run_dir} ({where})')
+  what = ' + '.join(f'{e.cfg.controller.kind}: genome {e.controller.genome_size} floats'
+                    for e in exps) if pair else \
+      f'{cfg.controller.kind}: genome {exps[0].controller.genome_size} floats'
+  log(f'mjxevo: {cfg.experiment} / {what}, {len(u.seeds)} seeds × '
+      f'{cfg.evolution.population} robots{" each" if pair else ""}, {cfg.sim.steps} steps, '
+      f'on {on} → {run_dir} ({where})')
   compiled = {}
 
   def get(n):
@@ -261,33 +345,41 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
     return compiled[n]
 
-  def write(done, n, rows, champion, champion_fitness, host_state):
+  # A pair keeps two checkpoints a half at least, so that a half saved once more than the
+  # other before a crash still holds the other's generation (_plan_pair).
+  keep = max(u.keep_checkpoints, 2) if pair else u.keep_checkpoints
+
+  def write(done, n, rows, champions, host_states):
     if not writer:
       return False
-    metrics.append(rows)
-    runio.save_champions(run_dir, u.seeds, np.asarray(champion), np.asarray(champion_fitness),
-                         done + n)
-    if host_state is not None:
-      checkpoint.save(run_dir, host_state, generation=done + n,
-                      config_doc=runio.config_doc(cfg), metrics=metrics.position(),
-                      keep=u.keep_checkpoints)
+    for (c, d), m, r in zip(runs, logs, rows):
+      m.append(r)
+    for (c, d), (champion, champion_fitness) in zip(runs, champions):
+      runio.save_champions(d, u.seeds, np.asarray(champion), np.asarray(champion_fitness),
+                           done + n)
+    if host_states is not None:
+      for (c, d), m, st in zip(runs, logs, host_states):
+        checkpoint.save(d, st, generation=done + n, config_doc=runio.config_doc(c),
+                        metrics=m.position(), keep=keep)
     return True
 
   done = saved_at = begin.generation
-  report, t_run = _Reporter(cfg, run_dir, done, log), 0.0
-  robot_steps = len(u.seeds) * cfg.evolution.population * cfg.sim.steps
+  report, t_run = _Reporter(cfg, runs, done, log), 0.0
+  robot_steps = len(runs) * len(u.seeds) * cfg.evolution.population * cfg.sim.steps
   try:
     while done < total:
       n = min(per_call - done % per_call, total - done)  # calls keep their boundaries
       res = train.run_call(get(n), state)
       state = res.state
-      rows = list(_rows(cfg, done, res.metrics, res.seconds, robot_steps * n))
+      each = zip(runs, res.metrics) if pair else [(runs[0], res.metrics)]
+      rows = [list(_rows(c, done, m, res.seconds, robot_steps * n)) for (c, _), m in each]
       due = _due(done, done + n, u.checkpoint_every, total)
+      halves = state if pair else (state,)
       # Collectives over processes (no-ops in one): every process gathers, one writes.
-      champion, champion_fitness = distributed.gather((state.champion, state.champion_fitness))
-      host_state = distributed.gather(state) if due else None
-      _together(f'writing generation {done + n}', write, done, n, rows, champion,
-                champion_fitness, host_state)
+      champions = [distributed.gather((st.champion, st.champion_fitness)) for st in halves]
+      host_states = [distributed.gather(st) for st in halves] if due else None
+      _together(f'writing generation {done + n}', write, done, n, rows, champions,
+                host_states)
       prev, done = done, done + n
       if due:
         saved_at = done
@@ -300,7 +392,14 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
                      f'(mjxevo resume {run_dir})') from None
   finally:
     report.close()
-  return _summary(cfg, run_dir, distributed.gather(state.champion_fitness), begin, t_run, log)
+  halves = state if pair else (state,)
+  summaries = [_summary(c, d, distributed.gather(st.champion_fitness), begin, t_run, log,
+                        robot_steps) for (c, d), st in zip(runs, halves)]
+  if not pair:
+    return summaries[0]
+  return {'run_dir': str(run_dir), 'runs': summaries, 'generations': total,
+          'seconds_per_generation': summaries[0]['seconds_per_generation'],
+          'robot_steps_per_s': summaries[0]['robot_steps_per_s']}
 
 
 def _quiet(*_):
@@ -308,10 +407,10 @@ def _quiet(*_):
 
 
 def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, t_run: float,
-             log) -> dict:
+             log, robot_steps: float) -> dict:
+  """``robot_steps``: a generation's, of everything the calls stepped (a pair: both halves)."""
   total = cfg.evolution.generations
   ran = total - begin.generation
-  robot_steps = len(cfg.run.seeds) * cfg.evolution.population * cfg.sim.steps
   summary = {
       'run_dir': str(run_dir),
       'generations': total,
@@ -321,7 +420,8 @@ def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, t_run: 
       'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
   }
   shown = [None if x is None else round(x, 3) for x in summary['champion_fitness']]
-  log(f'mjxevo: done: champions {shown}; '
+  label = f'{cfg.controller.kind} ' if cfg.controller.paired else ''
+  log(f'mjxevo: done: {label}champions {shown}; '
       f'{summary["seconds_per_generation"]:.2f} s/generation, '
       f'{summary["robot_steps_per_s"]:.3g} robot-steps/s')
   return summary

@@ -100,6 +100,16 @@ def build(layout: Layout, genome: jax.Array) -> Net:
   )
 
 
+def as_nonmodular(layout: Layout, genomes: jax.Array) -> jax.Array:
+  """(..., genome_size) genomes as non-modular genomes of the same networks (..., C·M).
+
+  A modular genome is its module tiled over the C cells (§3.4: the module is replicated);
+  ``build`` of the non-modular layout then gives the same Net, value for value.
+  """
+  return jnp.tile(genomes, (1,) * (genomes.ndim - 1) + (layout.n_cells,)) if layout.modular \
+      else genomes
+
+
 def wrap_angle(a: jax.Array) -> jax.Array:
   return jnp.arctan2(jnp.sin(a), jnp.cos(a))
 

@@ -17,6 +17,7 @@ raises :class:`WriteError`, one line for the user, and leaves the earlier conten
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import json
@@ -28,7 +29,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from mjxevo import config as config_lib
-from mjxevo.config import Config, ConfigError
+from mjxevo.config import PAIR, Config, ConfigError
 
 # 2: run.checkpoint_every/keep_checkpoints/resume, checkpoints/. Folders of format 1 can
 # still be read (eval, analysis), but not resumed: they hold no checkpoint.
@@ -192,8 +193,33 @@ def read_json(path: Path) -> Any:
 def read_config(run_dir: Path, formats=READABLE_FORMATS) -> Config:
   path = Path(run_dir) / 'config.json'
   if not path.is_file():
+    if all((Path(run_dir) / h / 'config.json').is_file() for h in PAIR):
+      raise RunError(f'{run_dir} holds a controller=pair run: name a half, '
+                     + ' or '.join(str(Path(run_dir) / h) for h in PAIR))
     raise RunError(f'{run_dir}: not a run folder (no config.json)')
   return config_from_doc(read_json(path), path, formats)
+
+
+def run_folders(paths) -> list[Path]:
+  """Run folders named by ``paths``, a controller=pair run's folder standing for its halves."""
+  out = []
+  for p in map(Path, paths):
+    halves = [p / h for h in PAIR]
+    pair = not (p / 'config.json').is_file() and all((h / 'config.json').is_file()
+                                                     for h in halves)
+    out += halves if pair else [p]
+  return out
+
+
+def read_pair_config(run_dir: Path) -> Config | None:
+  """The config of the controller=pair run whose halves ``run_dir`` holds, else None."""
+  half = Path(run_dir) / PAIR[0]
+  if not (half / 'config.json').is_file():
+    return None
+  cfg = read_config(half)
+  if not cfg.controller.paired:
+    return None
+  return cfg.replace(controller=dataclasses.replace(cfg.controller, kind='pair', paired=False))
 
 
 def holds_run(run_dir: Path) -> str | None:
@@ -201,6 +227,9 @@ def holds_run(run_dir: Path) -> str | None:
   run_dir = Path(run_dir)
   if (run_dir / 'config.json').exists():
     return 'config.json'
+  for half in PAIR:  # a controller=pair run: one run folder per controller (loop.py)
+    if (run_dir / half / 'config.json').exists():
+      return f'{half}/config.json'
   if (run_dir / 'checkpoints').exists():
     return 'checkpoints/'
   m = run_dir / METRICS
@@ -230,14 +259,17 @@ class MetricsLog:
     atomic_write_bytes(self.path, b'')
     self.lines, self.bytes, self._sha = 0, 0, hashlib.sha256()
 
-  def resume(self, pos: dict, generation: int):
-    """Checks that the file still begins with what the checkpoint saw, then cuts it there."""
+  def verify(self, pos: dict, generation: int):
+    """RunError unless the file still begins with what the checkpoint saw; reads only.
+
+    Returns the sha256 of that beginning (None if the file and the position are empty).
+    """
     n, digest, lines = int(pos['bytes']), pos['sha256'], int(pos['lines'])
     at = f'the checkpoint of generation {generation} recorded {lines} lines ({n} bytes)'
     if not self.path.is_file():
       if n:
         raise RunError(f'{self.path}: missing; {at}; cannot resume without losing them')
-      return self.start()
+      return None
     size = self.path.stat().st_size
     if size < n:
       raise RunError(f'{self.path}: {size} bytes, but {at}: it was truncated or replaced; '
@@ -248,6 +280,15 @@ class MetricsLog:
     if sha.hexdigest() != digest or head.count(b'\n') != lines:
       raise RunError(f'{self.path}: its first {n} bytes differ from what {at} (edited or '
                      'replaced?); cannot resume safely')
+    return sha
+
+  def resume(self, pos: dict, generation: int):
+    """Checks that the file still begins with what the checkpoint saw, then cuts it there."""
+    n, lines = int(pos['bytes']), int(pos['lines'])
+    sha = self.verify(pos, generation)
+    if sha is None:
+      return self.start()
+    size = self.path.stat().st_size
     try:
       if size > n:
         os.truncate(self.path, n)

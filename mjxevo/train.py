@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxevo import controllers, distributed, evolution
+from mjxevo import controllers, distributed, evolution, networks
 from mjxevo.config import Config, ConfigError
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
@@ -196,6 +196,38 @@ def make_step(exp: Experiment, generations: int, devices: int = 1, mesh=None):
   return jax.jit(many, donate_argnums=0)
 
 
+def make_pair_step(exps: tuple[Experiment, ...], generations: int):
+  """controller=pair: one jitted scan of generations of both halves' populations.
+
+  ``exps`` are the halves (config.pair_halves: modular, non-modular), their states a tuple
+  of EvoStates. Their robots are evaluated as one batch: every genome in the non-modular
+  genome space (a modular genome tiled over the cells is the same network,
+  networks.as_nonmodular), the modular seeds first, through the non-modular half's
+  simulator, which is the same robot, terrain and step. Each half then selects and mutates
+  its own populations with its own genome layout: two independent evolutions (§4.1), one
+  batch of 2 × seeds × population robots — at 2,000 robots a call the GPU is not full, so
+  twice the robots cost less than twice the time (benchmarks/RESULTS.md).
+  """
+  host = exps[[e.controller.kind for e in exps].index('nonmodular')]
+  advances = [jax.vmap(make_advance(e)) for e in exps]
+
+  def generation(states):
+    pops = [networks.as_nonmodular(e.controller.layout, st.population)
+            for e, st in zip(exps, states)]
+    out = evaluate_population(host, jnp.concatenate(pops, axis=0))
+    cuts = np.cumsum([st.population.shape[0] for st in states])[:-1].tolist()
+    fits, divs = jnp.split(out.fitness, cuts), jnp.split(out.diverged, cuts)
+    new, metrics = zip(*(adv(st, f, d) for adv, st, f, d in zip(advances, states, fits, divs)))
+    return tuple(new), tuple(metrics)
+
+  def many(states):
+    states, metrics = jax.lax.scan(lambda st, _: generation(st), states, None,
+                                   length=generations)
+    return states, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)  # (seeds, gens)
+
+  return jax.jit(many, donate_argnums=0)
+
+
 class _HostStep:
   """backend=mujoco: ``generations`` × (host evaluation of all seeds, jitted advance).
 
@@ -222,15 +254,20 @@ class _HostStep:
 
 
 class CallResult(NamedTuple):
-  state: EvoState
-  metrics: dict  # name → (seeds, generations) numpy arrays
+  state: EvoState  # a pair run: a tuple of them, one per half
+  metrics: dict  # name → (seeds, generations) numpy arrays; a pair run: a tuple of dicts
   seconds: float
 
 
-def compile_step(exp: Experiment, state: EvoState, generations: int):
-  """AOT-compiles the step for this state's shapes; returns (compiled, seconds)."""
+def compile_step(exp: Experiment | tuple[Experiment, ...], state: EvoState, generations: int):
+  """AOT-compiles the step for this state's shapes; returns (compiled, seconds).
+
+  A tuple of Experiments (a pair run's halves, with a tuple of states): make_pair_step.
+  """
   t = time.perf_counter()
-  if exp.on_host:
+  if isinstance(exp, tuple):
+    compiled = make_pair_step(exp, generations).lower(state).compile()
+  elif exp.on_host:
     compiled = _HostStep(exp, state, generations)
   else:
     devices = _devices(state)
@@ -245,7 +282,8 @@ def run_call(compiled, state: EvoState) -> CallResult:
   state, m = compiled(state)
   # Blocks until the call is done; over several processes, a collective (distributed.py).
   m = jax.tree.map(np.asarray, distributed.gather(m))
-  return CallResult(state, m._asdict(), time.perf_counter() - t)
+  m = tuple(x._asdict() for x in m) if type(m) is tuple else m._asdict()  # a pair: 2
+  return CallResult(state, m, time.perf_counter() - t)
 
 
 def check_trainable(cfg: Config):

@@ -77,7 +77,9 @@ BAD_RANGE = {
     'sim.diverge_height': nonpositive(),
     'sim.unroll': ints_outside(1, 1000),
     'sim.threads': ints_outside(0, 4096),
-    'controller.kind': other_text('modular', 'nonmodular', 'hand'),
+    'controller.kind': other_text('modular', 'nonmodular', 'hand', 'pair'),
+    # True is a valid value with the default kind (a pair's half); only other types are bad
+    'controller.paired': st.nothing(),
     'controller.hidden_per_output': ints_outside(1, 64),
     'controller.hand_period': nonpositive(),
     'controller.hand_pattern': st.just(''),

@@ -82,6 +82,18 @@ def test_tiled_nonmodular_genome_is_the_modular_network():
   np.testing.assert_allclose(act(mod, genome, x), act(non, jnp.tile(genome, 4), x), rtol=1e-6)
 
 
+@pytest.mark.parametrize('joints', [1, 2])
+def test_as_nonmodular_gives_the_same_network_value_for_value(joints):
+  """controller=pair evaluates modular genomes in the non-modular space (train.make_pair_step)."""
+  mod, non = layout(True, joints), layout(False, joints)
+  genomes = jax.random.normal(jax.random.PRNGKey(5), (3, 2, mod.genome_size))
+  wide = networks.as_nonmodular(mod, genomes)
+  assert wide.shape == (3, 2, non.genome_size)
+  for a, b in zip(networks.build(mod, genomes[1, 0]), networks.build(non, wide[1, 0])):
+    np.testing.assert_array_equal(a, b)
+  assert networks.as_nonmodular(non, wide) is wide
+
+
 def test_module_is_a_two_layer_sigmoid_network():
   """Hand-computed first module of Figure 5b against the builder."""
   lay = layout(True)

@@ -64,6 +64,12 @@ def _run_dir(text: str) -> Path:
   return path
 
 
+def _run_dirs(texts: list[str]) -> list[Path]:
+  """RUN_DIR arguments; a controller=pair run's folder stands for its two halves."""
+  from mjxevo import runio
+  return runio.run_folders([_run_dir(t) for t in texts])
+
+
 def check_every(run_dir: Path, every: int | None) -> int | None:
   """`--every` checked against the run's episode length (RunError without a config)."""
   if every is None:
@@ -120,7 +126,7 @@ def cmd_gait(argv: list[str]):
   p.add_argument('--json', action='store_true', help='one JSON list on stdout')
   args = p.parse_args(argv)
   from mjxevo.analysis import plots, report
-  run_dirs = [_run_dir(d) for d in args.run_dirs]
+  run_dirs = _run_dirs(args.run_dirs)
   try:
     rows = []
     for run_dir, name in zip(run_dirs, plots.run_names(run_dirs)):
@@ -201,7 +207,7 @@ def cmd_report(argv: list[str]):
   from mjxevo.analysis import render
   render.setup_gl()
   from mjxevo.analysis import report
-  run_dirs = [_run_dir(d) for d in args.run_dirs]
+  run_dirs = _run_dirs(args.run_dirs)
   hand_arg = None if args.no_hand else ('auto' if args.hand is None else args.hand)
   try:
     index = report.build(run_dirs, args.out, hand_arg, args.videos, args.video_seconds,
