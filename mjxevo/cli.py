@@ -231,17 +231,20 @@ def cmd_resume(argv: list[str]):
                      ['resume=true', f'hydra.run.dir={path}'])
   from mjxevo import loop, runio
   try:
-    pair = None if (run_dir / 'config.json').is_file() else runio.read_pair_config(run_dir)
+    own = (run_dir / 'config.json').is_file()
+    cfg = runio.read_config(run_dir) if own else runio.read_pair_config(run_dir)
   except _user_errors() as e:
     fail(str(e))
-  if pair is None and not (run_dir / 'config.json').is_file():
+  if cfg is None:
     fail(f'{run_dir}: not a run folder (no config.json, no .hydra/overrides.yaml)')
+  if cfg.controller.paired:
+    fail(f'{run_dir} is the {cfg.controller.kind} half of a controller=pair run; resume the two '
+         f'halves together: mjxevo resume {run_dir.resolve().parent}')
   if extra:
     fail(f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
          'it without overrides')
   try:
     import dataclasses
-    cfg = pair or runio.read_config(run_dir)
     loop.run(cfg.replace(run=dataclasses.replace(cfg.run, resume=True)), run_dir)
   except _user_errors() as e:
     fail(str(e))

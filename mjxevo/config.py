@@ -222,13 +222,6 @@ class Config:
     return _hash({k: v for k, v in flatten(self).items() if k not in RESUME_FREE})
 
 
-# Keys a resumed run may change: they alter what is reported, or how long the run goes on,
-# never the numbers of a generation (see Config.resume_hash).
-#
-# Where the processes of a distributed run are (run.distributed, coordinator, num_processes,
-# process_id) is free too: a run checkpointed on one cluster may resume on another. Like
-# the device count under run.devices=all, the process count sets the mesh, which can move
-# the last float32 bits (tests/test_distributed.py), not what is computed.
 # controller=pair: Figure 6 compares these two on the same robot; both populations are
 # evaluated in one batch (train.make_pair_step), so they run as one job.
 PAIR = ('modular', 'nonmodular')
@@ -240,6 +233,13 @@ def pair_halves(cfg: 'Config') -> tuple['Config', ...]:
                for k in PAIR)
 
 
+# Keys a resumed run may change: they alter what is reported, or how long the run goes on,
+# never the numbers of a generation (see Config.resume_hash).
+#
+# Where the processes of a distributed run are (run.distributed, coordinator, num_processes,
+# process_id) is free too: a run checkpointed on one cluster may resume on another. Like
+# the device count under run.devices=all, the process count sets the mesh, which can move
+# the last float32 bits (tests/test_distributed.py), not what is computed.
 RESUME_FREE = frozenset({
     'run.progress', 'run.tensorboard', 'run.log_every', 'run.checkpoint_every',
     'run.keep_checkpoints', 'run.resume', 'evolution.generations',

@@ -1,6 +1,7 @@
 """Re-evaluation: saved champions of a run folder, or a controller from config (`hand`)."""
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -8,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxevo import runio, train
+from mjxevo import config, networks, runio, train
 from mjxevo.config import Config
 from mjxevo.sim import mjx_rollout, mujoco_cpu
 
@@ -57,7 +58,10 @@ def evaluate_run(run_dir: Path) -> dict:
   genomes = champs['genomes']
   lanes = 1 if exp.on_host else cfg.evolution.population
   batch = np.repeat(genomes[:, None], lanes, axis=1).reshape(-1, genomes.shape[1])
-  res = evaluate_genomes(exp, batch, seeds=0 if exp.on_host else len(genomes))
+  if cfg.controller.paired:
+    res = _in_pair_batch(cfg, exp, batch, len(genomes))
+  else:
+    res = evaluate_genomes(exp, batch, seeds=0 if exp.on_host else len(genomes))
   fit = np.asarray(res['fitness']).reshape(len(genomes), lanes)
   res = {**res, 'fitness': fit[:, 0].tolist(),
          'diverged': np.asarray(res['diverged']).reshape(len(genomes), lanes)[:, 0].tolist(),
@@ -73,6 +77,20 @@ def evaluate_run(run_dir: Path) -> dict:
       'saved_fitness': champs['fitness'].tolist(),
       **res,
   }
+
+
+def _in_pair_batch(cfg: Config, exp: train.Experiment, batch: np.ndarray, seeds: int) -> dict:
+  """A pair's half re-evaluated in the batch it trained in (train.make_pair_step): both
+  halves' seeds × population robots in the non-modular genome space, these genomes in
+  this half's block and their copies in the other's; only this half's block is returned."""
+  halves = config.pair_halves(cfg.replace(
+      controller=dataclasses.replace(cfg.controller, kind='pair', paired=False)))
+  host = train.make_experiment(halves[config.PAIR.index('nonmodular')])
+  wide = np.asarray(networks.as_nonmodular(exp.controller.layout, jnp.asarray(batch)))
+  res = evaluate_genomes(host, np.concatenate([wide] * len(config.PAIR)),
+                         seeds=seeds * len(config.PAIR))
+  mine = slice(config.PAIR.index(cfg.controller.kind) * len(batch), None)
+  return {k: v[mine][:len(batch)] if isinstance(v, list) else v for k, v in res.items()}
 
 
 def evaluate_config(cfg: Config) -> dict:

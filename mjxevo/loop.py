@@ -23,7 +23,7 @@ import jax
 import numpy as np
 
 from mjxevo import checkpoint, config as config_lib, distributed, runio, train
-from mjxevo.config import Config
+from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError, WriteError
 
 
@@ -106,6 +106,10 @@ def plan_start(cfg: Config, run_dir: Path) -> Start:
   elif (run_dir / 'config.json').exists():
     saved = runio.read_config(run_dir, formats=(runio.FORMAT_VERSION,))
   else:
+    held = runio.holds_run(run_dir)
+    if held and cfg.controller.kind != 'pair':  # a pair's halves, resumed as one controller
+      raise RunError(f'cannot resume {run_dir} as a {cfg.controller.kind} run: it holds a '
+                     f'controller=pair run ({held}); resume it as one: mjxevo resume {run_dir}')
     saved = None  # killed before it wrote anything: start it afresh
   if saved is not None:
     diff = config_lib.resume_conflicts(saved, cfg)
@@ -128,13 +132,18 @@ def _check_pair_root(root: Path):
                    'needs a folder of its own')
 
 
-def _plan_pair(halves: list[tuple[Config, Path]], root: Path) -> list[Start]:
+def _plan_pair(halves: list[tuple[Config, Path]], root: Path, log) -> list[Start]:
   """Where each half of a pair run begins: the newest generation both have saved.
 
   The halves' checkpoints are written one after the other, so a run killed between the two
   leaves one half a checkpoint ahead; it goes back to the other's (each half keeps at
   least two checkpoints, so it still holds it) and its newer one is discarded in _open.
   """
+  if not halves[0][0].run.resume:
+    held = runio.holds_run(root)
+    if held:
+      raise RunError(f'{root} already holds a run ({held}); continue it with resume=true '
+                     f'(mjxevo resume {root}) or choose another hydra.run.dir')
   begins = [plan_start(c, d) for c, d in halves]
   g = min(b.generation for b in begins)
   out = []
@@ -145,6 +154,9 @@ def _plan_pair(halves: list[tuple[Config, Path]], root: Path) -> list[Start]:
         raise RunError(f'cannot resume {root}: {d.name} is saved at generation {b.generation} '
                        f'but no longer at {g}, where the other half is; the halves cannot be '
                        'brought to one generation')
+      log(f'mjxevo: {d.name} was saved at generation {b.generation}, the other half at {g} '
+          f'(killed between the two): both resume at {g}, {d.name}\'s newer checkpoint is '
+          'discarded')
       b = Start(g, ckpt)
     out.append(b)
   return out
@@ -288,9 +300,15 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
   train.check_trainable(cfg)
   u = cfg.run
   run_dir = Path(run_dir)
-  if cfg.controller.paired:
+  if cfg.controller.paired and u.resume:
     raise RunError(f'{run_dir} is the {cfg.controller.kind} half of a controller=pair run; '
                    f'resume the two halves together: mjxevo resume {run_dir.parent}')
+  if cfg.controller.paired:
+    raise ConfigError('controller.paired=true marks the halves of a controller=pair run (it '
+                      'sets it); train controller=pair, or leave controller.paired false')
+  if cfg.controller.kind == 'pair' and jax.process_count() > 1:
+    raise ConfigError(f'controller=pair runs in one process on one device, not over '
+                      f'{jax.process_count()} processes; train the two controllers as two runs')
   distributed.check_run(u.devices, cfg.sim.backend)
   writer, processes = distributed.is_writer(), jax.process_count()
   if not writer:  # one voice: the other processes neither log nor draw progress bars
@@ -310,7 +328,7 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
     _together('preparing the run folder', lambda: None)
     runs = _runs(cfg, run_dir)
   if pair:
-    begins = _together('checking the run folder', _plan_pair, runs, run_dir)
+    begins = _together('checking the run folder', _plan_pair, runs, run_dir, log)
   else:
     begins = [_together('checking the run folder', plan_start, cfg, run_dir)]
   for b in begins:

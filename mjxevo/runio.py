@@ -190,12 +190,17 @@ def read_json(path: Path) -> Any:
     raise RunError(f'{path}: cannot read ({e.strerror or e})') from None
 
 
+def _refuse_pair_root(run_dir: Path):
+  """A command that takes one run, given a controller=pair run's folder: name a half."""
+  if any((Path(run_dir) / h / 'config.json').is_file() for h in PAIR):
+    raise RunError(f'{run_dir} holds a controller=pair run: name a half, '
+                   + ' or '.join(str(Path(run_dir) / h) for h in PAIR))
+
+
 def read_config(run_dir: Path, formats=READABLE_FORMATS) -> Config:
   path = Path(run_dir) / 'config.json'
   if not path.is_file():
-    if all((Path(run_dir) / h / 'config.json').is_file() for h in PAIR):
-      raise RunError(f'{run_dir} holds a controller=pair run: name a half, '
-                     + ' or '.join(str(Path(run_dir) / h) for h in PAIR))
+    _refuse_pair_root(run_dir)
     raise RunError(f'{run_dir}: not a run folder (no config.json)')
   return config_from_doc(read_json(path), path, formats)
 
@@ -205,7 +210,7 @@ def run_folders(paths) -> list[Path]:
   out = []
   for p in map(Path, paths):
     halves = [p / h for h in PAIR]
-    pair = not (p / 'config.json').is_file() and all((h / 'config.json').is_file()
+    pair = not (p / 'config.json').is_file() and any((h / 'config.json').is_file()
                                                      for h in halves)
     out += halves if pair else [p]
   return out
@@ -358,6 +363,8 @@ def save_champions(run_dir: Path, seeds, genomes: np.ndarray, fitness: np.ndarra
 def load_champions(run_dir: Path, genome_size: int | None = None) -> dict[str, np.ndarray]:
   path = Path(run_dir) / 'champions.npz'
   if not path.is_file():
+    if not (Path(run_dir) / 'config.json').is_file():
+      _refuse_pair_root(run_dir)
     raise RunError(f'{run_dir}: no champions.npz (has the run finished a generation?)')
   try:
     with np.load(path, allow_pickle=False) as z:

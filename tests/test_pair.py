@@ -206,9 +206,13 @@ def test_pair_settings_it_cannot_run_are_refused_in_one_line(section, kw, match)
   assert '\n' not in str(e.value)
 
 
-def test_paired_is_not_set_by_hand_and_a_pair_is_not_evaluated():
+def test_paired_is_not_set_by_hand_and_a_pair_is_not_evaluated(tmp_path):
   with pytest.raises(config.ConfigError, match='controller.paired'):
     config.from_dict({'controller': {'kind': 'hand', 'paired': True}})
+  by_hand = small_config(controller={'kind': 'modular', 'paired': True})
+  with pytest.raises(config.ConfigError, match='marks the halves of a controller=pair run'):
+    run(by_hand, tmp_path / 'run')
+  assert not (tmp_path / 'run').exists()
   with pytest.raises(config.ConfigError, match='evaluate or benchmark one of them'):
     evaluate.evaluate_config(small_config(controller={'kind': 'pair'}))
 
@@ -228,3 +232,44 @@ def test_controller_pair_composes_from_configs():
   halves = config.pair_halves(cfg)
   assert [h.controller.kind for h in halves] == list(config.PAIR)
   assert all(h.replace(controller=cfg.controller) == cfg for h in halves)
+
+
+def test_eval_of_a_half_reproduces_its_saved_fitness(reference):
+  """evaluate_run re-evaluates a half in the pair's batch (the other block filled with
+  copies): lane 0 is where the elite trained, so it gives the saved fitness exactly."""
+  root, _ = reference
+  res = evaluate.evaluate_run(root / 'modular')
+  assert res['controller'] == 'modular' and res['lanes'] == 4
+  assert res['fitness'] == res['saved_fitness']
+
+
+def test_a_single_controller_resume_in_a_pair_folder_is_refused_untouched(reference):
+  root, _ = reference
+  before = {p: p.read_bytes() for p in root.rglob('*') if p.is_file()}
+  single = small_config(controller={'kind': 'modular'}, run=RUN, **SIZES)
+  with pytest.raises(RunError, match='cannot resume .* as a modular run: it holds a '
+                                     'controller=pair run'):
+    run(single, root, resume=True)
+  with pytest.raises(RunError, match=r'reference already holds a run \(modular/config.json\); '
+                                     r'continue it with resume=true \(mjxevo resume .*reference\)'):
+    run(PAIR, root)
+  assert {p: p.read_bytes() for p in root.rglob('*') if p.is_file()} == before
+
+
+def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
+  """Without Hydra's record the pair is read back from its halves (runio.read_pair_config);
+  a half alone is refused with the command that resumes it."""
+  import shutil
+  from mjxevo import cli
+  root, _ = reference
+  copy = tmp_path / 'copy'
+  shutil.copytree(root, copy)
+  cli.main(['resume', str(copy)])  # finished: resumes at 4 of 4, runs nothing, rewrites nothing
+  for k in config.PAIR:
+    assert_same_half(root / k, copy / k)
+  with pytest.raises(SystemExit) as e:
+    cli.main(['resume', str(copy / 'nonmodular'), 'generations=6'])
+  assert e.value.code == 2
+  err = capsys.readouterr().err.strip()
+  assert err.endswith(f'half of a controller=pair run; resume the two halves together: '
+                      f'mjxevo resume {copy.resolve()}') and '\n' not in err

@@ -74,8 +74,10 @@ def check_every(every, steps: int) -> int:
 
 
 def _sim_config(cfg: Config) -> Config:
-  """The part of a config the simulation depends on: `run` (seeds, progress) dropped."""
-  return cfg.replace(run=RunConfig())
+  """The part of a config the simulation depends on: `run` (seeds, progress) dropped, and
+  `controller.paired` (a pair's half records one robot as its controller's own run does)."""
+  return cfg.replace(run=RunConfig(),
+                     controller=dataclasses.replace(cfg.controller, paired=False))
 
 
 @functools.lru_cache(maxsize=4)
