@@ -106,7 +106,9 @@ def test_pair_writes_one_ordinary_run_folder_per_controller(reference):
   assert runio.holds_run(root) == 'modular/config.json'
 
 
-@pytest.mark.parametrize('half', config.PAIR)
+# The non-modular half is its own controller in its own batch; the modular half, tiled into
+# the non-modular genome space, is the case that could differ (the other: -m slow).
+@pytest.mark.parametrize('half', ['modular', pytest.param('nonmodular', marks=pytest.mark.slow)])
 def test_each_half_equals_its_controller_run_alone_to_the_bit(reference, tmp_path, half):
   """The same populations, networks and per-chunk program as the controller's own run: the
   pair changes how many robots one call steps, not a number of either evolution."""
@@ -273,3 +275,21 @@ def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
   err = capsys.readouterr().err.strip()
   assert err.endswith(f'half of a controller=pair run; resume the two halves together: '
                       f'mjxevo resume {copy.resolve()}') and '\n' not in err
+
+
+def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp_path):
+  pytest.importorskip('tensorboardX')
+  root, _ = reference
+  lines = []
+  cfg = PAIR.replace(run=dataclasses.replace(PAIR.run, tensorboard=True))
+  summary = loop.run(cfg, tmp_path / 'run', log=lines.append)
+  assert 'modular: genome 16 floats + nonmodular: genome 64 floats, 2 seeds × 4 robots each' \
+      in lines[0]
+  assert any(line.startswith('mjxevo: generation 4/4: champion modular ') and ', nonmodular '
+             in line for line in lines)
+  assert [line.split(':')[1] for line in lines if 'done:' in line] == [' done'] * 2
+  for k in config.PAIR:
+    assert any((tmp_path / 'run' / k / 'tensorboard').iterdir())
+    assert rows(tmp_path / 'run' / k) == rows(root / k)  # TensorBoard changes no number
+  assert summary['runs'][0]['champion_fitness'] == runio.load_champions(
+      root / 'modular')['fitness'].tolist()
