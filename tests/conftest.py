@@ -28,3 +28,28 @@ def small_config(**sections) -> config.Config:
 @pytest.fixture(scope='session')
 def small_cfg() -> config.Config:
   return small_config()
+
+
+def memoise_compiles(mp: pytest.MonkeyPatch) -> dict:
+  """Patches (through ``mp``) train.make_experiment and train.compile_step to memoise: one
+  experiment per program (its resume hash: not generations or logging), one compile per
+  experiment (a pair run's: per tuple of them) and generations per call. Returns the steps."""
+  from mjxevo import train
+  experiments, steps = {}, {}
+  real_make, real_compile = train.make_experiment, train.compile_step
+
+  def make_experiment(cfg):
+    key = cfg.resume_hash()
+    if key not in experiments:
+      experiments[key] = real_make(cfg)
+    return experiments[key]
+
+  def compile_step(exp, state, n):
+    key = (tuple(map(id, exp)) if isinstance(exp, tuple) else id(exp), n)
+    if key not in steps:
+      steps[key] = real_compile(exp, state, n)
+    return steps[key]
+
+  mp.setattr(train, 'make_experiment', make_experiment)
+  mp.setattr(train, 'compile_step', compile_step)
+  return steps

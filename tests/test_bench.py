@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # benchmarks/ is a top-level package of the checkout
   sys.path.insert(0, str(ROOT))
@@ -38,6 +40,8 @@ def test_quick_harness_writes_json(tmp_path, capsys):
   assert '×CPU MuJoCo' in table and 'mujoco' in table
 
 
+@pytest.mark.slow  # ~35 s (a subprocess compiling the sharded step); sharded evaluation
+# itself is checked in the default run by tests/test_distributed.py
 def test_devices_rows_split_the_robots_and_agree_with_one_device(tmp_path, capsys):
   """--devices 2: the same robots on two virtual CPU devices, measured in a subprocess."""
   out = tmp_path / 'bench.json'

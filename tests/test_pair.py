@@ -12,7 +12,7 @@ import pytest
 
 from mjxevo import checkpoint, config, evaluate, loop, runio, train
 from mjxevo.runio import RunError
-from conftest import small_config
+from conftest import memoise_compiles, small_config
 
 SIZES = dict(evolution={'generations': 4, 'population': 4}, sim={'episode_s': 1.0})
 RUN = {'generations_per_call': 2, 'checkpoint_every': 2, 'keep_checkpoints': 1}
@@ -27,32 +27,10 @@ def quiet(*_):
 
 
 @pytest.fixture(scope='module')
-def shared(monkeypatch_module):
-  """make_experiment and compile_step memoised for the module: one compile per program."""
-  experiments, steps = {}, {}
-  real_make, real_compile = train.make_experiment, train.compile_step
-
-  def make_experiment(cfg):
-    key = cfg.resume_hash()  # what the step depends on (not generations or logging)
-    if key not in experiments:
-      experiments[key] = real_make(cfg)
-    return experiments[key]
-
-  def compile_step(exp, state, n):
-    key = (tuple(map(id, exp)) if isinstance(exp, tuple) else id(exp), n)
-    if key not in steps:
-      steps[key] = real_compile(exp, state, n)
-    return steps[key]
-
-  monkeypatch_module.setattr(train, 'make_experiment', make_experiment)
-  monkeypatch_module.setattr(train, 'compile_step', compile_step)
-  return steps
-
-
-@pytest.fixture(scope='module')
-def monkeypatch_module():
+def shared():
+  """One compile per program for the module (conftest.memoise_compiles)."""
   with pytest.MonkeyPatch.context() as mp:
-    yield mp
+    yield memoise_compiles(mp)
 
 
 def run(cfg, run_dir, **run_kw):

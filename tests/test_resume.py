@@ -21,8 +21,9 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjxevo import checkpoint, config, loop, runio, train
+from mjxevo import checkpoint, config, loop, runio
 from mjxevo.runio import RunError, WriteError
+from conftest import memoise_compiles
 
 CLOCK = ('seconds', 'steps_per_s')
 MJXEVO = [sys.executable, '-m', 'mjxevo.cli']
@@ -211,26 +212,10 @@ class SimulatedCrash(BaseException):
 @pytest.fixture(scope='module')
 def shared_compiles():
   """make_experiment and compile_step memoised for the module: one MJX compile in all."""
-  experiments, steps = {}, {}
-  real_make, real_compile = train.make_experiment, train.compile_step
-
-  def make_experiment(cfg):
-    key = cfg.resume_hash()  # what the step depends on (not generations or logging)
-    if key not in experiments:
-      experiments[key] = real_make(cfg)
-    return experiments[key]
-
-  def compile_step(exp, state, n):
-    if (id(exp), n) not in steps:
-      steps[id(exp), n] = real_compile(exp, state, n)
-    return steps[id(exp), n]
-
   with pytest.MonkeyPatch.context() as mp:
     # The initial state's forward pass, jitted: 12 s instead of ~40 s eagerly (reported).
     mp.setattr(mjx, 'forward', jax.jit(mjx.forward))
-    mp.setattr(train, 'make_experiment', make_experiment)
-    mp.setattr(train, 'compile_step', compile_step)
-    yield steps
+    yield memoise_compiles(mp)
 
 
 def run(cfg, run_dir, **run_kw):

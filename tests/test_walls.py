@@ -162,6 +162,7 @@ def test_contacts_are_mjx_s_in_float64():
   assert (exact, dup) == (96, 0) and most > 8
 
 
+@pytest.mark.slow  # float32 round-off of the same pairs; float64 above checks them exactly
 def test_contacts_are_mjx_s_in_float32_sphere_feet():
   exact, dup, most = _agreement(model('quadruped', 'sphere'), 96, 1e-3, seed=1)
   assert exact + dup == 96 and dup <= 3 and most > 8
