@@ -271,3 +271,11 @@ def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp
     assert rows(tmp_path / 'run' / k) == rows(root / k)  # TensorBoard changes no number
   assert summary['runs'][0]['champion_fitness'] == runio.load_champions(
       root / 'modular')['fitness'].tolist()
+
+
+def test_report_names_keep_the_pair_folder(tmp_path):
+  from mjxevo.analysis import plots
+  a, b = tmp_path / 'runs' / '0-flat-pair', tmp_path / 'runs' / '1-bumps-pair'
+  names = plots.run_names([a / 'modular', a / 'nonmodular', b / 'modular'])
+  assert names == ['0-flat-pair/modular', '0-flat-pair/nonmodular', '1-bumps-pair/modular']
+  assert plots.run_names([tmp_path / 'x' / 'r1', tmp_path / 'y' / 'r2']) == ['r1', 'r2']

@@ -42,9 +42,12 @@ def save(fig, out: Path) -> Path:
 
 
 def run_names(run_dirs: Sequence[Path]) -> list[str]:
-  """Shortest path suffixes that tell the runs apart ('flat-modular/20261212-0528')."""
+  """Shortest path suffixes that tell the runs apart ('flat-modular/20261212-0528'); a
+  controller=pair run's halves keep their pair's folder ('20261212-0528/modular')."""
+  from mjxevo.config import PAIR
   parts = [Path(p).resolve().parts for p in run_dirs]
-  for k in range(1, max((len(p) for p in parts), default=1) + 1):
+  half = any(p[-1] in PAIR and len(p) > 1 for p in parts)
+  for k in range(2 if half else 1, max((len(p) for p in parts), default=1) + 1):
     names = ['/'.join(p[-k:]) for p in parts]
     if len(set(names)) == len(names):
       return names
