@@ -233,6 +233,11 @@ def pair_halves(cfg: 'Config') -> tuple['Config', ...]:
                for k in PAIR)
 
 
+def pair_of(half: 'Config') -> 'Config':
+  """The controller=pair config whose half ``half`` is (the inverse of pair_halves)."""
+  return half.replace(controller=dataclasses.replace(half.controller, kind='pair', paired=False))
+
+
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,
 # never the numbers of a generation (see Config.resume_hash).
 #

@@ -86,6 +86,14 @@ def _describe(diff: list[str], saved: Config, new: Config) -> str:
   return '; '.join(shown) + more
 
 
+def _refuse_used(run_dir: Path):
+  """A fresh run refuses a folder that already holds one (it would overwrite it)."""
+  held = runio.holds_run(run_dir)
+  if held:
+    raise RunError(f'{run_dir} already holds a run ({held}); continue it with resume=true '
+                   f'(mjxevo resume {run_dir}) or choose another hydra.run.dir')
+
+
 def plan_start(cfg: Config, run_dir: Path) -> Start:
   """Where the run begins, checked before anything is built or written.
 
@@ -94,10 +102,7 @@ def plan_start(cfg: Config, run_dir: Path) -> Start:
   config must differ from ``cfg`` only in config.RESUME_FREE keys.
   """
   if not cfg.run.resume:
-    held = runio.holds_run(run_dir)
-    if held:
-      raise RunError(f'{run_dir} already holds a run ({held}); continue it with resume=true '
-                     f'(mjxevo resume {run_dir}) or choose another hydra.run.dir')
+    _refuse_used(run_dir)
     return Start(0, None)
   ckpt = checkpoint.latest(run_dir)
   if ckpt is not None:
@@ -140,10 +145,7 @@ def _plan_pair(halves: list[tuple[Config, Path]], root: Path, log) -> list[Start
   least two checkpoints, so it still holds it) and its newer one is discarded in _open.
   """
   if not halves[0][0].run.resume:
-    held = runio.holds_run(root)
-    if held:
-      raise RunError(f'{root} already holds a run ({held}); continue it with resume=true '
-                     f'(mjxevo resume {root}) or choose another hydra.run.dir')
+    _refuse_used(root)
   begins = [plan_start(c, d) for c, d in halves]
   g = min(b.generation for b in begins)
   out = []
@@ -170,18 +172,25 @@ def _due(prev: int, done: int, every: int, total: int) -> bool:
   return done // every > prev // every or done == total
 
 
-def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, writer: bool):
-  """The state to start from and the metrics log, the folder brought in line with them.
-
-  Everything is read and checked (checkpoint digests, shapes, the metrics prefix) before
-  the first byte is changed, so a refused resume leaves the folder as it was. Every process
-  reads the checkpoint; only the writer (process 0) touches the folder and keeps the log.
-  """
+def _restore(exp: train.Experiment, begin: Start):
+  """The state to start from: fresh, or the checkpoint's (digests and shapes checked).
+  Every process reads it; nothing is written."""
   state = train.init_states(exp)
   if begin.checkpoint is not None:
     state = checkpoint.restore(begin.checkpoint, state)
+  return state
+
+
+def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state,
+          writer: bool):
+  """The metrics log, the folder brought in line with the ``state`` restored for ``begin``.
+
+  The metrics prefix is checked before the first byte is changed (the checkpoint was in
+  _restore), so a refused resume leaves the folder as it was. Only the writer (process 0)
+  touches the folder and keeps the log; the others get None.
+  """
   if not writer:
-    return state, None
+    return None
   metrics = runio.MetricsLog(run_dir)
   if begin.checkpoint is not None:
     metrics.resume(begin.checkpoint.meta['metrics'], begin.generation)
@@ -193,14 +202,13 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, write
   if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
     runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
                          np.asarray(state.champion_fitness), begin.generation)
-  return state, metrics
+  return metrics
 
 
-def _preflight(runs: list[tuple[Config, Path]], exps, begins: list[Start]):
-  """What _open reads and checks of each half (checkpoint, metrics prefix), changing nothing."""
-  for (c, d), e, b in zip(runs, exps, begins):
+def _verify_logs(runs: list[tuple[Config, Path]], begins: list[Start]):
+  """Each half's metrics prefix checked (as _open does) before either folder is changed."""
+  for (c, d), b in zip(runs, begins):
     if b.checkpoint is not None:
-      checkpoint.restore(b.checkpoint, train.init_states(e))
       runio.MetricsLog(d).verify(b.checkpoint.meta['metrics'], b.generation)
 
 
@@ -335,11 +343,11 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
     _check_same_start(b, run_dir)
   begin = begins[0]
   exps = [train.make_experiment(c) for c, _ in runs]
+  states = [_together('reading the checkpoint', _restore, e, b) for e, b in zip(exps, begins)]
   if pair:  # every half read and checked before either folder is changed
-    _together('checking the run folder', _preflight, runs, exps, begins)
-  opened = [_together('opening the run folder', _open, c, d, e, b, writer)
-            for (c, d), e, b in zip(runs, exps, begins)]
-  states, logs = [o[0] for o in opened], [o[1] for o in opened]
+    _together('checking the run folder', _verify_logs, runs, begins)
+  logs = [_together('opening the run folder', _open, c, d, e, b, st, writer)
+          for (c, d), e, b, st in zip(runs, exps, begins, states)]
   state, exp = (tuple(states), tuple(exps)) if pair else (states[0], exps[0])
   total = cfg.evolution.generations
   if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned

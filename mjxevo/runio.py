@@ -17,7 +17,6 @@ raises :class:`WriteError`, one line for the user, and leaves the earlier conten
 """
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import io
 import json
@@ -190,9 +189,16 @@ def read_json(path: Path) -> Any:
     raise RunError(f'{path}: cannot read ({e.strerror or e})') from None
 
 
+def _is_pair_root(run_dir: Path) -> bool:
+  """``run_dir`` holds a controller=pair run's halves, not a run of its own."""
+  run_dir = Path(run_dir)
+  return not (run_dir / 'config.json').is_file() and any(
+      (run_dir / h / 'config.json').is_file() for h in PAIR)
+
+
 def _refuse_pair_root(run_dir: Path):
   """A command that takes one run, given a controller=pair run's folder: name a half."""
-  if any((Path(run_dir) / h / 'config.json').is_file() for h in PAIR):
+  if _is_pair_root(run_dir):
     raise RunError(f'{run_dir} holds a controller=pair run: name a half, '
                    + ' or '.join(str(Path(run_dir) / h) for h in PAIR))
 
@@ -209,10 +215,7 @@ def run_folders(paths) -> list[Path]:
   """Run folders named by ``paths``, a controller=pair run's folder standing for its halves."""
   out = []
   for p in map(Path, paths):
-    halves = [p / h for h in PAIR]
-    pair = not (p / 'config.json').is_file() and any((h / 'config.json').is_file()
-                                                     for h in halves)
-    out += halves if pair else [p]
+    out += [p / h for h in PAIR] if _is_pair_root(p) else [p]
   return out
 
 
@@ -224,7 +227,7 @@ def read_pair_config(run_dir: Path) -> Config | None:
   cfg = read_config(half)
   if not cfg.controller.paired:
     return None
-  return cfg.replace(controller=dataclasses.replace(cfg.controller, kind='pair', paired=False))
+  return config_lib.pair_of(cfg)
 
 
 def holds_run(run_dir: Path) -> str | None:
@@ -363,8 +366,7 @@ def save_champions(run_dir: Path, seeds, genomes: np.ndarray, fitness: np.ndarra
 def load_champions(run_dir: Path, genome_size: int | None = None) -> dict[str, np.ndarray]:
   path = Path(run_dir) / 'champions.npz'
   if not path.is_file():
-    if not (Path(run_dir) / 'config.json').is_file():
-      _refuse_pair_root(run_dir)
+    _refuse_pair_root(run_dir)
     raise RunError(f'{run_dir}: no champions.npz (has the run finished a generation?)')
   try:
     with np.load(path, allow_pickle=False) as z:

@@ -167,6 +167,16 @@ def evaluate_population(exp: Experiment, population: jax.Array,
   return jax.tree.map(from_chunks, out)
 
 
+def _scanned(generation, generations: int):
+  """jit(scan of ``generation`` state → (state, metrics)), metrics as (seeds, generations);
+  the old state is donated."""
+  def many(state):
+    state, metrics = jax.lax.scan(lambda st, _: generation(st), state, None, length=generations)
+    return state, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)
+
+  return jax.jit(many, donate_argnums=0)
+
+
 def make_step(exp: Experiment, generations: int, devices: int = 1, mesh=None):
   """jit(scan over ``generations`` of (evaluate all seeds' robots, vmap(advance) over seeds)).
 
@@ -189,11 +199,7 @@ def make_step(exp: Experiment, generations: int, devices: int = 1, mesh=None):
       fit, diverged = jax.lax.with_sharding_constraint((fit, diverged), whole)
     return advance(state, fit, diverged)
 
-  def many(state):
-    state, metrics = jax.lax.scan(lambda st, _: generation(st), state, None, length=generations)
-    return state, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)  # (seeds, gens)
-
-  return jax.jit(many, donate_argnums=0)
+  return _scanned(generation, generations)
 
 
 def make_pair_step(exps: tuple[Experiment, ...], generations: int):
@@ -220,12 +226,7 @@ def make_pair_step(exps: tuple[Experiment, ...], generations: int):
     new, metrics = zip(*(adv(st, f, d) for adv, st, f, d in zip(advances, states, fits, divs)))
     return tuple(new), tuple(metrics)
 
-  def many(states):
-    states, metrics = jax.lax.scan(lambda st, _: generation(st), states, None,
-                                   length=generations)
-    return states, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)  # (seeds, gens)
-
-  return jax.jit(many, donate_argnums=0)
+  return _scanned(generation, generations)
 
 
 class _HostStep:
