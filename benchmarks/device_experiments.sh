@@ -42,19 +42,14 @@ pair)  # Figure 6's unit with both evolved controllers in one call (controller=p
   for e in ${EXPS:-flat bumps hexapod universal}; do
     train ${e}-pair10 ${T10:-150} experiment=$e controller=pair seeds=[0,1,2,3,4,5,6,7,8,9] generations=2 ${TOVR:-}
   done ;;
-profile)  # issue 8: kernels per step, busy against wall time
+profile)  # issue 8: kernels per step, busy against wall time, by stage and source line
   for e in ${PEXPS:-flat}; do
     echo "== profile $e" | tee -a $R/summary.log
-    timeout ${TP:-120} python3 -m benchmarks.profile_step experiment=$e ${POVR:-} --robots 200,2000 --steps 200 \
-      --json $R/profile-$e.json 2>&1 | quiet | tee $R/profile-$e.log | head -24 | tee -a $R/summary.log
+    timeout ${TP:-120} python3 -m benchmarks.profile_step experiment=$e ${POVR:-} --robots ${PROBOTS:-200,2000} \
+      --steps 200 --json $R/profile-$e.json --hlo $R/hlo-$e 2>&1 | quiet | tee $R/profile-$e.log \
+      | head -60 | tee -a $R/summary.log
     pack
   done ;;
-hlo)  # issue 8: the optimized GPU HLO of a 200-robot evaluation, to name the profile's fusions
-  echo "== hlo ${POVR:-}" | tee -a $R/summary.log
-  XLA_FLAGS="--xla_dump_to=/tmp/hlo --xla_dump_hlo_as_text" timeout ${TP:-120} python3 -m benchmarks.profile_step \
-    ${POVR:-} --robots 200 --steps 100 --json $R/profile-hlo.json 2>&1 | quiet | tail -30 | tee -a $R/summary.log
-  mkdir -p $R/hlo; for f in $(ls -S /tmp/hlo/*after_optimizations.txt | head -3); do gzip -c $f > $R/hlo/$(basename $f).gz; done
-  pack ;;
 flags)  # issue 8: XLA's command buffers (CUDA graphs) around the while loops
   bench base ${TB:-90} "" --steps 1000 --sizes 200,2000
   bench cbwhile ${TB:-90} "$CB_WHILE" --steps 1000 --sizes 200,2000

@@ -66,3 +66,26 @@ def test_devices_that_do_not_divide_the_sizes_are_refused(capsys):
   assert capsys.readouterr().err.strip().splitlines()[-1].endswith(
       '--sizes 6 cannot be split evenly over --devices 4; use sizes that are multiples of '
       'every device count')
+
+
+def _scaled_sine(x):
+  import jax.numpy as jnp
+  return jnp.sin(x) * 2.0 + 1.0  # one elementwise fusion on every backend
+
+
+def test_profile_names_each_fusion_s_source_line():
+  """benchmarks.profile_step names a kernel's source from the compiled HLO's stack frames."""
+  import inspect
+
+  import jax
+  import jax.numpy as jnp
+
+  from benchmarks import profile_step
+  x = jnp.ones((64,))
+  text = jax.jit(lambda x: _scaled_sine(x) * x).lower(x).compile().as_text()
+  sources = profile_step.hlo_sources(text)
+  line = inspect.getsourcelines(_scaled_sine)[1] + 2
+  assert sources and all('.' not in name for name in sources)  # as a profile names kernels
+  assert any(f'test_bench.py:{line} _scaled_sine' in s for v in sources.values() for s in v), sources
+  assert profile_step._stage([]) == '(no fusion: library call or copy)'
+  assert profile_step._stage(['math.py:1 f [smooth.py:96 kinematics]']) == 'smooth.py:96 kinematics'
