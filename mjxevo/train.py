@@ -122,6 +122,35 @@ def check_chunks(cfg: Config, devices: int):
                       f'{devices} (each device evaluates an equal share of the chunks)')
 
 
+def to_chunks(cfg: Config, x, devices: int = 1):
+  """(s, p, ...) robots → (c, devices · b, ...) chunks of ``run.eval_chunks`` = k
+  (evaluate_population): c = k / devices chunks per device, row j holding every device's
+  chunk j, each a batch of b = s · p / k robots."""
+  s, p = x.shape[:2]
+  t = x.shape[2:]
+  k = cfg.run.eval_chunks or devices
+  c = k // devices
+  if cfg.run.shard == 'population':  # chunk g: robots g·p/k … of every seed, seed-major
+    x = jnp.swapaxes(x.reshape(s, k, p // k, *t), 0, 1)
+  return jnp.swapaxes(x.reshape(devices, c, -1, *t), 0, 1).reshape(c, -1, *t)
+
+
+def champion_lanes(cfg: Config, seeds: int) -> tuple[int, list[int]]:
+  """(b, [lane of robot (s, 0) in its chunk, for s < seeds]) of a run on one device.
+
+  Robot 0 of a seed's population is its elite (evolution.next_population), where a
+  champion is scored again from the generation after it was found; re-simulated at that
+  lane of a b-robot batch it is stepped by the program, and rounds as the lane, that scored
+  it there (mjx_rollout.record). Found by cutting robot indices into chunks with
+  :func:`to_chunks` itself, so that it cannot drift from the layout of training.
+  """
+  p = cfg.evolution.population
+  chunks = np.asarray(to_chunks(cfg, np.arange(seeds * p).reshape(seeds, p)))
+  b = chunks.shape[1]
+  where = {int(r): j % b for j, r in enumerate(chunks.reshape(-1))}
+  return b, [where[s * p] for s in range(seeds)]
+
+
 def evaluate_population(exp: Experiment, population: jax.Array,
                         devices: int = 1) -> mjx_rollout.Outcome:
   """Outcome (seeds, population) of every robot of an (S, P, G) population.
@@ -146,12 +175,6 @@ def evaluate_population(exp: Experiment, population: jax.Array,
   c = k // devices  # chunks per device
   by_population = exp.cfg.run.shard == 'population'
 
-  def to_chunks(x):  # (s, p, ...) → (c, devices · b, ...): row j holds every device's chunk j
-    t = x.shape[2:]
-    if by_population:  # chunk g: robots g·p/k … of every seed, seed-major
-      x = jnp.swapaxes(x.reshape(s, k, p // k, *t), 0, 1)
-    return jnp.swapaxes(x.reshape(devices, c, -1, *t), 0, 1).reshape(c, -1, *t)
-
   def from_chunks(x):  # the inverse, for (c, devices · b, ...) outcomes
     t = x.shape[2:]
     x = jnp.swapaxes(x.reshape(c, devices, -1, *t), 0, 1)
@@ -159,7 +182,7 @@ def evaluate_population(exp: Experiment, population: jax.Array,
       x = jnp.swapaxes(x.reshape(k, s, p // k, *t), 0, 1)
     return x.reshape(s, p, *t)
 
-  chunks = to_chunks(population)
+  chunks = to_chunks(exp.cfg, population, devices)
   # Reshapes and transposes only, so that under sharding a device's chunks stay on it (the
   # partitioner keeps them local; a gather by index would not be).
   out = jax.lax.map(lambda x: mjx_rollout.evaluate(exp.sim, x), chunks) if c > 1 else \

@@ -3,8 +3,11 @@
 Each MJX compile costs 10-20 s on a 2-core CPU, so the module's run folder is written
 without training (a real config, model and champions.npz of two random genomes, as
 loop.run leaves them) and recorded once; the recorder compiled by the fixture is reused
-(record._recorder caches it per config and rate). That the recording of a *trained*
-champion reproduces its saved fitness is checked end to end in test_report (slow).
+(record._recorder caches it per config, rate and batch size). Its run is cut into two
+chunks along the population (run.shard=population), so that the champions are recorded
+in batches of four at lanes 0 and 2 and training's evaluation maps over chunks. That the
+recording of a *trained* champion reproduces its saved fitness is checked end to end in
+test_report (slow).
 """
 import dataclasses
 import json
@@ -19,8 +22,9 @@ from mjxevo.analysis import gait, record
 
 EVERY = 2
 GENERATION = 2
-CFG = config.from_dict({'evolution': {'population': 4, 'generations': 2},
-                        'sim': {'episode_s': 3.0}, 'run': {'seeds': [0, 1], 'progress': False}})
+CFG = config.from_dict({'evolution': {'population': 4, 'generations': 2}, 'sim': {'episode_s': 3.0},
+                        'run': {'seeds': [0, 1], 'progress': False, 'shard': 'population',
+                                'eval_chunks': 2}})
 
 
 @pytest.fixture(scope='module')
@@ -77,6 +81,42 @@ def test_recorded_fitness_is_the_distance_of_the_recorded_path(recs, run_dir):
     np.testing.assert_allclose(rec.final_xy, rec.qpos[-1, :2], atol=1e-6)
     assert rec.fitness == pytest.approx(np.max(np.abs(rec.qpos[-1, :2] - xy0)), abs=1e-5)
   assert recs[0].fitness != recs[1].fitness  # two genomes, two episodes
+
+
+def test_recording_is_the_episode_that_training_scored(recs, run_dir):
+  """Each champion, recorded at its lane of a chunk of its copies, has to the bit the outcome
+  that training's evaluation (train.evaluate_population, the batch filled as `mjxevo eval`
+  fills it) gives it in lane 0 of its seed: the same episode, not merely a close one."""
+  # The recorder's experiment (its model built once), with the run's chunks.
+  exp = dataclasses.replace(record._experiment(record._sim_config(CFG)), cfg=CFG)
+  genomes = runio.load_champions(run_dir)['genomes']
+  pop = np.repeat(genomes[:, None], CFG.evolution.population, axis=1)
+  out = jax.tree.map(np.asarray, jax.jit(lambda p: train.evaluate_population(exp, p))(pop))
+  assert [recs[s].fitness for s in (0, 1)] == out.fitness[:, 0].tolist()
+  for s in (0, 1):
+    np.testing.assert_array_equal(recs[s].final_xy, out.final_xy[s, 0])
+
+
+@pytest.mark.parametrize('shard', ['seeds', 'population'])
+@pytest.mark.parametrize('chunks', [0, 1, 2, 4])
+def test_champion_lanes_are_where_training_evaluates_the_elites(monkeypatch, shard, chunks):
+  """train.champion_lanes against evaluate_population itself, its episodes replaced by one
+  that reports each robot's lane and batch size: no simulation."""
+  from mjxevo.sim import mjx_rollout
+  cfg = config.from_dict({'evolution': {'population': 8},
+                          'run': {'seeds': [0, 1, 2], 'shard': shard, 'eval_chunks': chunks}})
+
+  def report(sim, x):  # in Outcome's fields: each robot's index (x[:, 0]), batch size, lane
+    n = x.shape[0]
+    return mjx_rollout.Outcome(x[:, 0], jax.numpy.full(n, n), jax.numpy.arange(n))
+
+  monkeypatch.setattr(mjx_rollout, 'evaluate', report)
+  robots = np.arange(3 * 8, dtype=np.float32).reshape(3, 8, 1)
+  out = train.evaluate_population(train.Experiment(cfg, None, None, None), robots)
+  np.testing.assert_array_equal(out.fitness, robots[..., 0])  # every robot back in place
+  b, where = train.champion_lanes(cfg, 3)
+  assert b == 24 // (chunks or 1) and np.all(np.asarray(out.diverged) == b)
+  assert where == np.asarray(out.final_xy)[:, 0].tolist()
 
 
 def test_recordings_are_saved_atomically_and_load_back(recs, run_dir):
@@ -155,7 +195,7 @@ def test_recording_reproduces_evaluation(copy, capsys):
   cli.main(['eval', str(copy), '--record', '--every', str(EVERY), '--json'])
   result = json.loads(capsys.readouterr().out)
   recs = [record.load(p) for p in result['recordings']]
-  np.testing.assert_allclose([r.fitness for r in recs], result['fitness'], rtol=1e-5)
+  assert [r.fitness for r in recs] == result['fitness']
 
 
 def test_cli_gait_json_and_text(copy, capsys, no_simulation):

@@ -72,16 +72,21 @@ def test_absurd_state_is_divergence(exp, genomes):
   assert np.all(np.asarray(o.diverged)) and np.all(np.asarray(o.fitness) == 0)
 
 
-def test_record_agrees_with_episode(exp, genomes):
-  """record steps one robot as episode does, unbatched (the same program up to the
-  sampling). Against a vmapped batch it agrees only to float32 round-off amplified over
-  the episode: for this genome 12% at 1.5 s with the C engine's capsule–plane frames, which
-  a near-vertical leg's float32 axis sets poorly, 5e-6 with MJX's own fixed frames
+def test_record_agrees_with_episode(exp, genomes, outcomes):
+  """record steps the batch as evaluate does and keeps one lane: that lane's episode, to the
+  bit, whichever lane (traced: one compile) and whatever its neighbours (a diverged one
+  here). A robot stepped alone or in a batch of another size rounds otherwise, and a
+  chaotic episode amplifies it: for genome 0, 12% apart at 1.5 s with the C engine's
+  capsule–plane frames, which a near-vertical leg's float32 axis sets poorly
   (mjx_rollout.plane_capsule_frames; benchmarks/NOTES.md §1)."""
-  g = jnp.asarray(genomes[0])
-  tr = jax.jit(lambda g: mjx_rollout.record(exp.sim, g, 10))(g)
-  one = jax.jit(lambda g: mjx_rollout.episode(exp.sim, g))(g)
-  assert tr.qpos.shape == (STEPS // 10, exp.sim.model.nq)
-  assert tr.angles.shape == (STEPS // 10, exp.spec.n_legs, exp.spec.n_joints)
-  np.testing.assert_allclose(float(tr.outcome.fitness), float(one.fitness), rtol=1e-6)
-  np.testing.assert_allclose(np.asarray(tr.qpos[-1, :2]), np.asarray(one.final_xy), atol=1e-6)
+  f = jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane, 10))
+  o = outcomes['state']
+  for lane in (0, 2, 3):
+    tr = jax.tree.map(np.asarray, f(jnp.asarray(genomes), lane))
+    assert tr.qpos.shape == (STEPS // 10, exp.sim.model.nq)
+    assert tr.angles.shape == (STEPS // 10, exp.spec.n_legs, exp.spec.n_joints)
+    assert tr.ctrl.shape == (STEPS // 10, exp.sim.model.nu)
+    assert (tr.outcome.fitness, tr.outcome.diverged) == (o.fitness[lane], o.diverged[lane])
+    np.testing.assert_array_equal(tr.outcome.final_xy, o.final_xy[lane])
+    if not o.diverged[lane]:
+      np.testing.assert_array_equal(tr.qpos[-1, :2], o.final_xy[lane])

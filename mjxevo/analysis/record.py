@@ -7,8 +7,16 @@ leg angles and servo commands, and the episode's outcome, so that gait analysis,
 video and the HTML viewer never need to re-simulate. It also stores the champions'
 genome and the run's results hash, so a recording of an older champion (a run still in
 progress, or resumed) or of another config is recognised as stale and recorded again.
-Recordings are made on the backend that trained the run (`sim.backend`: MJX, or CPU
-MuJoCo), whose episodes reproduce the saved fitness.
+Recordings are made on the backend that trained the run (`sim.backend`). On MJX a champion
+is re-simulated in the batch it was scored in: XLA's float32 round-off differs by batch
+size and lane, and a chaotic episode amplifies it (a champion that scored 1.19 m in
+training walked 0.58 m recorded alone). So, as `mjxevo eval` does, a batch of the training
+chunk's size (train.champion_lanes) is filled with copies of the champion and the lane of
+the seed's elite in that chunk is recorded — a pair's half in the pair's joint batch — and
+the recorded episode is the one that earned the saved fitness of a run trained on one
+device. It costs a whole chunk's simulation per champion. On CPU MuJoCo, which steps each
+robot in a simulation of its own, the chosen champions are recorded together in one batch,
+as they always were.
 
 The paper judges gaits by eye from leg-angle plots and videos (§4.1 end, §4.2, Fig. 4, 8);
 this is what they are drawn from.
@@ -24,12 +32,12 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from mjxevo import runio
+from mjxevo import config, runio
 from mjxevo.analysis import files
 from mjxevo.config import Config, RunConfig
 
 RECORDINGS = 'recordings'
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: recorded in the training batch (1: alone)
 
 
 class Recording(NamedTuple):
@@ -74,8 +82,8 @@ def check_every(every, steps: int) -> int:
 
 
 def _sim_config(cfg: Config) -> Config:
-  """The part of a config the simulation depends on: `run` (seeds, progress) dropped, and
-  `controller.paired` (a pair's half records one robot as its controller's own run does)."""
+  """The part of a config the simulator depends on: `run` (seeds, chunks, progress) dropped,
+  and `controller.paired` (a half is simulated as its controller's own run is)."""
   return cfg.replace(run=RunConfig(),
                      controller=dataclasses.replace(cfg.controller, paired=False))
 
@@ -87,30 +95,68 @@ def _experiment(sim_cfg: Config):
 
 
 @functools.lru_cache(maxsize=8)
-def _recorder(sim_cfg: Config, every: int):
-  """jit(vmap(record)): all genomes stepped in lockstep by one call, as in training.
+def _recorder(sim_cfg: Config, every: int, batch: int):
+  """mjx_rollout.record of a lane (an int32, traced) of `batch` genomes, compiled.
 
-  Cached per simulation config and rate, so the runs of one experiment (and the tests)
-  share one compile within a process.
+  Cached per simulation config, rate and batch size, so the runs of one experiment (and
+  the tests) share one compile within a process, whatever the lane.
   """
   import jax
-  from mjxevo.sim import mjx_rollout
-  sim = _experiment(sim_cfg).sim
-  return jax.jit(jax.vmap(lambda g: mjx_rollout.record(sim, g, every)))
-
-
-def simulate(cfg: Config, genomes: np.ndarray, every: int = 1):
-  """Trajectories (numpy, leading axis = genome) of `genomes` (n, G) under `cfg`, on the
-  backend that trained it (`sim.backend`)."""
-  import jax
   import jax.numpy as jnp
+  from mjxevo.sim import mjx_rollout
+  exp = _experiment(sim_cfg)
+  shape = jax.ShapeDtypeStruct((batch, exp.controller.genome_size), jnp.float32)
+  return jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane, every)).lower(
+      shape, jax.ShapeDtypeStruct((), jnp.int32)).compile()
+
+
+def simulate(cfg: Config, genomes: np.ndarray, lanes: Sequence[int], every: int = 1):
+  """Trajectories (numpy, leading axis = lane) of the lanes `lanes` of the batch `genomes`
+  (n, G) under `cfg`, on the backend that trained it (`sim.backend`): on MJX the whole
+  batch is stepped for each lane (mjx_rollout.record), on CPU MuJoCo once for all."""
+  import jax
   every = check_every(every, cfg.sim.steps)
+  genomes, lanes = np.asarray(genomes, np.float32), list(lanes)
   if cfg.sim.backend == 'mujoco':
     from mjxevo.sim import mujoco_cpu
-    sim = _experiment(_sim_config(cfg)).sim
-    return mujoco_cpu.record(sim, np.asarray(genomes, np.float32), every)
-  f = _recorder(_sim_config(cfg), every)
-  return jax.tree.map(np.asarray, f(jnp.asarray(genomes, jnp.float32)))
+    traj = mujoco_cpu.record(_experiment(_sim_config(cfg)).sim, genomes, every)
+    return jax.tree.map(lambda x: np.asarray(x)[lanes], traj)
+  f = _recorder(_sim_config(cfg), every, len(genomes))
+  trajs = [jax.tree.map(np.asarray, f(genomes, np.int32(lane))) for lane in lanes]
+  return jax.tree.map(lambda *x: np.stack(x), *trajs)
+
+
+def training_batch(cfg: Config, genome: np.ndarray, row: int,
+                   seeds: int) -> tuple[Config, np.ndarray, int]:
+  """(config, genomes (b, G'), lane): the MJX batch that the champion `genome` of row `row`
+  among a run's `seeds` seeds was scored in (train.evaluate_population on one device),
+  filled with its copies, and its lane there. A pair's half: the pair's batch (both
+  halves' seeds, the modular half's first) in the non-modular genome space, under the
+  non-modular half's config (train.make_pair_step)."""
+  from mjxevo import networks, train
+  genome = np.asarray(genome, np.float32)
+  if cfg.controller.paired:
+    import jax.numpy as jnp
+    layout = _experiment(_sim_config(cfg)).controller.layout
+    genome = np.asarray(networks.as_nonmodular(layout, jnp.asarray(genome)))
+    row += config.PAIR.index(cfg.controller.kind) * seeds
+    seeds *= len(config.PAIR)
+    cfg = config.pair_halves(config.pair_of(cfg))[config.PAIR.index('nonmodular')]
+  b, lanes = train.champion_lanes(cfg, seeds)
+  return cfg, np.repeat(genome[None], b, axis=0), lanes[row]
+
+
+def _batches(cfg: Config, genomes: np.ndarray, rows: Sequence[int], seeds: int):
+  """[(config, batch, lanes)] to simulate for the champions `genomes` (rows `rows` among the
+  run's `seeds`), in order. MJX: each in its training batch. CPU MuJoCo: all in one batch,
+  as they were always recorded there."""
+  if cfg.sim.backend == 'mujoco':
+    return [(cfg, genomes, range(len(genomes)))]
+  out = []
+  for genome, row in zip(genomes, rows):
+    host, batch, lane = training_batch(cfg, genome, row, seeds)
+    out.append((host, batch, [lane]))
+  return out
 
 
 def genome_size(cfg: Config) -> int:
@@ -176,25 +222,29 @@ def select_seeds(available: Sequence[int], seeds: Sequence[int] | None) -> list[
 
 def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None,
                progress: bool = True) -> dict[int, Recording]:
-  """Re-simulates the champions of `run_dir` (all seeds, or `seeds`) and saves each one."""
+  """Re-simulates the champions of `run_dir` (all seeds, or `seeds`), each in its training
+  batch (:func:`training_batch`), and saves each one."""
   run_dir = Path(run_dir)
   cfg = runio.read_config(run_dir)
   champs = runio.load_champions(run_dir)  # cheap checks first: no champions, bad seed
   chosen = select_seeds(champs['seeds'], seeds)
   every = check_every(every, cfg.sim.steps)
   champs = runio.load_champions(run_dir, genome_size(cfg))
+  # The row among all the run's seeds sets the lane, not the place among those chosen.
   rows = [list(champs['seeds']).index(s) for s in chosen]
-  out = {}
+  genomes = champs['genomes'][rows]
+  out, n = {}, 0  # n: champions recorded, in the order chosen
   with _progress(len(chosen), f'record {run_dir.name}', progress) as bar:
-    bar.set_postfix_str(f'compiling and simulating {cfg.sim.episode_s:g} s')
-    genomes = champs['genomes'][rows]
-    traj = simulate(cfg, genomes, every)
+    for host, batch, lanes in _batches(cfg, genomes, rows, len(champs['seeds'])):
+      bar.set_postfix_str(f'{len(batch)} robots × {cfg.sim.episode_s:g} s')
+      traj = simulate(host, batch, lanes, every)
+      for i in range(len(lanes)):
+        rec = _unbatch(cfg, traj, i, chosen[n], every, int(champs['generation']), genomes[n])
+        save(path_for(run_dir, chosen[n]), rec)
+        out[chosen[n]] = rec
+        n += 1
+        bar.update(1)
     bar.set_postfix_str('')
-    for i, seed in enumerate(chosen):
-      rec = _unbatch(cfg, traj, i, seed, every, int(champs['generation']), genomes[i])
-      save(path_for(run_dir, seed), rec)
-      out[seed] = rec
-      bar.update(1)
   return out
 
 
@@ -239,8 +289,9 @@ def hand_config(cfg: Config) -> Config:
 
 
 def record_config(cfg: Config, every: int = 1, genome: np.ndarray | None = None) -> Recording:
-  """One episode of a configured controller (e.g. the hand-designed trot); not saved."""
+  """One episode of a configured controller (e.g. the hand-designed trot); not saved.
+  Simulated alone, a batch of one, as `mjxevo eval` scores it (evaluate.evaluate_config)."""
   g = np.zeros((1, genome_size(cfg)), np.float32) if genome is None else (
       np.asarray(genome, np.float32).reshape(1, -1))
-  traj = simulate(cfg, g, every)
-  return _unbatch(cfg, traj, 0, -1, check_every(every, cfg.sim.steps), -1, g[0])
+  every = check_every(every, cfg.sim.steps)
+  return _unbatch(cfg, simulate(cfg, g, [0], every), 0, -1, every, -1, g[0])

@@ -341,20 +341,35 @@ def evaluate(sim: Simulator, genomes: jax.Array, freeze: str = 'state') -> Outco
   return jax.vmap(lambda g: episode(sim, g, freeze))(genomes)
 
 
-def record(sim: Simulator, genome: jax.Array, record_every: int = 1) -> Trajectory:
-  """One episode with its trajectory (for gait analysis, plots and video)."""
-  params = sim.controller.prepare(genome)
-  step = _episode_step(sim, params)
-  n_out = sim.cfg.sim.steps // record_every
+def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> Trajectory:
+  """The episode of lane ``lane`` of the batch ``genomes`` (N, G), with its trajectory (for
+  gait analysis, plots and video), sampled after every ``record_every``-th step.
 
-  def outer(carry, i):
-    def inner(c, j):
-      c, ctrl = step(c, i * record_every + j)
-      return c, ctrl
-    carry, ctrls = jax.lax.scan(inner, carry, jnp.arange(record_every))
-    d = carry[0]
-    return carry, ((i + 1) * record_every * sim.cfg.sim.dt, d.qpos, ctrls[-1])
+  Why a whole batch for one robot: XLA compiles the episode for a batch size, and its
+  float32 round-off differs between batch sizes and between lanes of one batch (vectorized
+  and remainder code paths); episodes are chaotic and contacts amplify the difference
+  (benchmarks/NOTES.md §1). Stepped in the batch it was scored in, at its lane, a robot
+  repeats that episode bit for bit; alone it may walk elsewhere. So the batch is stepped as
+  in :func:`evaluate` (one scan of the vmapped step, unrolled alike) and only the lane's
+  pose and commands leave the scan. ``lane`` may be traced: one compile per batch size
+  serves every lane. The outcome is of the whole episode, also when ``record_every`` does
+  not divide it.
+  """
+  params = jax.vmap(sim.controller.prepare)(genomes)
+  step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
 
-  init = (sim.data0, jnp.zeros((), sim.data0.qpos.dtype), jnp.bool_(False))
-  (d, best, bad), (t, qpos, ctrl) = jax.lax.scan(outer, init, jnp.arange(n_out))
-  return Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, _outcome(sim, d, best, bad))
+  def body(carry, k):
+    carry, ctrl = step(params, carry, k)
+    return carry, (carry[0].qpos[lane], ctrl[lane])
+
+  n = genomes.shape[0]
+  init = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)),
+                      (sim.data0, jnp.zeros((), sim.data0.qpos.dtype), jnp.bool_(False)))
+  (d, best, bad), (qpos, ctrl) = jax.lax.scan(body, init, jnp.arange(sim.cfg.sim.steps),
+                                              unroll=sim.cfg.sim.unroll)
+  # The outcome as evaluate computes it, under the vmap, then the lane's.
+  out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(d, best, bad))
+  kept = slice(record_every - 1, None, record_every)
+  qpos, ctrl = qpos[kept], ctrl[kept]
+  t = jnp.arange(1, qpos.shape[0] + 1) * record_every * sim.cfg.sim.dt
+  return Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out)
