@@ -79,7 +79,8 @@ def assert_close(a, b):
   of it, so they round differently, and contact dynamics amplify round-off over an
   episode: best and mean differ by up to 4e-5 (relative) after two generations. The same
   ``run.eval_chunks`` on both removes the second cause, single-threaded Eigen the first:
-  then they are equal to the bit (test_chunked_single_device_run_equals_sharded_run).
+  then they are equal to the bit
+  (test_seed_sharded_run_matches_single_device_and_equals_it_chunked_alike).
   """
   import numpy as np
   for k in ('best', 'mean', 'champion_fitness', 'champion'):
@@ -94,14 +95,11 @@ def assert_same(a, b):
     np.testing.assert_array_equal(np.asarray(a[k]), np.asarray(b[k]), err_msg=k)
 
 
-def test_seed_sharded_run_matches_single_device():
-  out = run_on_devices(2, ['single', 'seeds'])
-  assert out['seeds']['sharding'] in ("PartitionSpec('devices',)", "P('devices',)")
-  assert_close(out['seeds'], out['single'])
-
-
-def test_chunked_single_device_run_equals_sharded_run():
-  """One device evaluating 2 chunks = 2 devices evaluating 1 each, over 3 generations.
+def test_seed_sharded_run_matches_single_device_and_equals_it_chunked_alike():
+  """A seed-sharded run agrees with the default single-device run (one chunk) to float32
+  round-off (assert_close), and equals to the bit a single device evaluating 2 chunks
+  (assert_same), over 3 generations; one subprocess for the three runs (each costs a
+  compile).
 
   With single-threaded Eigen (ONE_THREAD) each chunk runs the program each device of the
   sharded run runs, on the same 8 robots, in the same lanes. Measured 2026-12-12 (this
@@ -114,9 +112,10 @@ def test_chunked_single_device_run_equals_sharded_run():
   still differs from the sharded one (after 3 generations best by 1.1e-6, mean by 9.4e-4,
   std by 3.1e-2 relative; champions and populations equal).
   """
-  out = run_on_devices(2, ['single:2', 'seeds'], gens=3, flags=ONE_THREAD)
+  out = run_on_devices(2, ['single', 'single:2', 'seeds'], gens=3, flags=ONE_THREAD)
   assert out['seeds']['sharding'] in ("PartitionSpec('devices',)", "P('devices',)")
   assert len(out['seeds']['best'][0]) == 3
+  assert_close(out['seeds'], out['single'])
   assert_same(out['single:2'], out['seeds'])
 
 
