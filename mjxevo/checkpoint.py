@@ -2,7 +2,8 @@
 
     RUN_DIR/checkpoints/gen_00000010/
         state.npz    every leaf of the stacked run state (EvoState: PRNG keys, populations,
-                     generation counters, champions and their fitness), by its pytree path
+                     generation counters, champions, their fitness and lanes), by its pytree
+                     path
         meta.json    format, generation, the run's config.json document (config, hashes),
                      how far metrics.jsonl had been written (lines, bytes, sha256), and
                      shape, dtype and digest of every array
@@ -232,11 +233,25 @@ def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
   return Checkpoint(path, generation, meta)
 
 
+# Leaves added to the run state after checkpoints had been written without them; such a
+# checkpoint resumes with the leaf's initial value (the template's), because it changes no
+# number of the evolution. champion_lane (train.EvoState): 0, robot 0, where the champions
+# were then taken to have scored; it is right again once each seed finds a new champion,
+# and until then `mjxevo eval` may not reproduce that seed's saved fitness exactly.
+ADDED = ('champion_lane',)
+
+
+def predates(ckpt: Checkpoint) -> list[str]:
+  """The leaves of ``ADDED`` that the checkpoint was written without."""
+  return [n for n in ADDED if n not in ckpt.meta['arrays']]
+
+
 def restore(ckpt: Checkpoint, template):
   """The saved state, as arrays shaped, typed and placed like the leaves of ``template``.
 
   ``template`` is a freshly initialised state of the current config (train.init_states):
-  a leaf missing, extra, or of another shape (a genome of the wrong size) raises RunError.
+  a leaf missing (but one of ``ADDED``), extra, or of another shape (a genome of the wrong
+  size) raises RunError.
   """
   path, spec = ckpt.path, ckpt.meta['arrays']
   try:
@@ -247,12 +262,17 @@ def restore(ckpt: Checkpoint, template):
   except Exception as e:  # truncated zip, bad header, …
     raise _corrupt(path, f'state.npz unreadable: {type(e).__name__}') from None
   names = [n for n, _ in _leaves(template)]
-  if sorted(saved) != sorted(names) or sorted(spec) != sorted(names):
+  absent = [n for n in names if n in ADDED and n not in saved and n not in spec]
+  held = sorted(set(names) - set(absent))
+  if sorted(saved) != held or sorted(spec) != held:
     raise RunError(f'checkpoint {path}: holds {", ".join(sorted(saved))}; this mjxevo needs '
                    f'{", ".join(names)} (another version?)')
   flat, treedef = jax.tree_util.tree_flatten(template)
   out = []
   for (name, ref), leaf in zip(_leaves(template), flat):
+    if name in absent:
+      out.append(leaf)
+      continue
     a = saved[name]
     if _digest(a) != spec[name]['sha256']:
       raise _corrupt(path, f'{name} does not match its digest')

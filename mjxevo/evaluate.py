@@ -45,26 +45,36 @@ def evaluate_run(run_dir: Path) -> dict:
   Episodes are chaotic: MJX's float32 round-off differs between lanes of a vmapped batch
   (vectorized and remainder code paths) and between compiled programs, and contacts amplify
   it. Measured after a 30-generation quick run (20 s episodes): the champion scored 4.78 in
-  lane 0, where the elite always sits in training, and 4.18–4.78 in the other 63 lanes. So
-  the champion fills the seeds × population batch, cut into training's ``run.eval_chunks``:
-  its lane-0 result reproduces the saved fitness of a run trained on one device (a sharded
-  run's only where it equals one: tests/test_distributed.py), and the spread over lanes
-  says how much of it is round-off luck.
+  lane 0 and 4.18–4.78 in the other 63 lanes. So the champion fills its seed's block of the
+  seeds × population batch, cut into training's ``run.eval_chunks``, and its result is read
+  at its own lane (champions.npz ``lanes``, EvoState.champion_lane): the population index
+  at which it scored its saved fitness. That is not always robot 0, the elite: a champion
+  is found at any lane and, as the elite, replaces its saved score only by beating it.
+  Every generation evaluates the same chunks, so this reproduces the saved fitness of a run
+  trained on one device exactly (a sharded run's only where it equals one:
+  tests/test_distributed.py); the spread over all lanes says how much of it is round-off
+  luck. A champions.npz written before lanes were kept reads as lane 0 and may not
+  reproduce. CPU MuJoCo steps each robot alone: one lane per champion.
   """
   cfg = runio.read_config(run_dir)
   exp = train.make_experiment(cfg)
-  champs = runio.load_champions(run_dir, exp.controller.genome_size)
+  p = cfg.evolution.population
+  champs = runio.load_champions(run_dir, exp.controller.genome_size, p)
   genomes = champs['genomes']
-  lanes = 1 if exp.on_host else cfg.evolution.population
+  lanes = 1 if exp.on_host else p
+  at = np.zeros(len(genomes), int) if exp.on_host else champs['lanes']
   batch = np.repeat(genomes[:, None], lanes, axis=1).reshape(-1, genomes.shape[1])
   if cfg.controller.paired:
     res = _in_pair_batch(cfg, exp, batch, len(genomes))
   else:
     res = evaluate_genomes(exp, batch, seeds=0 if exp.on_host else len(genomes))
+  def at_lane(x, *shape):  # each champion's outcome at its own lane
+    return np.asarray(x).reshape(len(genomes), lanes, *shape)[np.arange(len(genomes)), at]
+
   fit = np.asarray(res['fitness']).reshape(len(genomes), lanes)
-  res = {**res, 'fitness': fit[:, 0].tolist(),
-         'diverged': np.asarray(res['diverged']).reshape(len(genomes), lanes)[:, 0].tolist(),
-         'final_xy': np.asarray(res['final_xy']).reshape(len(genomes), lanes, 2)[:, 0].tolist(),
+  res = {**res, 'fitness': at_lane(fit).tolist(), 'diverged': at_lane(res['diverged']).tolist(),
+         'final_xy': at_lane(res['final_xy'], 2).tolist(),
+         'champion_lane': champs['lanes'].tolist(),
          'lanes': lanes, 'lane_fitness_min': fit.min(1).tolist(),
          'lane_fitness_mean': fit.mean(1).tolist(), 'lane_fitness_max': fit.max(1).tolist()}
   return {

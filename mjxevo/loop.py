@@ -201,7 +201,8 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state
   runio.write_config(run_dir, cfg, exp.spec.xml)
   if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
     runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
-                         np.asarray(state.champion_fitness), begin.generation)
+                         np.asarray(state.champion_fitness), begin.generation,
+                         np.asarray(state.champion_lane))
   return metrics
 
 
@@ -344,6 +345,11 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
   begin = begins[0]
   exps = [train.make_experiment(c) for c, _ in runs]
   states = [_together('reading the checkpoint', _restore, e, b) for e, b in zip(exps, begins)]
+  for (c, d), b in zip(runs, begins):
+    if b.checkpoint is not None and 'champion_lane' in checkpoint.predates(b.checkpoint):
+      log(f'mjxevo: {d}: the checkpoint of generation {b.generation} predates champion lanes; '
+          'its champions are taken as scored at robot 0, so `mjxevo eval` may not reproduce '
+          'their saved fitness exactly until each is beaten')
   if pair:  # every half read and checked before either folder is changed
     _together('checking the run folder', _verify_logs, runs, begins)
   logs = [_together('opening the run folder', _open, c, d, e, b, st, writer)
@@ -380,9 +386,9 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       return False
     for (c, d), m, r in zip(runs, logs, rows):
       m.append(r)
-    for (c, d), (champion, champion_fitness) in zip(runs, champions):
+    for (c, d), (champion, champion_fitness, lane) in zip(runs, champions):
       runio.save_champions(d, u.seeds, np.asarray(champion), np.asarray(champion_fitness),
-                           done + n)
+                           done + n, np.asarray(lane))
     if host_states is not None:
       for (c, d), m, st in zip(runs, logs, host_states):
         checkpoint.save(d, st, generation=done + n, config_doc=runio.config_doc(c),
@@ -402,7 +408,8 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       due = _due(done, done + n, u.checkpoint_every, total)
       halves = state if pair else (state,)
       # Collectives over processes (no-ops in one): every process gathers, one writes.
-      champions = [distributed.gather((st.champion, st.champion_fitness)) for st in halves]
+      champions = [distributed.gather((st.champion, st.champion_fitness, st.champion_lane))
+                   for st in halves]
       host_states = [distributed.gather(st) for st in halves] if due else None
       _together(f'writing generation {done + n}', write, done, n, rows, champions,
                 host_states)

@@ -3,7 +3,7 @@
     config.json     the resolved, validated Config (plus format version and results hash)
     model.xml       the generated MJCF of the robot and terrain
     metrics.jsonl   one JSON object per generation and seed, appended after every call
-    champions.npz   champion genome and fitness of each seed (replaced atomically)
+    champions.npz   champion genome, fitness and lane of each seed (replaced atomically)
     checkpoints/    the whole run state every ``run.checkpoint_every`` generations (checkpoint.py)
 
 Hydra, when it launched the run, adds its own ``.hydra/`` folder beside these.
@@ -356,24 +356,38 @@ def read_metrics(run_dir: Path) -> list[dict[str, Any]]:
 
 
 def save_champions(run_dir: Path, seeds, genomes: np.ndarray, fitness: np.ndarray,
-                   generation: int):
+                   generation: int, lanes):
+  """``lanes``: each champion's population index where it scored ``fitness``
+  (EvoState.champion_lane), which `mjxevo eval` and the recordings re-simulate it at."""
   buf = io.BytesIO()
   np.savez(buf, seeds=np.asarray(seeds, np.int64), genomes=np.asarray(genomes, np.float32),
-           fitness=np.asarray(fitness, np.float32), generation=np.int64(generation))
+           fitness=np.asarray(fitness, np.float32), generation=np.int64(generation),
+           lanes=np.asarray(lanes, np.int64))
   atomic_write_bytes(Path(run_dir) / 'champions.npz', buf.getvalue())
 
 
-def load_champions(run_dir: Path, genome_size: int | None = None) -> dict[str, np.ndarray]:
+CHAMPION_KEYS = ('seeds', 'genomes', 'fitness', 'generation')
+
+
+def load_champions(run_dir: Path, genome_size: int | None = None,
+                   population: int | None = None) -> dict[str, np.ndarray]:
+  """seeds, genomes, fitness, generation and lanes of champions.npz; ``genome_size`` and
+  ``population`` (the lanes' bound), where given, are checked."""
   path = Path(run_dir) / 'champions.npz'
   if not path.is_file():
     _refuse_pair_root(run_dir)
     raise RunError(f'{run_dir}: no champions.npz (has the run finished a generation?)')
   try:
     with np.load(path, allow_pickle=False) as z:
-      missing = [k for k in ('seeds', 'genomes', 'fitness', 'generation') if k not in z]
+      missing = [k for k in CHAMPION_KEYS if k not in z]
       if missing:
         raise RunError(f'{path}: not a champions file (no {", ".join(missing)})')
-      out = {k: z[k] for k in ('seeds', 'genomes', 'fitness', 'generation')}
+      out = {k: z[k] for k in CHAMPION_KEYS}
+      # Files written before the lanes were kept have none: read as 0 (robot 0, the elite,
+      # where eval and recordings then re-simulated every champion), so that older runs
+      # still evaluate and record; a champion that scored its saved fitness at another
+      # lane may then re-evaluate to another value (README, "Re-evaluation and round-off").
+      out['lanes'] = z['lanes'] if 'lanes' in z else np.zeros(len(out['seeds']), np.int64)
   except RunError:
     raise
   except Exception as e:  # zipfile/pickle/format errors of a truncated or foreign file
@@ -382,7 +396,14 @@ def load_champions(run_dir: Path, genome_size: int | None = None) -> dict[str, n
   if g.ndim != 2 or (genome_size is not None and g.shape[1] != genome_size):
     raise RunError(f'{path}: genomes of shape {g.shape}, the config needs '
                    f'(seeds, {genome_size})')
-  if out['seeds'].shape != (g.shape[0],) or out['fitness'].shape != (g.shape[0],):
-    raise RunError(f'{path}: {g.shape[0]} genomes but seeds {out["seeds"].shape} and fitness '
-                   f'{out["fitness"].shape}: corrupt')
+  n = g.shape[0]
+  if out['seeds'].shape != (n,) or out['fitness'].shape != (n,) or out['lanes'].shape != (n,):
+    raise RunError(f'{path}: {n} genomes but seeds {out["seeds"].shape}, fitness '
+                   f'{out["fitness"].shape} and lanes {out["lanes"].shape}: corrupt')
+  lanes = out['lanes']
+  if lanes.dtype.kind not in 'iu' or np.any(lanes < 0) or (
+      population is not None and np.any(lanes >= population)):
+    raise RunError(f'{path}: lanes {lanes.tolist()} are not population indices'
+                   + (f' in 0..{population - 1}' if population is not None else '')
+                   + ': corrupt')
   return out

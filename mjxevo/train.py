@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -34,6 +34,12 @@ class EvoState(NamedTuple):
   generation: jax.Array  # int32: generations completed
   champion: jax.Array  # (G,) best genome evaluated so far
   champion_fitness: jax.Array  # float32
+  # int32: the population index (lane) at which the champion scored champion_fitness; 0
+  # while there is none. Kept because a lane's round-off is its own (evaluate_population):
+  # re-simulated elsewhere, even as the elite at robot 0, the champion may score otherwise.
+  # The default lets a state still be built from the five fields before it (by hand, as
+  # tests/test_distributed.py does to check shardings); init_state always sets it.
+  champion_lane: jax.Array = None
 
 
 class GenMetrics(NamedTuple):
@@ -76,7 +82,7 @@ def init_state(exp: Experiment, seed: int) -> EvoState:
   key = jax.random.PRNGKey(seed)
   k_init, key = jax.random.split(key)
   pop = exp.controller.init(k_init, exp.cfg.evolution.population)
-  return EvoState(key, pop, jnp.int32(0), pop[0], jnp.float32(-jnp.inf))
+  return EvoState(key, pop, jnp.int32(0), pop[0], jnp.float32(-jnp.inf), jnp.int32(0))
 
 
 def init_states(exp: Experiment) -> EvoState:
@@ -99,11 +105,15 @@ def make_advance(exp: Experiment):
     better = alive[j] > state.champion_fitness
     champion = jnp.where(better, state.population[j], state.champion)
     champion_fitness = jnp.where(better, alive[j], state.champion_fitness)
+    # Where it scored that: the elite (robot 0) from the next generation on, it replaces
+    # the saved score only by beating it there.
+    champion_lane = jnp.where(better, j, state.champion_lane).astype(jnp.int32)
     pop = evolution.next_population(k_next, state.population, fit, types, params,
                                     tournament_size=e.tournament, elitism=e.elitism)
     metrics = GenMetrics(fit[i], jnp.mean(fit), jnp.std(fit),
                          jnp.sum(diverged).astype(jnp.int32), champion_fitness)
-    return EvoState(key, pop, state.generation + 1, champion, champion_fitness), metrics
+    return EvoState(key, pop, state.generation + 1, champion, champion_fitness,
+                    champion_lane), metrics
 
   return advance
 
@@ -135,20 +145,23 @@ def to_chunks(cfg: Config, x, devices: int = 1):
   return jnp.swapaxes(x.reshape(devices, c, -1, *t), 0, 1).reshape(c, -1, *t)
 
 
-def champion_lanes(cfg: Config, seeds: int) -> tuple[int, list[int]]:
-  """(b, [lane of robot (s, 0) in its chunk, for s < seeds]) of a run on one device.
+def champion_lanes(cfg: Config, robots: Sequence[int]) -> tuple[int, list[int]]:
+  """(b, [lane of robot (s, robots[s]) in its chunk, for each seed s]) of a run on one
+  device; ``robots`` holds a population index per seed (EvoState.champion_lane).
 
-  Robot 0 of a seed's population is its elite (evolution.next_population), where a
-  champion is scored again from the generation after it was found; re-simulated at that
-  lane of a b-robot batch it is stepped by the program, and rounds as the lane, that scored
-  it there (mjx_rollout.record). Found by cutting robot indices into chunks with
-  :func:`to_chunks` itself, so that it cannot drift from the layout of training.
+  Every generation evaluates the same chunk layout, so a champion re-simulated at its
+  robot's lane of a b-robot batch is stepped by the program, and rounds as the lane, that
+  gave it its saved fitness (mjx_rollout.record). Found by cutting robot indices into
+  chunks with :func:`to_chunks` itself, so that it cannot drift from the layout of training.
   """
-  p = cfg.evolution.population
+  p, seeds = cfg.evolution.population, len(robots)
+  bad = [int(r) for r in robots if not 0 <= int(r) < p]
+  if bad:
+    raise ValueError(f'robot {bad[0]}: a population index must be in 0..{p - 1}')
   chunks = np.asarray(to_chunks(cfg, np.arange(seeds * p).reshape(seeds, p)))
   b = chunks.shape[1]
   where = {int(r): j % b for j, r in enumerate(chunks.reshape(-1))}
-  return b, [where[s * p] for s in range(seeds)]
+  return b, [where[s * p + int(r)] for s, r in enumerate(robots)]
 
 
 def evaluate_population(exp: Experiment, population: jax.Array,

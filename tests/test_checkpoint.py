@@ -3,6 +3,7 @@ and every damaged or unwritable file refused in one line with earlier results in
 
 No simulation here: states are small random EvoStates; runs are in test_resume.py.
 """
+import collections
 import errno
 import json
 import os
@@ -34,7 +35,8 @@ def make_state(seed: int = 0, genome: int = GENOME, typed_keys: bool = False) ->
       population=jnp.asarray(rng.standard_normal((SEEDS, POP, genome)), jnp.float32),
       generation=jnp.full((SEEDS,), seed, jnp.int32),
       champion=jnp.asarray(rng.standard_normal((SEEDS, genome)), jnp.float32),
-      champion_fitness=jnp.asarray(rng.random(SEEDS), jnp.float32))
+      champion_fitness=jnp.asarray(rng.random(SEEDS), jnp.float32),
+      champion_lane=jnp.asarray(rng.integers(0, POP, SEEDS), jnp.int32))
 
 
 def save(run_dir, gen, state=None, keep=3, metrics=None):
@@ -72,7 +74,30 @@ def test_round_trip_is_bit_exact(tmp_path, typed_keys):
   out = checkpoint.restore(ck, make_state(0, typed_keys=typed_keys))
   assert_same(out, state)
   assert set(ck.meta['arrays']) == {'key', 'population', 'generation', 'champion',
-                                    'champion_fitness'}
+                                    'champion_fitness', 'champion_lane'}
+
+
+# The run state before EvoState.champion_lane: what checkpoints written then hold.
+Before = collections.namedtuple('EvoState', EvoState._fields[:5])
+
+
+def test_checkpoint_from_before_champion_lanes_resumes_with_lane_0(tmp_path):
+  """Resume works; its champions are taken as scored at robot 0 (checkpoint.ADDED)."""
+  state = make_state(3)
+  save(tmp_path, 4, state)
+  assert checkpoint.predates(checkpoint.latest(tmp_path)) == []
+  path = save(tmp_path, 6, Before(*state[:5]))
+  ck = checkpoint.latest(tmp_path)
+  assert 'champion_lane' not in ck.meta['arrays'] and checkpoint.predates(ck) == ['champion_lane']
+  out = checkpoint.restore(ck, make_state(0)._replace(champion_lane=jnp.zeros(SEEDS, jnp.int32)))
+  assert_same(out, state._replace(champion_lane=jnp.zeros(SEEDS, jnp.int32)))
+  # Only an added leaf may be absent: a checkpoint without another is refused.
+  save(tmp_path, 8, collections.namedtuple('EvoState', EvoState._fields[:2])(*state[:2]))
+  with pytest.raises(RunError) as e:
+    checkpoint.restore(checkpoint.latest(tmp_path), make_state(0))
+  assert ('holds key, population; this mjxevo needs key, population, generation, champion, '
+          'champion_fitness, champion_lane (another version?)') in one_line(e)
+  assert path.is_dir()
 
 
 def test_newest_wins_and_only_the_last_few_are_kept(tmp_path):
@@ -233,11 +258,11 @@ def test_full_disk_during_append_leaves_no_half_line(tmp_path, monkeypatch):
 
 
 def test_atomic_write_failure_keeps_the_old_file(tmp_path, monkeypatch):
-  runio.save_champions(tmp_path, [0, 1], np.ones((2, 3)), np.array([1.0, 2.0]), 4)
+  runio.save_champions(tmp_path, [0, 1], np.ones((2, 3)), np.array([1.0, 2.0]), 4, [0, 2])
   before = (tmp_path / 'champions.npz').read_bytes()
   fail_fsync_after(monkeypatch, 0)
   with pytest.raises(WriteError) as e:
-    runio.save_champions(tmp_path, [0, 1], np.zeros((2, 3)), np.array([3.0, 4.0]), 5)
+    runio.save_champions(tmp_path, [0, 1], np.zeros((2, 3)), np.array([3.0, 4.0]), 5, [1, 1])
   monkeypatch.undo()
   assert 'champions.npz: No space left on device' in one_line(e)
   assert (tmp_path / 'champions.npz').read_bytes() == before
@@ -249,7 +274,7 @@ def test_champions_missing_truncated_foreign_or_wrong_size(tmp_path):
   with pytest.raises(RunError) as e:
     runio.load_champions(tmp_path)
   assert 'no champions.npz' in one_line(e)
-  runio.save_champions(tmp_path, [0, 1], np.ones((2, 3)), np.array([1.0, 2.0]), 4)
+  runio.save_champions(tmp_path, [0, 1], np.ones((2, 3)), np.array([1.0, 2.0]), 4, [0, 2])
   good = (tmp_path / 'champions.npz').read_bytes()
   with pytest.raises(RunError) as e:
     runio.load_champions(tmp_path, genome_size=5)
@@ -262,6 +287,20 @@ def test_champions_missing_truncated_foreign_or_wrong_size(tmp_path):
   with pytest.raises(RunError) as e:
     runio.load_champions(tmp_path)
   assert 'not a champions file' in one_line(e)
+  runio.save_champions(tmp_path, [0, 1], np.ones((2, 3)), np.array([1.0, 2.0]), 4, [0, 5])
+  with pytest.raises(RunError) as e:  # population 5: robots 0..4
+    runio.load_champions(tmp_path, 3, population=5)
+  assert 'lanes [0, 5] are not population indices in 0..4: corrupt' in one_line(e)
+
+
+def test_champions_lanes_round_trip_and_older_files_read_as_lane_0(tmp_path):
+  runio.save_champions(tmp_path, [3, 4], np.ones((2, 3)), np.array([1.0, 2.0]), 4, [7, 0])
+  champs = runio.load_champions(tmp_path, 3, population=8)
+  assert champs['lanes'].tolist() == [7, 0] and champs['seeds'].tolist() == [3, 4]
+  with np.load(tmp_path / 'champions.npz') as z:  # as written before lanes were kept
+    np.savez(tmp_path / 'champions.npz', **{k: z[k] for k in runio.CHAMPION_KEYS})
+  champs = runio.load_champions(tmp_path, 3, population=8)
+  assert champs['lanes'].tolist() == [0, 0] and champs['fitness'].tolist() == [1.0, 2.0]
 
 
 def test_config_json_corrupt_or_from_another_version(tmp_path):
@@ -299,7 +338,7 @@ def test_eval_of_a_corrupt_champions_file_is_one_line(tmp_path, capsys, monkeypa
   """`mjxevo eval RUN_DIR` (CPU MuJoCo backend: nothing to compile)."""
   cfg = config.from_dict({'population': 4, 'sim': {'backend': 'mujoco', 'episode_s': 0.1}})
   runio.write_config(tmp_path, cfg, '<mujoco/>')
-  runio.save_champions(tmp_path, [0], np.ones((1, 3)), np.array([1.0]), 1)
+  runio.save_champions(tmp_path, [0], np.ones((1, 3)), np.array([1.0]), 1, [0])
   monkeypatch.setattr(sys, 'argv', ['mjxevo'])
   with pytest.raises(SystemExit) as e:
     cli.main(['eval', str(tmp_path)])

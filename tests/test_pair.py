@@ -44,7 +44,7 @@ def rows(run_dir):
 def assert_same_half(a, b):
   assert rows(a) == rows(b)
   ca, cb = runio.load_champions(a), runio.load_champions(b)
-  for k in ('seeds', 'genomes', 'fitness', 'generation'):
+  for k in ('seeds', 'genomes', 'fitness', 'generation', 'lanes'):
     np.testing.assert_array_equal(ca[k], cb[k])
   ka, kb = checkpoint.latest(a), checkpoint.latest(b)
   assert ka.generation == kb.generation
@@ -216,11 +216,44 @@ def test_controller_pair_composes_from_configs():
 
 def test_eval_of_a_half_reproduces_its_saved_fitness(reference):
   """evaluate_run re-evaluates a half in the pair's batch (the other block filled with
-  copies): lane 0 is where the elite trained, so it gives the saved fitness exactly."""
+  copies) and reads each champion at the lane it was scored at (the half's checkpoint's
+  champion_lane): the saved fitness exactly."""
   root, _ = reference
   res = evaluate.evaluate_run(root / 'modular')
   assert res['controller'] == 'modular' and res['lanes'] == 4
+  with np.load(checkpoint.latest(root / 'modular').path / 'state.npz') as z:
+    assert res['champion_lane'] == z['champion_lane'].tolist()
   assert res['fitness'] == res['saved_fitness']
+
+
+@pytest.mark.parametrize('chunks', [0, 2, 4])
+def test_a_halfs_recording_lane_is_where_the_pair_scored_it(monkeypatch, chunks):
+  """record.training_lane of a half: the pair's batch (modular seeds first) under the
+  non-modular half's config, at the lane where make_pair_step's evaluation put that robot;
+  against evaluate_population with its episodes replaced by one reporting each robot's
+  batch size and lane (no simulation)."""
+  import jax
+  from mjxevo.analysis import record
+  from mjxevo.sim import mjx_rollout
+  pair = small_config(controller={'kind': 'pair'}, run={'eval_chunks': chunks},
+                      evolution={'population': 4})
+  halves = config.pair_halves(pair)
+  host = halves[config.PAIR.index('nonmodular')]
+
+  def report(sim, x):
+    n = x.shape[0]
+    return mjx_rollout.Outcome(x[:, 0], jax.numpy.full(n, n), jax.numpy.arange(n))
+
+  monkeypatch.setattr(mjx_rollout, 'evaluate', report)
+  robots = np.zeros((4, 4, 1), np.float32)  # 2 halves × 2 seeds, as make_pair_step stacks them
+  out = jax.tree.map(np.asarray, train.evaluate_population(
+      train.Experiment(host, None, None, None), robots))
+  for h, half in enumerate(halves):
+    for row in (0, 1):
+      for robot in (0, 3):
+        cfg, b, lane = record.training_lane(half, row, 2, robot)
+        assert cfg == host and b == out.diverged[0, 0] == 16 // (chunks or 1)
+        assert lane == out.final_xy[2 * h + row, robot]
 
 
 def test_a_single_controller_resume_in_a_pair_folder_is_refused_untouched(reference):

@@ -4,10 +4,12 @@ Each MJX compile costs 10-20 s on a 2-core CPU, so the module's run folder is wr
 without training (a real config, model and champions.npz of two random genomes, as
 loop.run leaves them) and recorded once; the recorder compiled by the fixture is reused
 (record._recorder caches it per config, rate and batch size). Its run is cut into two
-chunks along the population (run.shard=population), so that the champions are recorded
-in batches of four at lanes 0 and 2 and training's evaluation maps over chunks. That the
-recording of a *trained* champion reproduces its saved fitness is checked end to end in
-test_report (slow).
+chunks, one seed's 16 robots each, so that training's evaluation maps over chunks and
+the champions are recorded in batches of 16 at their lanes (LANES). On this CPU lanes
+8-15 of a batch of 16 round otherwise than lanes 0-7, so seed 0's champion, scored at
+lane 11, walks another episode at robot 0's lane: where eval and the recordings once
+re-simulated every champion. That the recording of a *trained* champion reproduces its
+saved fitness is checked end to end in test_report (slow).
 """
 import dataclasses
 import json
@@ -22,9 +24,10 @@ from mjxevo.analysis import gait, record
 
 EVERY = 2
 GENERATION = 2
-CFG = config.from_dict({'evolution': {'population': 4, 'generations': 2}, 'sim': {'episode_s': 3.0},
-                        'run': {'seeds': [0, 1], 'progress': False, 'shard': 'population',
-                                'eval_chunks': 2}})
+CFG = config.from_dict({'evolution': {'population': 16, 'generations': 2},
+                        'sim': {'episode_s': 3.0},
+                        'run': {'seeds': [0, 1], 'progress': False, 'eval_chunks': 2}})
+LANES = (11, 3)  # where each seed's champion scored its saved fitness (champions.npz)
 
 
 @pytest.fixture(scope='module')
@@ -34,7 +37,7 @@ def run_dir(tmp_path_factory):
   exp = train.make_experiment(CFG)
   runio.write_config(d, CFG, exp.spec.xml)
   genomes = np.asarray(exp.controller.init(jax.random.PRNGKey(3), 2))
-  runio.save_champions(d, CFG.run.seeds, genomes, np.zeros(2), GENERATION)
+  runio.save_champions(d, CFG.run.seeds, genomes, np.zeros(2), GENERATION, LANES)
   return d
 
 
@@ -71,6 +74,7 @@ def test_recording_samples_the_episode_at_the_chosen_rate(recs, run_dir):
     assert (rec.controller, rec.experiment, rec.generation) == ('modular', 'flat', GENERATION)
     assert rec.results_hash == CFG.results_hash()
     np.testing.assert_array_equal(rec.genome, runio.load_champions(run_dir)['genomes'][seed])
+    assert rec.champion_lane == LANES[seed]
 
 
 def test_recorded_fitness_is_the_distance_of_the_recorded_path(recs, run_dir):
@@ -83,23 +87,41 @@ def test_recorded_fitness_is_the_distance_of_the_recorded_path(recs, run_dir):
   assert recs[0].fitness != recs[1].fitness  # two genomes, two episodes
 
 
-def test_recording_is_the_episode_that_training_scored(recs, run_dir):
+def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, monkeypatch):
   """Each champion, recorded at its lane of a chunk of its copies, has to the bit the outcome
   that training's evaluation (train.evaluate_population, the batch filled as `mjxevo eval`
-  fills it) gives it in lane 0 of its seed: the same episode, not merely a close one."""
+  fills it) gives it at its lane: the same episode, not merely a close one. Seed 0's
+  champion walks another episode at robot 0's lane; `mjxevo eval` reads its own."""
+  from mjxevo import evaluate
   # The recorder's experiment (its model built once), with the run's chunks.
   exp = dataclasses.replace(record._experiment(record._sim_config(CFG)), cfg=CFG)
   genomes = runio.load_champions(run_dir)['genomes']
   pop = np.repeat(genomes[:, None], CFG.evolution.population, axis=1)
   out = jax.tree.map(np.asarray, jax.jit(lambda p: train.evaluate_population(exp, p))(pop))
-  assert [recs[s].fitness for s in (0, 1)] == out.fitness[:, 0].tolist()
-  for s in (0, 1):
-    np.testing.assert_array_equal(recs[s].final_xy, out.final_xy[s, 0])
+  rows = [0, 1]
+  assert [recs[s].fitness for s in rows] == out.fitness[rows, LANES].tolist()
+  for s in rows:
+    np.testing.assert_array_equal(recs[s].final_xy, out.final_xy[s, LANES[s]])
+  assert out.fitness[0, LANES[0]] != out.fitness[0, 0]  # the lane matters here
+
+  def scored(e, batch, seeds=0):  # evaluate_genomes, as compiled above
+    assert seeds == 2 and np.array_equal(batch, pop.reshape(-1, pop.shape[-1]))
+    return {'backend': 'mjx', 'seconds': 0.0, 'fitness': out.fitness.reshape(-1).tolist(),
+            'diverged': out.diverged.reshape(-1).tolist(),
+            'final_xy': out.final_xy.reshape(-1, 2).tolist()}
+
+  monkeypatch.setattr(train, 'make_experiment', lambda cfg: exp)
+  monkeypatch.setattr(evaluate, 'evaluate_genomes', scored)
+  res = evaluate.evaluate_run(run_dir)
+  assert res['champion_lane'] == list(LANES) and res['lanes'] == CFG.evolution.population
+  assert res['fitness'] == [recs[s].fitness for s in rows]
+  assert res['final_xy'] == out.final_xy[rows, LANES].tolist()
+  assert res['lane_fitness_max'] == out.fitness.max(1).tolist()
 
 
 @pytest.mark.parametrize('shard', ['seeds', 'population'])
 @pytest.mark.parametrize('chunks', [0, 1, 2, 4])
-def test_champion_lanes_are_where_training_evaluates_the_elites(monkeypatch, shard, chunks):
+def test_champion_lanes_are_where_training_evaluates_those_robots(monkeypatch, shard, chunks):
   """train.champion_lanes against evaluate_population itself, its episodes replaced by one
   that reports each robot's lane and batch size: no simulation."""
   from mjxevo.sim import mjx_rollout
@@ -114,9 +136,12 @@ def test_champion_lanes_are_where_training_evaluates_the_elites(monkeypatch, sha
   robots = np.arange(3 * 8, dtype=np.float32).reshape(3, 8, 1)
   out = train.evaluate_population(train.Experiment(cfg, None, None, None), robots)
   np.testing.assert_array_equal(out.fitness, robots[..., 0])  # every robot back in place
-  b, where = train.champion_lanes(cfg, 3)
-  assert b == 24 // (chunks or 1) and np.all(np.asarray(out.diverged) == b)
-  assert where == np.asarray(out.final_xy)[:, 0].tolist()
+  for at in ([0, 0, 0], [5, 0, 7], [3, 6, 1]):
+    b, where = train.champion_lanes(cfg, at)
+    assert b == 24 // (chunks or 1) and np.all(np.asarray(out.diverged) == b)
+    assert where == np.asarray(out.final_xy)[[0, 1, 2], at].tolist()
+  with pytest.raises(ValueError, match=r'robot 8: a population index must be in 0\.\.7'):
+    train.champion_lanes(cfg, [0, 8, 0])
 
 
 def test_recordings_are_saved_atomically_and_load_back(recs, run_dir):
@@ -159,13 +184,27 @@ def test_stale_corrupt_or_missing_recordings_are_redone(copy, recs, run_dir, mon
   record.run_recordings(copy, [0], progress=False)
   assert calls == [([0], 1)]
   calls.clear()
+  with np.load(run_dir / 'recordings' / 'seed0.npz') as z:  # recorded at robot 0's lane
+    np.savez(copy / 'recordings' / 'seed0.npz', **{**z, 'format': np.int64(2)})
+  with pytest.raises(runio.RunError, match='recording format 2, this version reads 3'):
+    record.load(copy / 'recordings' / 'seed0.npz')
+  record.run_recordings(copy, [0], progress=False)
+  assert calls == [([0], 1)]
+  calls.clear()
   shutil.copytree(run_dir / 'recordings', copy / 'recordings', dirs_exist_ok=True)
   champs = runio.load_champions(copy)  # the run went on: a newer champion for seed 1
   champs['genomes'][1] += 0.1
   runio.save_champions(copy, champs['seeds'], champs['genomes'], champs['fitness'],
-                       GENERATION + 1)
+                       GENERATION + 1, champs['lanes'])
   record.run_recordings(copy, progress=False)
   assert calls == [([1], 1)]
+  calls.clear()
+  shutil.copytree(run_dir / 'recordings', copy / 'recordings', dirs_exist_ok=True)
+  champs = runio.load_champions(run_dir)  # the elite's copy beat seed 0's score at robot 0
+  runio.save_champions(copy, champs['seeds'], champs['genomes'], champs['fitness'] + 1,
+                       GENERATION + 1, [0, LANES[1]])
+  record.run_recordings(copy, progress=False)
+  assert calls == [([0], 1)]
 
 
 def test_cli_eval_record_saves_every_champion(copy, capsys, monkeypatch):
@@ -265,7 +304,7 @@ def test_run_trained_on_cpu_mujoco_is_recorded_on_cpu_mujoco(tmp_path):
   genomes = np.asarray(exp.controller.init(jax.random.PRNGKey(3), 2))
   scored = mujoco_cpu.evaluate(exp.sim, genomes)
   runio.write_config(d, cfg, exp.spec.xml)
-  runio.save_champions(d, cfg.run.seeds, genomes, scored.fitness, GENERATION)
+  runio.save_champions(d, cfg.run.seeds, genomes, scored.fitness, GENERATION, [0, 0])
   recs = record.record_run(d, EVERY, progress=False)
   n = cfg.sim.steps // EVERY
   for seed, rec in recs.items():

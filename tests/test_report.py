@@ -49,7 +49,7 @@ def fake_recording(cfg, seed, generation, phases=TROT, period=1.0, locked=(), sp
       dt=DT, every=int(round(DT / cfg.sim.dt)), fitness=float(speed * t[-1]), diverged=False,
       final_xy=qpos[-1, :2], leg_names=spec.leg_names, joint_names=spec.joint_names,
       controller=cfg.controller.kind, experiment=cfg.experiment, generation=generation,
-      results_hash=cfg.results_hash(), genome=GENOME)
+      results_hash=cfg.results_hash(), genome=GENOME, champion_lane=0)
 
 
 def fake_run(run_dir: Path, controller='modular', experiment='flat', seeds=(0, 1),
@@ -69,7 +69,8 @@ def fake_run(run_dir: Path, controller='modular', experiment='flat', seeds=(0, 1
   gaits = gaits or {s: {} for s in seeds}
   recs = {s: fake_recording(cfg, s, generations, **gaits[s]) for s in seeds}
   runio.save_champions(run_dir, seeds, np.tile(GENOME, (len(seeds), 1)),
-                       np.array([recs[s].fitness for s in seeds]), generations)
+                       np.array([recs[s].fitness for s in seeds]), generations,
+                       np.zeros(len(seeds), int))
   for s, rec in recs.items():
     record.save(record.path_for(run_dir, s), rec)
   return run_dir
@@ -235,10 +236,15 @@ def test_cli_report_mistakes_are_one_line(runs, tmp_path, capsys, argv, message)
 
 @pytest.mark.slow
 def test_report_end_to_end_from_a_real_run(tmp_path, capsys):
-  """Train a tiny run, then `mjxevo report` records, evaluates the hand design and films."""
-  from mjxevo import loop
-  cfg = config.from_dict({'evolution': {'population': 4, 'generations': 2},
-                          'sim': {'episode_s': 3.0}, 'run': {'seeds': [0, 1], 'progress': False}})
+  """Train a tiny run, then `mjxevo report` records, evaluates the hand design and films.
+
+  Each seed's 16 robots are one chunk (a batch of 16, whose lanes 8-15 round otherwise
+  than lanes 0-7 on this CPU), and a champion scored at a lane other than 0 is the case
+  that eval and the recordings once missed: both give each saved fitness to the bit."""
+  from mjxevo import evaluate, loop
+  cfg = config.from_dict({'evolution': {'population': 16, 'generations': 3},
+                          'sim': {'episode_s': 3.0},
+                          'run': {'seeds': [0, 1], 'progress': False, 'eval_chunks': 2}})
   run_dir = tmp_path / 'flat-modular'
   loop.run(cfg, run_dir, log=lambda *a: None)
   cli.main(['report', str(run_dir), '--out', str(tmp_path / 'r'), '--video-seconds', '1'])
@@ -246,7 +252,9 @@ def test_report_end_to_end_from_a_real_run(tmp_path, capsys):
   rows = json.loads((index.parent / 'gaits.json').read_text())
   assert [r['run'] for r in rows] == ['hand-designed', 'flat-modular', 'flat-modular']
   champs = runio.load_champions(run_dir)
-  np.testing.assert_allclose([r['fitness'] for r in rows[1:]], champs['fitness'], rtol=1e-5)
+  assert np.any(champs['lanes'] != 0), champs['lanes']
+  assert [r['fitness'] for r in rows[1:]] == champs['fitness'].tolist()
+  assert evaluate.evaluate_run(run_dir)['fitness'] == champs['fitness'].tolist()
   assert all(math.isfinite(r['fitness']) and r['fitness'] > 0 for r in rows)
   assert len(list(_xml(index).iter('video'))) == 1
   assert sorted(p.name for p in (run_dir / 'recordings').iterdir()) == ['seed0.npz', 'seed1.npz']

@@ -46,7 +46,7 @@ def assert_same_run(a, b):
   """Same metrics (bit for bit, as JSON floats), champions and final checkpoint state."""
   assert metrics(a) == metrics(b)
   ca, cb = champions(a), champions(b)
-  for k in ('seeds', 'genomes', 'fitness', 'generation'):
+  for k in ('seeds', 'genomes', 'fitness', 'generation', 'lanes'):
     np.testing.assert_array_equal(ca[k], cb[k])
   (ga, sa), (gb, sb) = final_state(a), final_state(b)
   assert ga == gb and sorted(sa) == sorted(sb)
@@ -334,3 +334,36 @@ def test_mjx_full_disk_mid_run_then_resume(mjx_reference, tmp_path, monkeypatch)
   assert checkpoint.latest(run_dir).generation == 2
   run(MJX, run_dir, resume=True)
   assert_same_run(mjx_reference, run_dir)
+
+
+def test_mjx_resume_of_a_checkpoint_from_before_champion_lanes(mjx_reference, tmp_path):
+  """A run checkpointed before EvoState.champion_lane resumes (checkpoint.ADDED) and
+  computes the same numbers; its champions count as scored at robot 0 until beaten."""
+  import collections
+  run_dir = tmp_path / 'run'
+  shutil.copytree(mjx_reference, run_dir)
+  shutil.rmtree(run_dir / 'checkpoints' / 'gen_00000004')
+  ck = checkpoint.latest(run_dir)
+  with np.load(ck.path / 'state.npz') as z:
+    arrays = dict(z)
+  before = collections.namedtuple('EvoState', [k for k in arrays if k != 'champion_lane'])
+  checkpoint.save(run_dir, before(**{k: arrays[k] for k in before._fields}), generation=2,
+                  config_doc=ck.meta['run'], metrics=ck.meta['metrics'], keep=2)
+  champs = runio.load_champions(run_dir)
+  np.savez(run_dir / 'champions.npz', **{k: champs[k] for k in runio.CHAMPION_KEYS})
+  lines = []
+  loop.run(MJX.replace(run=dataclasses.replace(MJX.run, resume=True)), run_dir, log=lines.append)
+  assert any('the checkpoint of generation 2 predates champion lanes' in x for x in lines)
+  assert metrics(run_dir) == metrics(mjx_reference)
+  ca, cb = champions(mjx_reference), champions(run_dir)
+  for k in ('seeds', 'genomes', 'fitness', 'generation'):
+    np.testing.assert_array_equal(ca[k], cb[k])
+  # A seed whose champion improved after generation 2 knows its lane again; others: 0.
+  rows = metrics(mjx_reference)
+  beaten = [[r['champion'] for r in rows if r['seed'] == s][1:] for s in (0, 1)]
+  beaten = np.array([b[-1] > b[0] for b in beaten])
+  np.testing.assert_array_equal(cb['lanes'], np.where(beaten, ca['lanes'], 0))
+  (ga, sa), (gb, sb) = final_state(mjx_reference), final_state(run_dir)
+  assert ga == gb == 4 and sorted(sa) == sorted(sb)
+  for k in sa:
+    np.testing.assert_array_equal(sb[k], sa[k] if k != 'champion_lane' else cb['lanes'])

@@ -12,9 +12,10 @@ is re-simulated in the batch it was scored in: XLA's float32 round-off differs b
 size and lane, and a chaotic episode amplifies it (a champion that scored 1.19 m in
 training walked 0.58 m recorded alone). So, as `mjxevo eval` does, a batch of the training
 chunk's size (train.champion_lanes) is filled with copies of the champion and the lane of
-the seed's elite in that chunk is recorded — a pair's half in the pair's joint batch — and
-the recorded episode is the one that earned the saved fitness of a run trained on one
-device. It costs a whole chunk's simulation per champion. On CPU MuJoCo, which steps each
+the robot that scored its saved fitness (champions.npz `lanes`: its population index, not
+always the elite's 0) is recorded — a pair's half in the pair's joint batch — and the
+recorded episode is the one that earned the saved fitness of a run trained on one device.
+It costs a whole chunk's simulation per champion. On CPU MuJoCo, which steps each
 robot in a simulation of its own, the chosen champions are recorded together in one batch,
 as they always were.
 
@@ -37,7 +38,9 @@ from mjxevo.analysis import files
 from mjxevo.config import Config, RunConfig
 
 RECORDINGS = 'recordings'
-FORMAT_VERSION = 2  # 2: recorded in the training batch (1: alone)
+# 3: at the champion's own lane (2: at its seed's robot 0, so a champion scored at another
+# lane may be another episode; 1: alone). Older recordings are recorded again.
+FORMAT_VERSION = 3
 
 
 class Recording(NamedTuple):
@@ -60,6 +63,8 @@ class Recording(NamedTuple):
   generation: int  # generations the champion had been evolved for (-1: none)
   results_hash: str
   genome: np.ndarray  # (G,) the champion recorded (empty for the hand-designed controller)
+  champion_lane: int  # the population index it scored its saved fitness at (0: a configured
+  # controller); with the genome, what makes the recording that of this champion
 
 
 def path_for(run_dir: Path, seed: int) -> Path:
@@ -126,35 +131,46 @@ def simulate(cfg: Config, genomes: np.ndarray, lanes: Sequence[int], every: int 
   return jax.tree.map(lambda *x: np.stack(x), *trajs)
 
 
-def training_batch(cfg: Config, genome: np.ndarray, row: int,
-                   seeds: int) -> tuple[Config, np.ndarray, int]:
-  """(config, genomes (b, G'), lane): the MJX batch that the champion `genome` of row `row`
-  among a run's `seeds` seeds was scored in (train.evaluate_population on one device),
-  filled with its copies, and its lane there. A pair's half: the pair's batch (both
-  halves' seeds, the modular half's first) in the non-modular genome space, under the
-  non-modular half's config (train.make_pair_step)."""
-  from mjxevo import networks, train
+def training_lane(cfg: Config, row: int, seeds: int, robot: int) -> tuple[Config, int, int]:
+  """(config, batch size b, lane): where robot `robot` of row `row` among a run's `seeds`
+  seeds was scored (train.evaluate_population on one device). A pair's half: in the pair's
+  batch (both halves' seeds, the modular half's first) under the non-modular half's config
+  (train.make_pair_step)."""
+  from mjxevo import train
+  if cfg.controller.paired:
+    row += config.PAIR.index(cfg.controller.kind) * seeds
+    seeds *= len(config.PAIR)
+    cfg = config.pair_halves(config.pair_of(cfg))[config.PAIR.index('nonmodular')]
+  robots = [0] * seeds
+  robots[row] = int(robot)
+  b, lanes = train.champion_lanes(cfg, robots)
+  return cfg, b, lanes[row]
+
+
+def training_batch(cfg: Config, genome: np.ndarray, row: int, seeds: int,
+                   robot: int) -> tuple[Config, np.ndarray, int]:
+  """(config, genomes (b, G'), lane): the batch of :func:`training_lane`, filled with copies
+  of the champion `genome` (a pair's half: in the non-modular genome space)."""
+  from mjxevo import networks
+  host, b, lane = training_lane(cfg, row, seeds, robot)
   genome = np.asarray(genome, np.float32)
   if cfg.controller.paired:
     import jax.numpy as jnp
     layout = _experiment(_sim_config(cfg)).controller.layout
     genome = np.asarray(networks.as_nonmodular(layout, jnp.asarray(genome)))
-    row += config.PAIR.index(cfg.controller.kind) * seeds
-    seeds *= len(config.PAIR)
-    cfg = config.pair_halves(config.pair_of(cfg))[config.PAIR.index('nonmodular')]
-  b, lanes = train.champion_lanes(cfg, seeds)
-  return cfg, np.repeat(genome[None], b, axis=0), lanes[row]
+  return host, np.repeat(genome[None], b, axis=0), lane
 
 
-def _batches(cfg: Config, genomes: np.ndarray, rows: Sequence[int], seeds: int):
+def _batches(cfg: Config, genomes: np.ndarray, rows: Sequence[int], robots: Sequence[int],
+             seeds: int):
   """[(config, batch, lanes)] to simulate for the champions `genomes` (rows `rows` among the
-  run's `seeds`), in order. MJX: each in its training batch. CPU MuJoCo: all in one batch,
-  as they were always recorded there."""
+  run's `seeds`, scored at population indices `robots`), in order. MJX: each in its
+  training batch. CPU MuJoCo: all in one batch, as they were always recorded there."""
   if cfg.sim.backend == 'mujoco':
     return [(cfg, genomes, range(len(genomes)))]
   out = []
-  for genome, row in zip(genomes, rows):
-    host, batch, lane = training_batch(cfg, genome, row, seeds)
+  for genome, row, robot in zip(genomes, rows, robots):
+    host, batch, lane = training_batch(cfg, genome, row, seeds, robot)
     out.append((host, batch, [lane]))
   return out
 
@@ -164,7 +180,7 @@ def genome_size(cfg: Config) -> int:
 
 
 def _unbatch(cfg: Config, traj, i: int, seed: int, every: int, generation: int,
-             genome: np.ndarray) -> Recording:
+             genome: np.ndarray, champion_lane: int) -> Recording:
   spec = _experiment(_sim_config(cfg)).spec
   return Recording(
       seed=int(seed), time=traj.time[i], qpos=traj.qpos[i], angles=traj.angles[i],
@@ -173,7 +189,7 @@ def _unbatch(cfg: Config, traj, i: int, seed: int, every: int, generation: int,
       final_xy=traj.outcome.final_xy[i], leg_names=tuple(spec.leg_names),
       joint_names=tuple(spec.joint_names), controller=cfg.controller.kind,
       experiment=cfg.experiment, generation=int(generation), results_hash=cfg.results_hash(),
-      genome=np.asarray(genome, np.float32))
+      genome=np.asarray(genome, np.float32), champion_lane=int(champion_lane))
 
 
 def to_bytes(rec: Recording) -> bytes:
@@ -202,7 +218,8 @@ def load(path: Path) -> Recording:
   except (KeyError, ValueError, OSError, EOFError) as e:  # truncated, foreign, or older file
     raise runio.RunError(f'{path}: corrupt or not a recording ({type(e).__name__})') from None
   scalars = {'seed': int, 'dt': float, 'every': int, 'fitness': float, 'diverged': bool,
-             'controller': str, 'experiment': str, 'generation': int, 'results_hash': str}
+             'controller': str, 'experiment': str, 'generation': int, 'results_hash': str,
+             'champion_lane': int}
   out = {k: (scalars[k](v) if k in scalars else v) for k, v in raw.items()}
   out['leg_names'] = tuple(str(s) for s in raw['leg_names'])
   out['joint_names'] = tuple(str(s) for s in raw['joint_names'])
@@ -229,17 +246,18 @@ def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None
   champs = runio.load_champions(run_dir)  # cheap checks first: no champions, bad seed
   chosen = select_seeds(champs['seeds'], seeds)
   every = check_every(every, cfg.sim.steps)
-  champs = runio.load_champions(run_dir, genome_size(cfg))
+  champs = runio.load_champions(run_dir, genome_size(cfg), cfg.evolution.population)
   # The row among all the run's seeds sets the lane, not the place among those chosen.
   rows = [list(champs['seeds']).index(s) for s in chosen]
-  genomes = champs['genomes'][rows]
+  genomes, robots = champs['genomes'][rows], champs['lanes'][rows]
   out, n = {}, 0  # n: champions recorded, in the order chosen
   with _progress(len(chosen), f'record {run_dir.name}', progress) as bar:
-    for host, batch, lanes in _batches(cfg, genomes, rows, len(champs['seeds'])):
+    for host, batch, lanes in _batches(cfg, genomes, rows, robots, len(champs['seeds'])):
       bar.set_postfix_str(f'{len(batch)} robots × {cfg.sim.episode_s:g} s')
       traj = simulate(host, batch, lanes, every)
       for i in range(len(lanes)):
-        rec = _unbatch(cfg, traj, i, chosen[n], every, int(champs['generation']), genomes[n])
+        rec = _unbatch(cfg, traj, i, chosen[n], every, int(champs['generation']), genomes[n],
+                       robots[n])
         save(path_for(run_dir, chosen[n]), rec)
         out[chosen[n]] = rec
         n += 1
@@ -248,10 +266,14 @@ def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None
   return out
 
 
-def _fresh(rec: Recording, cfg: Config, genome: np.ndarray, every: int | None) -> bool:
-  """Made of this champion, under this config, at the rate asked (any if None)."""
+def _fresh(rec: Recording, cfg: Config, genome: np.ndarray, lane: int,
+           every: int | None) -> bool:
+  """Made of this champion (genome and lane: the elite's copy may beat the champion's score
+  at another lane, the genome unchanged), under this config, at the rate asked (any if
+  None)."""
   return (rec.results_hash == cfg.results_hash() and rec.genome.shape == genome.shape
-          and bool(np.all(rec.genome == genome)) and (every is None or rec.every == every))
+          and bool(np.all(rec.genome == genome)) and rec.champion_lane == int(lane)
+          and (every is None or rec.every == every))
 
 
 def run_recordings(run_dir: Path, seeds: Sequence[int] | None = None, every: int | None = None,
@@ -265,6 +287,7 @@ def run_recordings(run_dir: Path, seeds: Sequence[int] | None = None, every: int
   champs = runio.load_champions(run_dir)
   chosen = select_seeds(champs['seeds'], seeds)
   genomes = dict(zip(champs['seeds'].tolist(), champs['genomes']))
+  lanes = dict(zip(champs['seeds'].tolist(), champs['lanes'].tolist()))
   out, todo = {}, []
   for seed in chosen:
     path = path_for(run_dir, seed)
@@ -274,7 +297,7 @@ def run_recordings(run_dir: Path, seeds: Sequence[int] | None = None, every: int
         rec = load(path)
       except runio.RunError:
         rec = None  # corrupt or older: recorded again below
-    if rec is not None and _fresh(rec, cfg, genomes[seed], every):
+    if rec is not None and _fresh(rec, cfg, genomes[seed], lanes[seed], every):
       out[seed] = rec
     else:
       todo.append(seed)
@@ -294,4 +317,4 @@ def record_config(cfg: Config, every: int = 1, genome: np.ndarray | None = None)
   g = np.zeros((1, genome_size(cfg)), np.float32) if genome is None else (
       np.asarray(genome, np.float32).reshape(1, -1))
   every = check_every(every, cfg.sim.steps)
-  return _unbatch(cfg, simulate(cfg, g, [0], every), 0, -1, every, -1, g[0])
+  return _unbatch(cfg, simulate(cfg, g, [0], every), 0, -1, every, -1, g[0], 0)
