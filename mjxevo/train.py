@@ -37,9 +37,7 @@ class EvoState(NamedTuple):
   # int32: the population index (lane) at which the champion scored champion_fitness; 0
   # while there is none. Kept because a lane's round-off is its own (evaluate_population):
   # re-simulated elsewhere, even as the elite at robot 0, the champion may score otherwise.
-  # The default lets a state still be built from the five fields before it (by hand, as
-  # tests/test_distributed.py does to check shardings); init_state always sets it.
-  champion_lane: jax.Array = None
+  champion_lane: jax.Array
 
 
 class GenMetrics(NamedTuple):

@@ -142,7 +142,8 @@ from mjxevo.config import ConfigError
 from mjxevo.train import EvoState
 def state(seeds, pop):
   return EvoState(jnp.zeros((seeds, 2), jnp.uint32), jnp.zeros((seeds, pop, 16)),
-                  jnp.zeros(seeds, jnp.int32), jnp.zeros((seeds, 16)), jnp.zeros(seeds))
+                  jnp.zeros(seeds, jnp.int32), jnp.zeros((seeds, 16)), jnp.zeros(seeds),
+                  jnp.zeros(seeds, jnp.int32))
 mesh = distributed.make_mesh('all')
 for st, axis in ((state(3, 8), 'seeds'), (state(3, 8), 'rows'), (state(1, 7), 'population')):
   try:
