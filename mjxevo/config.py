@@ -238,6 +238,12 @@ def pair_of(half: 'Config') -> 'Config':
   return half.replace(controller=dataclasses.replace(half.controller, kind='pair', paired=False))
 
 
+def pair_host(half: 'Config') -> 'Config':
+  """The config a controller=pair batch is simulated under, given either half: the
+  non-modular half's (train.make_pair_step)."""
+  return pair_halves(pair_of(half))[PAIR.index('nonmodular')]
+
+
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,
 # never the numbers of a generation (see Config.resume_hash).
 #

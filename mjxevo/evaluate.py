@@ -92,8 +92,7 @@ def _in_pair_batch(cfg: Config, exp: train.Experiment, batch: np.ndarray, seeds:
   """A pair's half re-evaluated in the batch it trained in (train.make_pair_step): both
   halves' seeds × population robots in the non-modular genome space, these genomes in
   this half's block and their copies in the other's; only this half's block is returned."""
-  halves = config.pair_halves(config.pair_of(cfg))
-  host = train.make_experiment(halves[config.PAIR.index('nonmodular')])
+  host = train.make_experiment(config.pair_host(cfg))
   wide = np.asarray(networks.as_nonmodular(exp.controller.layout, jnp.asarray(batch)))
   res = evaluate_genomes(host, np.concatenate([wide] * len(config.PAIR)),
                          seeds=seeds * len(config.PAIR))

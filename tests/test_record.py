@@ -3,7 +3,7 @@
 Each MJX compile costs 10-20 s on a 2-core CPU, so the module's run folder is written
 without training (a real config, model and champions.npz of two random genomes, as
 loop.run leaves them) and recorded once; the recorder compiled by the fixture is reused
-(record._recorder caches it per config, rate and batch size). Its run is cut into two
+(record._recorder caches it per config and batch size). Its run is cut into two
 chunks, one seed's 16 robots each, so that training's evaluation maps over chunks and
 the champions are recorded in batches of 16 at their lanes (LANES). On this CPU lanes
 8-15 of a batch of 16 round otherwise than lanes 0-7, so seed 0's champion, scored at

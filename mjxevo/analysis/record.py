@@ -100,18 +100,19 @@ def _experiment(sim_cfg: Config):
 
 
 @functools.lru_cache(maxsize=8)
-def _recorder(sim_cfg: Config, every: int, batch: int):
-  """mjx_rollout.record of a lane (an int32, traced) of `batch` genomes, compiled.
+def _recorder(sim_cfg: Config, batch: int):
+  """mjx_rollout.record of a lane (an int32, traced) of `batch` genomes, every step,
+  compiled; :func:`simulate` thins it to the rate asked (mjx_rollout.thin).
 
-  Cached per simulation config, rate and batch size, so the runs of one experiment (and
-  the tests) share one compile within a process, whatever the lane.
+  Cached per simulation config and batch size, so the runs of one experiment (and the
+  tests) share one compile within a process, whatever the lane and the rate.
   """
   import jax
   import jax.numpy as jnp
   from mjxevo.sim import mjx_rollout
   exp = _experiment(sim_cfg)
   shape = jax.ShapeDtypeStruct((batch, exp.controller.genome_size), jnp.float32)
-  return jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane, every)).lower(
+  return jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane)).lower(
       shape, jax.ShapeDtypeStruct((), jnp.int32)).compile()
 
 
@@ -126,8 +127,10 @@ def simulate(cfg: Config, genomes: np.ndarray, lanes: Sequence[int], every: int 
     from mjxevo.sim import mujoco_cpu
     traj = mujoco_cpu.record(_experiment(_sim_config(cfg)).sim, genomes, every)
     return jax.tree.map(lambda x: np.asarray(x)[lanes], traj)
-  f = _recorder(_sim_config(cfg), every, len(genomes))
-  trajs = [jax.tree.map(np.asarray, f(genomes, np.int32(lane))) for lane in lanes]
+  from mjxevo.sim import mjx_rollout
+  f = _recorder(_sim_config(cfg), len(genomes))
+  trajs = [mjx_rollout.thin(jax.tree.map(np.asarray, f(genomes, np.int32(lane))), every)
+           for lane in lanes]
   return jax.tree.map(lambda *x: np.stack(x), *trajs)
 
 
@@ -140,7 +143,7 @@ def training_lane(cfg: Config, row: int, seeds: int, robot: int) -> tuple[Config
   if cfg.controller.paired:
     row += config.PAIR.index(cfg.controller.kind) * seeds
     seeds *= len(config.PAIR)
-    cfg = config.pair_halves(config.pair_of(cfg))[config.PAIR.index('nonmodular')]
+    cfg = config.pair_host(cfg)
   robots = [0] * seeds
   robots[row] = int(robot)
   b, lanes = train.champion_lanes(cfg, robots)

@@ -369,7 +369,14 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
                                               unroll=sim.cfg.sim.unroll)
   # The outcome as evaluate computes it, under the vmap, then the lane's.
   out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(d, best, bad))
-  kept = slice(record_every - 1, None, record_every)
-  qpos, ctrl = qpos[kept], ctrl[kept]
-  t = jnp.arange(1, qpos.shape[0] + 1) * record_every * sim.cfg.sim.dt
-  return Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out)
+  t = jnp.arange(1, qpos.shape[0] + 1) * sim.cfg.sim.dt
+  return thin(Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out), record_every)
+
+
+def thin(traj: Trajectory, every: int) -> Trajectory:
+  """The samples after every ``every``-th step of an every-step trajectory (jax or numpy
+  arrays); the outcome is the whole episode's. The times are those the thinned record
+  computes: step k's is k · dt in float32 either way."""
+  kept = slice(every - 1, None, every)
+  return traj._replace(time=traj.time[kept], qpos=traj.qpos[kept], angles=traj.angles[kept],
+                       ctrl=traj.ctrl[kept])
