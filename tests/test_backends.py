@@ -82,6 +82,23 @@ def test_physics_step_matches_c_engine_with_clamped_servos():
   np.testing.assert_allclose(np.asarray(ours.qpos), d.qpos, atol=2e-6)
 
 
+def test_fwd_velocity_is_mjx_s():
+  """mjx_rollout.fwd_velocity only adds a barrier before rne: MJX's results, on a moving
+  robot (body turning, legs swinging)."""
+  from mujoco.mjx._src import forward as mjx_forward, smooth
+  exp, m, d = _clamped_state()
+  d.qvel[:6] = [0.3, -0.2, 0.1, 0.7, -0.4, 0.5]
+  mx, dx = mjx.put_model(m), mjx.put_data(m, d)
+  dx = smooth.com_pos(mx, smooth.kinematics(mx, dx))
+  dx = smooth.transmission(mx, smooth.crb(mx, dx))
+  ours = jax.jit(mjx_rollout.fwd_velocity)(mx, dx)
+  theirs = jax.jit(mjx_forward.fwd_velocity)(mx, dx)
+  assert np.abs(np.asarray(theirs.qfrc_bias)).max() > 1.0  # Coriolis and gravity act
+  for f in ('qfrc_bias', 'qfrc_passive', 'cvel', 'cdof_dot'):
+    np.testing.assert_allclose(getattr(ours, f), getattr(theirs, f), rtol=1e-6, atol=1e-6,
+                               err_msg=f)
+
+
 @pytest.mark.slow
 def test_plain_mjx_step_differs_with_clamped_servos():
   """The bug physics_step corrects: mjx.step keeps −kv of clamped servos in the implicit

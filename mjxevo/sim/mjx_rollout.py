@@ -33,6 +33,7 @@ from mujoco.mjx._src import collision_driver as _mjx_collision
 from mujoco.mjx._src import constraint as _mjx_constraint
 from mujoco.mjx._src import derivative as _mjx_derivative
 from mujoco.mjx._src import forward as _mjx_forward
+from mujoco.mjx._src import passive as _mjx_passive
 from mujoco.mjx._src import sensor as _mjx_sensor
 from mujoco.mjx._src import smooth as _mjx_smooth
 from mujoco.mjx._src import solver as _mjx_solver
@@ -226,7 +227,7 @@ def forward(m: mjx.Model, d: mjx.Data, solve=None, collide=None,
   d = _mjx_constraint.make_constraint(m, d)
   d = _mjx_smooth.transmission(m, d)
   d = _mjx_sensor.sensor_pos(m, d)
-  d = _mjx_forward.fwd_velocity(m, d)
+  d = fwd_velocity(m, d)
   d = _mjx_sensor.sensor_vel(m, d)
   d = _mjx_forward.fwd_actuation(m, d)
   if mass is None:
@@ -240,6 +241,30 @@ def forward(m: mjx.Model, d: mjx.Data, solve=None, collide=None,
     return d.replace(qacc=d.qacc_smooth)
   d = (solve or _mjx_solver.solve)(m, d)
   return _mjx_sensor.sensor_acc(m, d)
+
+
+def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+  """MJX's fwd_velocity (mjx/_src/forward.py), its inputs to the Newton–Euler forces
+  materialised first.
+
+  Without the barrier XLA fuses com_vel's tree sums and the rebuilt cinert into rne's
+  per-body force products (inert_mul, motion_cross_force), one kernel that re-evaluates
+  them for each element of its (robots, bodies, 6) output: on an H100 it took 22 µs of a
+  307 µs step at 200 robots. With the barrier the stage takes 12.6 µs in three kernels and
+  the step runs 4–6 % faster (benchmarks/NOTES.md §2g). The barrier is an identity: the
+  same arithmetic in separate kernels (bitwise the same fitness on the CPU).
+  """
+  d = d.tree_replace({
+      '_impl.actuator_velocity': d._impl.actuator_moment @ d.qvel,
+      '_impl.ten_velocity': d._impl.ten_J @ d.qvel,
+  })
+  d = _mjx_smooth.com_vel(m, d)
+  d = _mjx_passive.passive(m, d)
+  cvel, cdof_dot, cinert = jax.lax.optimization_barrier(
+      (d.cvel, d.cdof_dot, d._impl.cinert))
+  d = d.tree_replace({'cvel': cvel, 'cdof_dot': cdof_dot, '_impl.cinert': cinert})
+  d = _mjx_smooth.rne(m, d)
+  return _mjx_smooth.tendon_bias(m, d)
 
 
 def _dense_m(m: mjx.Model, d: mjx.Data) -> jax.Array:
