@@ -80,13 +80,14 @@ peer)  # the CPU MuJoCo peer on all host cores, same work as the MJX rows
     --no-mjx-cpu --json $R/bench-peer.json 2>&1 | quiet | tee $R/bench-peer.log \
     | tail -6 | tee -a $R/summary.log; pack ;;
 determinism)  # NOTES.md §2g: the same program twice, without and with deterministic ops
-  DET=--xla_gpu_deterministic_ops=true
-  for run in plain-a plain-b det-a det-b; do
-    flags=""; case $run in det*) flags=$DET ;; esac
-    bench $run ${TB:-90} "$flags" --steps ${DSTEPS:-1000} --sizes ${DSIZES:-200,2000}
+  for run in plain-a plain-b det-a det-b; do  # deterministic ops may be slow: longer limit
+    case $run in det*) bench $run ${TDET:-180} --xla_gpu_deterministic_ops=true --steps ${DSTEPS:-1000} --sizes ${DSIZES:-200,2000} ;;
+      *) bench $run ${TB:-90} "" --steps ${DSTEPS:-1000} --sizes ${DSIZES:-200,2000} ;; esac
   done
-  python3 -c "import json; [print(r, [(x['robots'], x['mean_fitness'], round(x['robot_steps_per_s'] / 1e6, 3)) for x in json.load(open('$R/bench-' + r + '.json'))['rows']]) for r in ('plain-a', 'plain-b', 'det-a', 'det-b')]" \
-    | tee -a $R/summary.log; pack ;;
+  for run in plain-a plain-b det-a det-b; do  # fitness digest (across processes), repeats
+    python3 -c "import json, sys; rows = json.load(open(sys.argv[1]))['rows']; print(sys.argv[2], [(x['robots'], x['fitness_sha1'], x['repeats_identical'], round(x['mean_fitness'], 5), round(x['robot_steps_per_s'] / 1e6, 3)) for x in rows])" \
+      $R/bench-$run.json $run 2>/dev/null || echo "$run: no result"
+  done | tee -a $R/summary.log; pack ;;
 diverge)  # issue 8: 10,000 random genomes × 6,000 steps, divergence count
   for e in ${DEXPS:-flat hexapod universal bumps}; do
     bench diverge-$e ${TD:-120} "${DFLAGS:-}" experiment=$e ${DOVR:-} --steps 6000 --sizes 10000 --repeats 1

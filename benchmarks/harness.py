@@ -26,6 +26,7 @@ import argparse
 import contextlib
 import dataclasses
 import datetime
+import hashlib
 import json
 import os
 import platform
@@ -69,18 +70,24 @@ def _row(name, device, n, steps, compile_s, run_s, diverged, peak=None, **extra)
 
 
 def _compile_and_time(exp, g, repeats: int):
-  """(compile seconds, seconds of each timed run, the last Outcome in numpy) of evaluating
-  genomes `g` (placed where they should run: jit follows the data)."""
+  """(compile seconds, seconds of each timed run, the last Outcome in numpy, what the runs'
+  fitnesses say of repeatability) of evaluating genomes `g` (placed where they should run:
+  jit follows the data)."""
   from mjxevo.sim import mjx_rollout
   t = time.perf_counter()
   compiled = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g)).lower(g).compile()
   compile_s = time.perf_counter() - t
-  times = []
+  times, fitness = [], []
   for _ in range(repeats):
     t = time.perf_counter()
     out = jax.tree.map(np.asarray, compiled(g))
     times.append(time.perf_counter() - t)
-  return compile_s, times, out
+    fitness.append(out.fitness)
+  # A GPU need not give the same bits twice (benchmarks/NOTES.md §2g): the digest compares
+  # runs across processes, `repeats_identical` the runs of this one.
+  same = {'fitness_sha1': hashlib.sha1(fitness[-1].tobytes()).hexdigest()[:16],
+          'repeats_identical': all(np.array_equal(f, fitness[0]) for f in fitness)}
+  return compile_s, times, out, same
 
 
 def bench_mjx(cfg, n: int, steps: int, repeats: int = 2, device=None) -> dict:
@@ -91,10 +98,10 @@ def bench_mjx(cfg, n: int, steps: int, repeats: int = 2, device=None) -> dict:
   with jax.default_device(device):
     exp = train.make_experiment(cfg)
     g = jax.device_put(jnp.asarray(_genomes(exp, n)), device)
-    compile_s, times, out = _compile_and_time(exp, g, repeats)
+    compile_s, times, out, same = _compile_and_time(exp, g, repeats)
   return _row('mjx', f'{device.platform}:{device.device_kind}', n, steps, compile_s,
               min(times), out.diverged.sum(), _peak_bytes(device),
-              mean_fitness=float(out.fitness.mean()), run_s_all=times)
+              mean_fitness=float(out.fitness.mean()), run_s_all=times, **same)
 
 
 def bench_mjx_sharded(cfg, n: int, steps: int, devices: int, repeats: int = 2) -> dict:
@@ -109,12 +116,12 @@ def bench_mjx_sharded(cfg, n: int, steps: int, devices: int, repeats: int = 2) -
   exp = train.make_experiment(cfg)
   g = jax.device_put(jnp.asarray(_genomes(exp, n)),
                      NamedSharding(mesh, P(distributed.AXIS)))
-  compile_s, times, out = _compile_and_time(exp, g, repeats)
+  compile_s, times, out, same = _compile_and_time(exp, g, repeats)
   d = mesh.devices.flat[0]
   virtual = ' virtual' if d.platform == 'cpu' and devices > 1 else ''
   return _row('mjx', f'{d.platform}:{d.device_kind} ×{devices}{virtual}', n, steps, compile_s,
               min(times), out.diverged.sum(), _peak_bytes(d), devices=devices,
-              mean_fitness=float(out.fitness.mean()), run_s_all=times)
+              mean_fitness=float(out.fitness.mean()), run_s_all=times, **same)
 
 
 _DEVICE_WORKER = r"""

@@ -10,18 +10,23 @@ os.environ.setdefault('MUJOCO_GL', 'osmesa')
 
 import sys  # noqa: E402
 
-import absl.logging  # noqa: E402
 import pytest  # noqa: E402
 
 from mjxevo import config  # noqa: E402
 
-# absl (imported by brax and orbax) makes its handler on whatever sys.stderr is at import,
-# under pytest a capture file; Hydra's logging set-up (logging.config.dictConfig) later
-# closes every handler, and absl's close() closes its stream unless that is the current or
-# original sys.stderr/stdout. In a test under capsys it is neither, so pytest's own capture
-# file was closed ("I/O operation on closed file" after the render tests). The original
-# stderr is never closed.
-absl.logging.get_absl_handler().python_handler.stream = sys.__stderr__
+# absl (a dependency of brax, which the viewer imports) makes its handler on whatever
+# sys.stderr is at import, under pytest a capture file; Hydra's logging set-up
+# (logging.config.dictConfig) later closes every handler, and absl's close() closes its
+# stream unless that is the current or original sys.stderr/stdout. In a test under capsys it
+# is neither, so pytest's own capture file was closed ("I/O operation on closed file" after
+# the render tests). The original stderr is never closed; before absl's flags are parsed
+# (never, here) it writes each record to the current sys.stderr anyway, so capture is kept.
+try:
+  import absl.logging  # noqa: E402
+except ImportError:  # without absl there is no such handler
+  pass
+else:
+  absl.logging.get_absl_handler().python_handler.stream = sys.__stderr__
 
 
 def small_config(**sections) -> config.Config:
