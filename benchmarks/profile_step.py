@@ -164,8 +164,9 @@ def profile(cfg, robots: int, steps: int, hlo: str | None = None) -> dict:
   busy = sum(ns for _, ns in events) * 1e-9
   stages = collections.defaultdict(lambda: [0, 0])
   for n, (c, ns) in ranked:
-    stages[_stage(sources.get(n))][0] += c
-    stages[_stage(sources.get(n))][1] += ns
+    stage = stages[_stage(sources.get(n))]
+    stage[0] += c
+    stage[1] += ns
   return {
       'robots': robots, 'steps': steps, 'device': jax.devices()[0].device_kind,
       'kernels_per_step': len(events) / steps, 'busy_ms_per_step': busy / steps * 1e3,
