@@ -9,10 +9,14 @@
     mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T]
                                                  mp4 of a champion walking, and a 3D HTML page
     mjxevo report RUN_DIR... --out DIR           curves, gait table, plots, videos: index.html
+    mjxevo study [study=figure6|toy] [study.KEY=V ...] [JOB OVERRIDES...]
+                                                 the paper's study (§4), advanced within a budget
+    mjxevo study-report STUDY_DIR --out DIR      Figure 6, claims, gait census of a study
     mjxevo bench [--quick] [--json PATH] [OVERRIDES...]
                                                  MJX against CPU MuJoCo throughput
 
-A user's mistake ends with one line on stderr and exit status 2, never a traceback.
+Every command answers -h/--help with its usage (exit 0); `mjxevo help COMMAND` too. A
+user's mistake ends with one line on stderr and exit status 2, never a traceback.
 """
 from __future__ import annotations
 
@@ -128,8 +132,42 @@ def _join_processes(cfg, argv: list[str]) -> list[str]:
   return [*argv, 'hydra.output_subdir=null', 'hydra/job_logging=stdout']
 
 
+TRAIN_DESCRIPTION = """\
+Evolves controllers (§4.1) for the config that configs/config.yaml composes with OVERRIDES:
+GROUP=OPTION picks a file of a config group, KEY=VALUE sets a value (Hydra's syntax), e.g.
+  mjxevo train experiment=flat controller=nonmodular seeds=[0,1,2] generations=100
+The run folder is runs/EXPERIMENT-CONTROLLER/TIME unless hydra.run.dir=PATH names one;
+`mjxevo resume RUN_DIR` continues it. Keys and allowed values: mjxevo/config.py."""
+
+
+def _train_parser():
+  """argparse for `train --help` only: Hydra parses train's arguments."""
+  import argparse
+  import yaml
+  from mjxevo.analysis.commands import Parser
+  root = Path(configs_dir())
+  groups = [k for d in yaml.safe_load((root / 'config.yaml').read_text())['defaults']
+            if isinstance(d, dict) for k in d]
+  lines = [f'  {g}: {", ".join(sorted(f.stem for f in (root / g).glob("*.yaml")))}'
+           for g in groups]
+  p = Parser(prog='mjxevo train', usage='mjxevo train [OVERRIDES ...] [--multirun] [HYDRA FLAGS]',
+             description=TRAIN_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter,
+             epilog='config groups (GROUP=OPTION):\n' + '\n'.join(lines) +
+             "\n\nHydra's own flags pass through, e.g. --cfg job (print the composed config "
+             "instead\nof running) and --hydra-help (all of them).")
+  p.add_argument('overrides', nargs='*', metavar='OVERRIDES', help='GROUP=OPTION or KEY=VALUE')
+  p.add_argument('-m', '--multirun', action='store_true',
+                 help='a sweep: one job per combination of comma-separated values, e.g. '
+                      'experiment=flat,bumps controller=modular,nonmodular '
+                      '(hydra/launcher=submitit_slurm|ray spreads them over a cluster)')
+  return p
+
+
 def cmd_train(argv: list[str]):
   import logging
+  if any(a in ('-h', '--help') for a in argv):  # mjxevo's usage; Hydra's is --hydra-help
+    _train_parser().print_help()
+    sys.exit(0)
   import hydra
   from hydra.core.hydra_config import HydraConfig
 
@@ -204,10 +242,19 @@ def cmd_resume(argv: list[str]):
   hydra.run.dir=RUN_DIR resume=true`. A run not launched by Hydra resumes from its
   config.json, without overrides.
   """
-  if not argv or '=' in argv[0] or argv[0].startswith('-'):
-    fail('usage: mjxevo resume RUN_DIR [OVERRIDES...], e.g. mjxevo resume runs/flat-modular/'
-         '20250101-120000 generations=1000')
-  run_dir, extra = Path(argv[0]), argv[1:]
+  from mjxevo.analysis.commands import Parser
+  example = 'mjxevo resume runs/flat-modular/20250101-120000 generations=1000'
+  p = Parser(prog='mjxevo resume', usage='mjxevo resume RUN_DIR [OVERRIDES ...]',
+             allow_abbrev=False, epilog=f'e.g. {example}',
+             description='Continues a run from its newest checkpoint with the overrides it was '
+                         'launched with, then OVERRIDES (e.g. generations=1000 to extend a '
+                         'finished run). A change that would change its results is refused.')
+  p.add_argument('run_dir', nargs='?', metavar='RUN_DIR', help='the run folder')
+  p.add_argument('overrides', nargs='*', metavar='OVERRIDES', help='KEY=VALUE, as for train')
+  args = p.parse_intermixed_args(argv)
+  if args.run_dir is None or '=' in args.run_dir:
+    fail(f'usage: mjxevo resume RUN_DIR [OVERRIDES...], e.g. {example}')
+  run_dir, extra = Path(args.run_dir), args.overrides
   if not run_dir.is_dir():
     fail(f'{run_dir}: no such run folder')
   saved = run_dir / '.hydra' / 'overrides.yaml'
@@ -273,14 +320,31 @@ def _print(result: dict, as_json: bool):
           f'{int(np.sum(result["diverged"]))} diverged')
 
 
+def _eval_parser():
+  from mjxevo.analysis.commands import Parser
+  p = Parser(prog='mjxevo eval', allow_abbrev=False,
+             usage='mjxevo eval RUN_DIR [--json] [--record [--every K]]\n'
+                   '       mjxevo eval [OVERRIDES ...] [--json]',
+             description="Re-evaluates a run's champions (each seed's, from RUN_DIR), or the "
+                         'controller that OVERRIDES configure (e.g. controller=hand), on the '
+                         'CPU or the accelerator; prints the fitness.')
+  p.add_argument('args', nargs='*', metavar='RUN_DIR | OVERRIDES',
+                 help='a run folder, or KEY=VALUE overrides as for train')
+  p.add_argument('--json', action='store_true', help='one JSON object on stdout')
+  p.add_argument('--record', action='store_true',
+                 help="also record each champion's episode (RUN_DIR/recordings/, what gait, "
+                      'render and report read)')
+  p.add_argument('--every', nargs='?', const='', default=None, metavar='K',
+                 help='with --record: keep every K-th control step (default 1)')
+  return p
+
+
 def cmd_eval(argv: list[str]):
   from mjxevo import evaluate
-  as_json = '--json' in argv
-  args = [a for a in argv if a != '--json']
-  record, every = False, None
-  if any(a == '--record' or a.startswith('--every') for a in args):
-    from mjxevo.analysis import commands as analysis  # `--record [--every K]`: trajectories
-    record, every, args = analysis.split_record_args(args)
+  from mjxevo.analysis import commands as analysis
+  parsed = _eval_parser().parse_intermixed_args(argv)
+  as_json, record, args = parsed.json, parsed.record, parsed.args
+  every = analysis.record_every(parsed.every, record)
   try:
     if args and '=' not in args[0]:
       if not Path(args[0]).is_dir():
@@ -304,6 +368,49 @@ def cmd_eval(argv: list[str]):
       print(f'recorded {path}')
 
 
+STUDY_USAGE = """usage: mjxevo study [study=NAME] [study.KEY=VALUE ...] [OVERRIDES ...]
+
+Runs the paper's study (§4, Figure 6: every experiment × modular and non-modular × seeds,
+plus the hand-designed baselines) in study.dir, breadth first, and stops at a checkpoint
+within study.budget_s seconds; the same command continues it. study=figure6 (default) is
+the paper's workload, study=toy a CPU-sized one. Other OVERRIDES (e.g. sim.linsolve=block4)
+go to every job and are recorded with the study. Keys: mjxevo/study.py, StudyConfig."""
+
+
+def cmd_study(argv: list[str]):
+  if any(a in ('-h', '--help') for a in argv):
+    print(STUDY_USAGE)
+    return
+  from hydra import compose as hydra_compose, initialize_config_dir
+  from hydra.errors import HydraException
+  from omegaconf import OmegaConf
+  from omegaconf.errors import OmegaConfBaseException
+  from mjxevo import study
+  flags = [a for a in argv if a.startswith('-')]
+  if flags:
+    fail(f'{flags[0]}: no such option of mjxevo study (see mjxevo study --help)')
+  own = [a for a in argv if a.split('=', 1)[0].lstrip('+~').split('.')[0] == 'study']
+  jobs_extra = [a for a in argv if a not in own]
+  try:
+    with initialize_config_dir(config_dir=configs_dir(), version_base=None):
+      node = hydra_compose('studies', overrides=own)
+    raw = OmegaConf.to_container(node, resolve=True).get('study') or {}
+  except (HydraException, OmegaConfBaseException) as e:
+    fail(' '.join(str(e).split()).split(' Config search path')[0])
+  try:
+    s = study.from_dict({**raw, 'overrides': [*raw.get('overrides', []), *jobs_extra]})
+  except _user_errors() as e:
+    fail(str(e))
+  jobs = {e: compose(study.job_overrides(s, e)) for e in s.experiments}
+  hands = {e: compose(study.hand_overrides(s, e)) for e in s.experiments}
+  import logging
+  logging.raiseExceptions = False
+  try:
+    study.run(s, jobs, hands, Path(s.dir))
+  except _user_errors() as e:
+    fail(str(e))
+
+
 # Commands of other topics live beside their code and are imported only when called.
 COMMANDS = {
     'train': cmd_train,
@@ -312,6 +419,8 @@ COMMANDS = {
     'gait': 'mjxevo.analysis.commands:cmd_gait',
     'render': 'mjxevo.analysis.commands:cmd_render',
     'report': 'mjxevo.analysis.commands:cmd_report',
+    'study': cmd_study,
+    'study-report': 'mjxevo.analysis.study_report:cmd_study_report',
     'bench': 'benchmarks.harness:cmd_bench',
 }
 
@@ -327,8 +436,10 @@ def _resolve(cmd):
 def main(argv: list[str] | None = None):
   argv = sys.argv[1:] if argv is None else argv
   os.environ.setdefault('HYDRA_FULL_ERROR', '0')
+  if argv[:1] == ['help'] and argv[1:2]:
+    argv = [argv[1], '--help']  # `mjxevo help COMMAND`
   if not argv or argv[0] in ('-h', '--help', 'help'):
-    print('usage:\n' + USAGE)
+    print('usage:\n' + USAGE + '\n\n`mjxevo COMMAND --help` shows the usage of one command.')
     return
   name, rest = argv[0], argv[1:]
   if name not in COMMANDS:

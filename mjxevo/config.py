@@ -117,6 +117,9 @@ class ControllerConfig:
   hidden_per_output: int = 2  # Figure 5: each output reads its own two hidden units
   hand_period: float = 1.5  # s, hand-designed gait period (§3.2), calibrated: README
   hand_pattern: str = 'trot'  # a named phase pattern of the cell system (see symmetry.py)
+  # How a limited joint's angle enters the network (§3.3 leaves the units open): 'range'
+  # maps its range onto the hinge's chart (−π, π]; 'raw' feeds radians. Hinges: no effect.
+  input_scale: str = 'raw'
   # True in the configs of a pair run's two halves (pair_halves), never set by hand: their
   # robots were evaluated in one batch with the other half's, so a half alone would not
   # continue its numbers, and it resumes only with the pair.
@@ -591,6 +594,8 @@ def validate(cfg: Config) -> Config:
     _check(u.devices == 'one', 'run.devices', u.devices,
            "controller=pair runs on one device: needs 'one'")
   _in_range('controller.hidden_per_output', c.hidden_per_output, 1, 64)
+  _check(c.input_scale in ('range', 'raw'), 'controller.input_scale', c.input_scale,
+         "allowed: 'range', 'raw'")
   _check(c.hand_period > 0, 'controller.hand_period', c.hand_period, 'must be > 0')
   _check(bool(c.hand_pattern), 'controller.hand_pattern', c.hand_pattern,
          'expected the name of a pattern of the cell system')

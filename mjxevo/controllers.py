@@ -39,10 +39,26 @@ class Controller:
   layout: networks.Layout | None = None
 
 
+def joint_ranges(cfg: Config, spec: RobotSpec):
+  """(J,) (lo, hi) radians of each limited joint as the network's inputs see them, or None.
+
+  ``controller.input_scale=range``: a limited joint's range is mapped onto the hinge's input
+  chart (−π, π] (networks.make_layout), so that its input spans what a rotating hinge's
+  does; the paper says that the inputs are the joint angles (§3.3), not in what units.
+  Hinge joints are never rescaled: their chart is already (−π, π].
+  """
+  if cfg.controller.input_scale == 'raw' or spec.joint_names == ('hip',):
+    return None
+  p, r = np.radians(cfg.robot.pitch_range_deg), np.radians(cfg.robot.roll_range_deg)
+  ranges = {'pitch': (-p, p), 'roll': (0.0, r)}  # §4.5, robots/table.py
+  return tuple(ranges[j] for j in spec.joint_names)
+
+
 def network_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem) -> Controller:
   modular = cfg.controller.kind == 'modular'
   layout = networks.make_layout(system, spec.leg_names, spec.n_joints,
-                                cfg.controller.hidden_per_output, modular)
+                                cfg.controller.hidden_per_output, modular,
+                                joint_ranges(cfg, spec))
   vmax = cfg.robot.max_speed
 
   def act(net, t, angles):

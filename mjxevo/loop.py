@@ -57,8 +57,8 @@ def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
 def _progress(cfg: Config, total: int, start: int):
   if not cfg.run.progress:
     return None
-  from tqdm import tqdm
-  return tqdm(total=total, initial=start, unit='gen', file=sys.stderr, dynamic_ncols=True)
+  from mjxevo import progress
+  return progress.bar(total=total, initial=start, unit='gen', stream=sys.stderr)
 
 
 def _tensorboard(cfg: Config, run_dir: Path, start: int):
@@ -297,8 +297,17 @@ def _runs(cfg: Config, run_dir: Path) -> list[tuple[Config, Path]]:
   return [(h, run_dir / h.controller.kind) for h in config_lib.pair_halves(cfg)]
 
 
-def run(cfg: Config, run_dir: Path, log=print) -> dict:
+def run(cfg: Config, run_dir: Path, log=print, stop=None, on_saved=None) -> dict:
   """Evolves ``cfg.run.seeds`` populations for ``cfg.evolution.generations`` generations.
+
+  ``stop(done, call_seconds) -> bool``, if given, is asked after every call but the last
+  (``done``: generations completed; ``call_seconds``: what that call took): True ends the
+  run there, at a checkpoint written at once, so that a later resume continues it (a time
+  budget: study.py; over several processes it must answer alike on all).
+  ``on_saved(done)``, if given, is called on the writer after each call's metrics and
+  champions are written and before its checkpoint, so that a checkpoint of generation
+  ``done`` implies it returned (study.py keeps the champions of chosen generations).
+  Neither changes what the generations compute.
 
   In a distributed run (distributed.py) every process calls this alike: each steps its
   shard of the state, all of them read the checkpoint to resume from, and only process 0
@@ -369,11 +378,12 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
   log(f'mjxevo: {cfg.experiment} / {what}, {len(u.seeds)} seeds × '
       f'{cfg.evolution.population} robots{" each" if pair else ""}, {cfg.sim.steps} steps, '
       f'on {on} → {run_dir} ({where})')
-  compiled = {}
+  compiled, compile_s = {}, [0.0]
 
   def get(n):
     if n not in compiled:
       compiled[n], secs = train.compile_step(exp, state, n)
+      compile_s[0] += secs
       log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
     return compiled[n]
 
@@ -389,6 +399,8 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
     for (c, d), (champion, champion_fitness, lane) in zip(runs, champions):
       runio.save_champions(d, u.seeds, np.asarray(champion), np.asarray(champion_fitness),
                            done + n, np.asarray(lane))
+    if on_saved is not None:  # before the checkpoint: one at done + n implies it ran
+      on_saved(done + n)
     if host_states is not None:
       for (c, d), m, st in zip(runs, logs, host_states):
         checkpoint.save(d, st, generation=done + n, config_doc=runio.config_doc(c),
@@ -405,7 +417,8 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
       state = res.state
       each = zip(runs, res.metrics) if pair else [(runs[0], res.metrics)]
       rows = [list(_rows(c, done, m, res.seconds, robot_steps * n)) for (c, _), m in each]
-      due = _due(done, done + n, u.checkpoint_every, total)
+      stopping = stop is not None and done + n < total and bool(stop(done + n, res.seconds))
+      due = _due(done, done + n, u.checkpoint_every, total) or stopping
       halves = state if pair else (state,)
       # Collectives over processes (no-ops in one): every process gathers, one writes.
       champions = [distributed.gather((st.champion, st.champion_fitness, st.champion_lane))
@@ -418,6 +431,9 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
         saved_at = done
       t_run += res.seconds
       report(prev, done, rows, robot_steps * n / res.seconds)
+      if stopping:
+        log(f'mjxevo: stopped at generation {done} (checkpoint written); resume to continue')
+        break
   except WriteError as e:
     safe = (f'the checkpoint of generation {saved_at} is intact' if saved_at else
             'no checkpoint was written yet')
@@ -426,11 +442,14 @@ def run(cfg: Config, run_dir: Path, log=print) -> dict:
   finally:
     report.close()
   halves = state if pair else (state,)
-  summaries = [_summary(c, d, distributed.gather(st.champion_fitness), begin, t_run, log,
-                        robot_steps) for (c, d), st in zip(runs, halves)]
+  summaries = [_summary(c, d, distributed.gather(st.champion_fitness), begin, done, t_run,
+                        log, robot_steps) for (c, d), st in zip(runs, halves)]
+  for x in summaries:
+    x['compile_s'] = compile_s[0]
   if not pair:
     return summaries[0]
-  return {'run_dir': str(run_dir), 'runs': summaries, 'generations': total,
+  return {'run_dir': str(run_dir), 'runs': summaries, 'generations': total, 'reached': done,
+          'compile_s': compile_s[0],
           'seconds_per_generation': summaries[0]['seconds_per_generation'],
           'robot_steps_per_s': summaries[0]['robot_steps_per_s']}
 
@@ -439,14 +458,16 @@ def _quiet(*_):
   pass
 
 
-def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, t_run: float,
-             log, robot_steps: float) -> dict:
-  """``robot_steps``: a generation's, of everything the calls stepped (a pair: both halves)."""
+def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, done: int,
+             t_run: float, log, robot_steps: float) -> dict:
+  """``robot_steps``: a generation's, of everything the calls stepped (a pair: both halves);
+  ``done``: the generations completed when the run ended (stopped early: fewer than asked)."""
   total = cfg.evolution.generations
-  ran = total - begin.generation
+  ran = done - begin.generation
   summary = {
       'run_dir': str(run_dir),
       'generations': total,
+      'reached': done,
       'resumed_from': begin.generation if cfg.run.resume else None,
       'champion_fitness': [_champion(x) for x in np.asarray(champion_fitness)],
       'seconds_per_generation': t_run / max(ran, 1),

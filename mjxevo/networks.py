@@ -14,6 +14,10 @@ of C copies of a modular genome is the same network (a property the tests use).
 
 Continuously rotating hinge angles are presented wrapped to (−π, π] (``atan2(sin, cos)``),
 the natural chart of a full-rotation joint; limited joints are unaffected by the wrap.
+A limited joint's angle may also be mapped affinely from its range onto the hinge's chart,
+(−π, π] (``Layout.input_scale``, ``controller.input_scale=range``; the paper says only that
+the inputs are the joint angles, not in what units, §3.3): the map is folded into the first
+layer's weights and biases by ``build``, so every backend that evaluates the Net gets it.
 """
 from __future__ import annotations
 
@@ -36,6 +40,10 @@ class Layout:
   n_joints: int  # J: joints per leg = outputs per module
   hidden: int = 2  # H: hidden units per output (Figure 5)
   modular: bool = True
+  # (J,) per joint: the network reads input_scale · (angle − input_offset); () is the
+  # identity (hinge joints, and controller.input_scale=raw).
+  input_offset: tuple[float, ...] = ()
+  input_scale: tuple[float, ...] = ()
 
   @property
   def n_cells(self) -> int:
@@ -65,10 +73,18 @@ class Layout:
 
 
 def make_layout(system, robot_legs: tuple[str, ...], n_joints: int, hidden: int,
-                modular: bool) -> Layout:
+                modular: bool, joint_ranges=None) -> Layout:
+  """``joint_ranges``: (J,) (lo, hi) in radians of each limited joint, mapped onto the
+  hinge's input chart (−π, π]; None (or a None entry: an unlimited joint) leaves it raw."""
   perm = system.input_permutation()
+  offset, scale = (), ()
+  if joint_ranges is not None and any(r is not None for r in joint_ranges):
+    if len(joint_ranges) != n_joints:
+      raise ValueError(f'joint_ranges has {len(joint_ranges)} entries, expected {n_joints}')
+    offset = tuple(0.0 if r is None else 0.5 * (r[0] + r[1]) for r in joint_ranges)
+    scale = tuple(1.0 if r is None else 2 * np.pi / (r[1] - r[0]) for r in joint_ranges)
   return Layout(tuple(map(tuple, perm.tolist())), tuple(system.leg_order(robot_legs).tolist()),
-                n_joints, hidden, modular)
+                n_joints, hidden, modular, offset, scale)
 
 
 class Net(NamedTuple):
@@ -90,9 +106,17 @@ def build(layout: Layout, genome: jax.Array) -> Net:
   modules = genome.reshape(1 if layout.modular else C, J, H * (I + 3) + 2)
   modules = jnp.broadcast_to(modules, (C, J, modules.shape[-1]))
   o = np.cumsum([0, H * I, H, H, H, 1, 1])
+  w1, b1 = modules[..., o[0]:o[1]].reshape(C, J, H, I), modules[..., o[1]:o[2]]
+  if layout.input_scale:
+    # w·k(x − c) + b = (w·k)·x + (b − Σ w·k·c): the input map folded into the first layer.
+    A = len(layout.perm[0])
+    k = np.tile(np.asarray(layout.input_scale, np.float32), A)  # (I,), input order a·J + j
+    kc = k * np.tile(np.asarray(layout.input_offset, np.float32), A)
+    b1 = b1 - jnp.einsum('cjhi,i->cjh', w1, kc, precision=jax.lax.Precision.HIGHEST)
+    w1 = w1 * k
   return Net(
-      w1=modules[..., o[0]:o[1]].reshape(C, J, H, I),
-      b1=modules[..., o[1]:o[2]],
+      w1=w1,
+      b1=b1,
       s1=modules[..., o[2]:o[3]],
       w2=modules[..., o[3]:o[4]],
       b2=modules[..., o[4]],

@@ -29,6 +29,34 @@ else:
   absl.logging.get_absl_handler().python_handler.stream = sys.__stderr__
 
 
+# Tests that render (test_render, test_report) take the `gl` fixture.
+OSMESA_MISSING = 'MuJoCo rendering needs OSMesa: apt-get install libosmesa6'
+
+
+def _osmesa_loadable() -> bool:
+  """Whether the OSMesa library loads, by the names PyOpenGL's osmesa platform tries."""
+  import ctypes
+  import ctypes.util
+  for name in (ctypes.util.find_library('OSMesa'), 'libOSMesa.so', 'libOSMesa.so.8',
+               'libOSMesa.so.6'):
+    if name:
+      try:
+        ctypes.CDLL(name)
+        return True
+      except OSError:
+        pass
+  return False
+
+
+@pytest.fixture(scope='session')
+def gl():
+  """Skips a test that renders when, and only when, MuJoCo's GL backend is OSMesa (this
+  file's default) and its library is not installed: a missing system package, not a fault.
+  Any other failure to render fails the test (.ci/run installs libosmesa6, so CI renders)."""
+  if os.environ.get('MUJOCO_GL', '').strip().lower() == 'osmesa' and not _osmesa_loadable():
+    pytest.skip(OSMESA_MISSING)
+
+
 def small_config(**sections) -> config.Config:
   """Population 8, 2 s episodes, two seeds, three generations: a test-sized run."""
   base = {

@@ -254,21 +254,33 @@ def _noisy_c_fitness(sim: mujoco_cpu.CpuSimulator, genomes, eps: float):
 
 
 def test_c_engine_under_float32_noise():
-  """Why float32 cannot meet the random-genome criteria: the C engine misses them against
-  itself when its velocities get noise of float32 size (1e-7; measured ratio 1.19, Spearman
-  0.83 at 10 s), and meets them at 1e-13 (1.000, 1.00). The modular genomes are symmetric;
-  broken symmetry grows and the robot travels farther."""
+  """Why float32 cannot meet the random-genome criteria (issue 8: mean within 5 %, Spearman
+  above 0.9): the C engine misses them against itself when its velocities get noise of
+  float32 size (1e-7 relative, every step), and meets them when the noise is 1e-13, so it
+  is the size of the perturbation that decides, not the harness. The modular genomes are
+  symmetric; float32-size noise breaks the symmetry of many of them within 10 s, and a
+  symmetry-broken robot travels farther. 1e-13 is not nothing: chaos grows it too, and which
+  few genomes it moves depends on the engine's build and the CPU, so the control asserts
+  the criteria and the count of genomes moved, not agreement to the last rank (a Spearman
+  above 0.99 held on one machine, not on another). Margins on both mujoco releases:
+  benchmarks/NOTES.md §3."""
   exp = make_exp(episode_s=10.0)
   sim = reference(exp)
   g = np.asarray(exp.controller.init(jax.random.PRNGKey(0), 200))
   clean = mujoco_cpu.evaluate(sim, g)
   assert not clean.diverged.any()
+
+  def moved(f):  # genomes whose distance changed by more than 10 %
+    return int(np.sum(np.abs(f / clean.fitness - 1) > 0.1))
+
   f32 = _noisy_c_fitness(sim, g, 1e-7)
-  assert f32.mean() / clean.fitness.mean() > 1.1
-  assert spearman(f32, clean.fitness) < 0.9
+  assert f32.mean() / clean.fitness.mean() > 1.05  # the mean criterion missed: farther
+  assert spearman(f32, clean.fitness) < 0.9  # and the rank criterion
+  assert moved(f32) > 40  # of 200: symmetry broken in many
   f64 = _noisy_c_fitness(sim, g, 1e-13)
-  assert abs(f64.mean() / clean.fitness.mean() - 1) < 0.01
-  assert spearman(f64, clean.fitness) > 0.99
+  assert abs(f64.mean() / clean.fitness.mean() - 1) < 0.05  # both criteria met
+  assert spearman(f64, clean.fitness) > 0.9
+  assert moved(f64) <= 10
 
 
 @pytest.mark.slow
@@ -344,3 +356,33 @@ def test_eval_on_cpu_mujoco():
   cfg = small_config(controller={'kind': 'hand'}, sim={'backend': 'mujoco', 'episode_s': 3.0})
   out = evaluate.evaluate_config(cfg)
   assert out['backend'] == 'mujoco' and out['fitness'][0] > 0.3 and not out['diverged'][0]
+
+
+# ----------------------------------------------------------------------------- versions
+
+
+def test_one_supported_release_and_a_one_line_error_for_others(monkeypatch):
+  """mjxevo.sim imports only with the mujoco / mujoco-mjx minor release that its private MJX
+  code was checked against (benchmarks/NOTES.md §3), pyproject.toml's bounds; another gets
+  one line naming what is installed, what is supported and the pip command."""
+  import importlib.metadata as md
+  import tomllib
+  from pathlib import Path
+  from mjxevo import sim
+  monkeypatch.delenv('MJXEVO_ANY_MUJOCO', raising=False)
+  sim.check_versions()  # the installed ones
+  sim.check_versions({'mujoco': '4.1.2', 'mujoco-mjx': '4.1.0.dev3'})
+  with pytest.raises(sim.UnsupportedVersion) as e:
+    sim.check_versions({'mujoco': '4.0.1', 'mujoco-mjx': '3.17.0'})
+  msg = str(e.value)
+  assert '\n' not in msg and 'mujoco 4.0.1, mujoco-mjx 3.17.0' in msg
+  assert msg.endswith("pip install 'mujoco>=4.1,<4.2' 'mujoco-mjx>=4.1,<4.2'")
+  with pytest.raises(sim.UnsupportedVersion, match='installed: mujoco-mjx none'):
+    sim.check_versions({'mujoco': '4.1.0'})
+  with pytest.raises(ImportError):  # what an import guard catches
+    sim.check_versions({'mujoco': '4.2.0', 'mujoco-mjx': '4.2.0'})
+  pyproject = Path(__file__).parents[1] / 'pyproject.toml'
+  deps = tomllib.loads(pyproject.read_text())['project']['dependencies']
+  for dist, (lo, hi) in sim.SUPPORTED:
+    assert f'{dist}>={lo[0]}.{lo[1]},<{hi[0]}.{hi[1]}' in deps
+    assert lo <= sim._minor(md.version(dist)) < hi

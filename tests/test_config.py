@@ -83,6 +83,7 @@ BAD_RANGE = {
     'controller.hidden_per_output': ints_outside(1, 64),
     'controller.hand_period': nonpositive(),
     'controller.hand_pattern': st.just(''),
+    'controller.input_scale': st.sampled_from(['', 'unit', 'Range', 'radians']),
     'evolution.population': ints_outside(2, 10**6),
     'evolution.generations': ints_outside(1, 10**7),
     'evolution.tournament': ints_outside(1, POP),

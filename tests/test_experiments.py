@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxevo import cli, controllers, evaluate, symmetry, train
-from mjxevo.config import CellSystemConfig
+from mjxevo import cli, config, controllers, evaluate, symmetry, train
+from mjxevo.config import CellSystemConfig, ConfigError
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
 
@@ -235,3 +235,79 @@ def test_experiment_trains_from_one_command(experiment, kind, tmp_path):
   summary = loop.run(cfg, tmp_path, log=lambda *a: None)
   assert summary['generations'] == 2
   assert all(np.isfinite(summary['champion_fitness']))
+
+
+# ---------------------------------------------------------------------------- inputs
+
+
+@pytest.mark.parametrize('experiment', ['flat', 'hexapod'])
+def test_input_scale_leaves_the_hinge_networks_bit_for_bit(experiment):
+  # A hinge's wrapped angle already spans (−π, π]: controller.input_scale has no effect.
+  nets = []
+  for scale in ('raw', 'range'):
+    cfg = compose(f'experiment={experiment}', f'++controller.input_scale={scale}')
+    ctl = controllers.make_controller(cfg, spec_of(cfg))
+    assert ctl.layout.input_scale == ()
+    nets.append(ctl.prepare(ctl.init(jax.random.PRNGKey(0), 1)[0]))
+  for a, b in zip(*nets):
+    np.testing.assert_array_equal(a, b)
+
+
+def test_universal_networks_read_their_angles_on_the_hinges_chart():
+  # Issue 18 item 4: §4.5's ranges (pitch ±30°, roll 0–45°) mapped onto (−π, π].
+  cfg = compose('experiment=universal')
+  assert cfg.controller.input_scale == 'range'
+  lay = controllers.make_controller(cfg, spec_of(cfg)).layout
+  np.testing.assert_allclose(lay.input_offset, np.radians([0.0, 22.5]))
+  np.testing.assert_allclose(lay.input_scale, [6.0, 8.0])  # 2π / 60°, 2π / 45°
+  assert compose('experiment=flat').controller.input_scale == 'raw'
+  with pytest.raises(ConfigError, match=r"controller.input_scale='unit': allowed: 'range'"):
+    config.from_dict({'controller': {'input_scale': 'unit'}})
+
+
+def test_range_inputs_reach_both_backends_alike():
+  # The map lives in the built Net, which MJX (controller.act) and CPU MuJoCo
+  # (mujoco_cpu.numpy_network) both evaluate.
+  for kind in ('modular', 'nonmodular'):
+    cfg = compose('experiment=universal', f'controller={kind}', 'sim.backend=mujoco')
+    exp = train.make_experiment(cfg)
+    g = exp.controller.init(jax.random.PRNGKey(1), 8)
+    angles = jax.random.uniform(jax.random.PRNGKey(2), (8, 4, 2), minval=-0.6, maxval=0.9)
+    params = jax.vmap(exp.controller.prepare)(g)
+    want = jax.vmap(exp.controller.act, in_axes=(0, None, 0))(params, 0.0, angles)
+    got = exp.sim.policy(jax.tree.map(np.asarray, params), 0.0, np.asarray(angles))
+    np.testing.assert_allclose(got, np.asarray(want), rtol=1e-5, atol=1e-5)
+
+
+def rotation_module(layout, w=2.0):
+  """A universal-hip module inside §4.1's initial range (|w| ≤ 2, biases 0, slopes 1) that
+  turns its leg round a cycle, as the hand trot does: pitch pushes back while the roll's
+  input is below 0, roll lifts while the pitch's is above 0 (benchmarks/universal_probe.py)."""
+  H, I = layout.hidden, layout.n_inputs
+  per_out = H * (I + 3) + 2
+  g = np.zeros(layout.n_joints * per_out, np.float32)
+  for j, (src, sign) in enumerate(((1, -1.0), (0, 1.0))):  # pitch ← −roll, roll ← +pitch
+    o = j * per_out
+    w1 = np.zeros((H, I), np.float32)
+    w1[0, src], w1[1, src] = sign * w, -sign * w  # own leg: input block 0
+    g[o:o + H * I] = w1.ravel()
+    g[o + H * I + H:o + H * I + 2 * H] = 1.0
+    g[o + H * I + 2 * H:o + H * I + 3 * H] = (w, -w)
+    g[o + per_out - 1] = 1.0
+  return g[None]
+
+
+def test_a_leg_cycle_at_the_papers_initial_weights_needs_range_inputs():
+  """Issue 18 item 4: on raw radians a limited joint's input spans under 0.8 rad, so a
+  module of initial-size weights switches nowhere inside the range and the legs stay put;
+  mapped onto (−π, π] like a hinge's, the same genome swings every joint through its range."""
+  moved = {}
+  for scale in ('raw', 'range'):
+    cfg = compose('experiment=universal', f'++controller.input_scale={scale}',
+                  'sim.backend=mujoco', 'sim.episode_s=5.0', 'sim.threads=1')
+    exp = train.make_experiment(cfg)
+    traj = mujoco_cpu.record(exp.sim, rotation_module(exp.controller.layout), every=10)
+    a = traj.angles[0, 25:]  # the last 2.5 s: (T, legs, joints)
+    moved[scale] = np.ptp(a, axis=0) / np.radians([60.0, 45.0])  # share of each range swept
+  assert moved['raw'].max() < 0.05
+  assert moved['range'].min() > 0.8

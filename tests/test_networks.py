@@ -117,3 +117,36 @@ def test_wrapped_inputs_make_full_turns_invisible():
 def test_build_rejects_wrong_genome_size():
   with pytest.raises(ValueError, match=r'expected \(16,\)'):
     networks.build(layout(True), jnp.zeros(15))
+
+
+# Universal hips (§4.5): pitch ±30°, roll 0–45°, in radians.
+RANGES = ((-np.radians(30), np.radians(30)), (0.0, np.radians(45)))
+
+
+def test_joint_ranges_map_onto_the_hinges_input_chart():
+  lay = networks.make_layout(SYSTEM, LEGS, 2, 2, True, RANGES)
+  np.testing.assert_allclose(lay.input_offset, [0.0, np.radians(22.5)])
+  np.testing.assert_allclose(lay.input_scale, [2 * np.pi / np.radians(60),
+                                               2 * np.pi / np.radians(45)])
+  # Each range's ends go to ∓π: a limited joint's input spans what a hinge's does.
+  for (lo, hi), c, k in zip(RANGES, lay.input_offset, lay.input_scale):
+    np.testing.assert_allclose(k * (np.array([lo, hi]) - c), [-np.pi, np.pi], rtol=1e-12)
+  # No limited joint (the hinge robots), or no ranges: no map at all.
+  assert networks.make_layout(SYSTEM, LEGS, 1, 2, True, (None,)).input_scale == ()
+  assert networks.make_layout(SYSTEM, LEGS, 2, 2, True).input_scale == ()
+
+
+@pytest.mark.parametrize('modular', [True, False])
+def test_input_map_folded_into_the_first_layer_is_the_mapped_network(modular):
+  """build folds k·(x − c) into w1 and b1: the same outputs as the raw network fed the
+  mapped angles, for every cell (so both backends, which evaluate the Net, get it)."""
+  raw = networks.make_layout(SYSTEM, LEGS, 2, 2, modular)
+  mapped = networks.make_layout(SYSTEM, LEGS, 2, 2, modular, RANGES)
+  key_g, key_x = jax.random.split(jax.random.PRNGKey(7))
+  genome = jax.random.normal(key_g, (raw.genome_size,))
+  u = jax.random.uniform(key_x, (4, 2))
+  lo, hi = np.array(RANGES).T
+  angles = lo + (hi - lo) * u
+  fed = np.asarray(mapped.input_scale) * (angles - np.asarray(mapped.input_offset))
+  np.testing.assert_allclose(act(mapped, genome, angles), act(raw, genome, fed), atol=2e-6)
+  assert np.abs(fed).max() <= np.pi + 1e-6

@@ -5,11 +5,12 @@ without training (a real config, model and champions.npz of two random genomes, 
 loop.run leaves them) and recorded once; the recorder compiled by the fixture is reused
 (record._recorder caches it per config and batch size). Its run is cut into two
 chunks, one seed's 16 robots each, so that training's evaluation maps over chunks and
-the champions are recorded in batches of 16 at their lanes (LANES). On this CPU lanes
-8-15 of a batch of 16 round otherwise than lanes 0-7, so seed 0's champion, scored at
-lane 11, walks another episode at robot 0's lane: where eval and the recordings once
-re-simulated every champion. That the recording of a *trained* champion reproduces its
-saved fitness is checked end to end in test_report (slow).
+the champions are recorded in batches of 16 at their lanes (LANES). Where XLA's CPU code
+rounds lanes 8-15 of a batch of 16 otherwise than lanes 0-7 (it depends on the CPU and the
+build: benchmarks/NOTES.md §3), seed 0's champion, scored at lane 11, walks another episode
+at robot 0's lane: where eval and the recordings once re-simulated every champion. That
+the recording of a *trained* champion reproduces its saved fitness is checked end to end in
+test_report (slow).
 """
 import dataclasses
 import json
@@ -90,8 +91,12 @@ def test_recorded_fitness_is_the_distance_of_the_recorded_path(recs, run_dir):
 def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, monkeypatch):
   """Each champion, recorded at its lane of a chunk of its copies, has to the bit the outcome
   that training's evaluation (train.evaluate_population, the batch filled as `mjxevo eval`
-  fills it) gives it at its lane: the same episode, not merely a close one. Seed 0's
-  champion walks another episode at robot 0's lane; `mjxevo eval` reads its own."""
+  fills it) gives it at its lane: the same episode, not merely a close one; `mjxevo eval`
+  reads its own. Whether another lane of the same copies rounds otherwise, so that a wrong
+  lane would show here, is XLA's and the CPU's, not ours (NOTES.md §3: on one machine lanes
+  8-15 round otherwise on mujoco 4.0.1 and 4.1 alike, on another not); that the recorder
+  steps the lane it is given is test_rollout.test_record_agrees_with_episode's, with
+  distinct genomes, where the lane matters by construction."""
   from mjxevo import evaluate
   # The recorder's experiment (its model built once), with the run's chunks.
   exp = dataclasses.replace(record._experiment(record._sim_config(CFG)), cfg=CFG)
@@ -102,7 +107,6 @@ def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, 
   assert [recs[s].fitness for s in rows] == out.fitness[rows, LANES].tolist()
   for s in rows:
     np.testing.assert_array_equal(recs[s].final_xy, out.final_xy[s, LANES[s]])
-  assert out.fitness[0, LANES[0]] != out.fitness[0, 0]  # the lane matters here
 
   def scored(e, batch, seeds=0):  # evaluate_genomes, as compiled above
     assert seeds == 2 and np.array_equal(batch, pop.reshape(-1, pop.shape[-1]))

@@ -1,8 +1,9 @@
 """Video (mjxevo.analysis.render) and the interactive page (mjxevo.analysis.viewer).
 
-Headless OpenGL through OSMesa (Debian libosmesa6; conftest sets MUJOCO_GL=osmesa). Frames
-and pages are made from recorded qpos, so these tests need no simulation; recordings are
-planted (test_report.fake_recording).
+Headless OpenGL through OSMesa (Debian libosmesa6; conftest sets MUJOCO_GL=osmesa). A test
+that renders takes conftest's `gl` fixture, which skips it with the reason only where the
+OSMesa library is not installed. Frames and pages are made from recorded qpos, so these
+tests need no simulation; recordings are planted (test_report.fake_recording).
 """
 import html.parser
 import json
@@ -30,6 +31,7 @@ def _robot_mask(with_robot, without):
   return np.any(np.abs(with_robot.astype(int) - without.astype(int)) > 30, axis=-1)
 
 
+@pytest.mark.usefixtures('gl')
 def test_frame_shows_the_robot():
   """Pixels differ measurably where the robot's geoms are drawn (group hidden vs shown)."""
   shown, hidden = render.robot_pixels(XML)
@@ -44,6 +46,7 @@ def test_frame_shows_the_robot():
   assert hidden.std() > 5  # the floor's checker is still there without the robot
 
 
+@pytest.mark.usefixtures('gl')
 def test_tracking_camera_follows_the_robot():
   q0 = mujoco_qpos0()
   far = q0.copy()
@@ -67,6 +70,7 @@ def test_frame_indices_sample_the_recording_at_the_video_rate():
     render.frame_indices(10, 0.1, 0)
 
 
+@pytest.mark.usefixtures('gl')
 def test_mp4_holds_the_rendered_frames(rec, tmp_path):
   out = render.render_recording(XML, rec, tmp_path / 'v' / 'walk.mp4', fps=10, seconds=1.5,
                                 width=320, height=240, progress=False)
@@ -81,6 +85,7 @@ def test_mp4_holds_the_rendered_frames(rec, tmp_path):
   assert sorted(p.name for p in out.parent.iterdir()) == ['walk.mp4']  # no temporary left
 
 
+@pytest.mark.usefixtures('gl')
 def test_headless_default_works_even_after_mujoco_was_imported(tmp_path):
   """No MUJOCO_GL and no display: OSMesa is chosen, also when mujoco came first (GLFW)."""
   import subprocess
@@ -176,6 +181,7 @@ def run(tmp_path, monkeypatch):
                   gaits={0: {'speed': 0.5}, 1: {'speed': 0.7}})
 
 
+@pytest.mark.usefixtures('gl')
 def test_cli_render_writes_mp4_and_page_of_the_best_champion(run, capsys):
   cli.main(['render', str(run), '--seconds', '1', '--fps', '5'])
   out = capsys.readouterr().out.split()
@@ -184,6 +190,7 @@ def test_cli_render_writes_mp4_and_page_of_the_best_champion(run, capsys):
   assert len(viewer.embedded_system(open(out[1]).read())['states']['x']) == 5
 
 
+@pytest.mark.usefixtures('gl')
 def test_cli_render_seed_and_out(run, tmp_path, capsys):
   cli.main(['render', str(run), '--seed', '0', '--out', str(tmp_path / 'a.mp4'),
             '--seconds', '0.5', '--fps', '4', '--no-html'])
@@ -220,3 +227,41 @@ def test_cli_render_without_gl_is_one_line(run, capsys, monkeypatch):
   assert len(err) == 1 and err[0].startswith('mjxevo: error: cannot render: no OpenGL'), err
   assert not (run / 'videos' / 'seed1.mp4').exists()
   json.dumps(err)  # plain text
+
+
+def test_viewer_page_draws_the_robot_offline_in_headless_chromium(rec, tmp_path):
+  """The page carries its scripts: Chromium with every host unresolvable draws the robot.
+
+  The scripts are the versions brax's own template names (checked first, without Chromium).
+  The scene is grey (sky, fog, checker floor); the robot is its only colour: a blue torso on
+  orange legs. A blank page (what the CDN scripts give offline) has none.
+  """
+  import shutil
+  import subprocess
+  from importlib import resources
+  from PIL import Image
+  template = resources.files('brax').joinpath('visualizer', 'index.html').read_text()
+  for pinned in ('three@0.150.1/', 'lil-gui@0.18.0/', 'pako@2.1.0/'):
+    assert pinned in template, f'brax names other script versions than mjxevo ships: {pinned}'
+  chromium = shutil.which('chromium') or shutil.which('chromium-browser')
+  if chromium is None:
+    pytest.skip('no chromium to open the page in (Debian: apt-get install chromium)')
+  path = viewer.save_page(tmp_path / 'walk.html', XML, rec, fps=10, seconds=2.0)
+  text = path.read_text()
+  assert ' src=' not in text and '<link' not in text and 'unpkg' not in text
+  shot = tmp_path / 'shot.png'
+  cmd = [chromium, '--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
+         '--host-resolver-rules=MAP * ~NOTFOUND', '--disable-background-networking',
+         '--disable-component-update', '--no-first-run', f'--user-data-dir={tmp_path / "profile"}',
+         '--window-size=800,600', '--virtual-time-budget=3000', f'--screenshot={shot}',
+         path.as_uri()]
+  out = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+  assert shot.is_file(), out.stderr[-3000:]
+  img = np.asarray(Image.open(shot).convert('RGB')).astype(int)
+  assert img.shape == (600, 800, 3) and img.std() > 10  # a scene, not a blank page
+  scene = img[40:]  # below lil-gui's bar; the camera follows the robot, a little behind
+  coloured = (scene.max(-1) - scene.min(-1)) > 40
+  assert coloured.sum() > 800, coloured.sum()  # the robot's pixels (a blank page: none)
+  torso = (scene[..., 2] - scene[..., 0]) > 60
+  legs = (scene[..., 0] - scene[..., 2]) > 60
+  assert torso.sum() > 300 and legs.sum() > 100, (torso.sum(), legs.sum())

@@ -95,7 +95,8 @@ def runs(tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
-def built(runs, tmp_path_factory):
+def built(gl, runs, tmp_path_factory):
+  """The report of the two fake runs, with videos: rendered (`gl`: skipped without OSMesa)."""
   out = tmp_path_factory.mktemp('report')
   saved = record.simulate
 
@@ -235,6 +236,7 @@ def test_cli_report_mistakes_are_one_line(runs, tmp_path, capsys, argv, message)
 
 
 @pytest.mark.slow
+@pytest.mark.usefixtures('gl')
 def test_report_end_to_end_from_a_real_run(tmp_path, capsys):
   """Train a tiny run, then `mjxevo report` records, evaluates the hand design and films.
 

@@ -4,10 +4,11 @@
     mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T] [--fps F] [--no-html]
     mjxevo report RUN_DIR... --out DIR [--hand FITNESS | --no-hand] [--videos best|all|none]
                   [--video-seconds T] [--fps F]
-    mjxevo eval RUN_DIR --record [--every K]     (the flags of cmd_eval, parsed here)
+    mjxevo eval RUN_DIR --record [--every K]     (parsed in mjxevo.cli; --every checked here)
 
 Each records the champions first where no recording (RUN_DIR/recordings/) of the current
-champions exists. A user's mistake ends with one line `mjxevo: error: ...` and exit 2.
+champions exists. `Parser` is the argparse of every subcommand: `--help` prints its usage
+and exits 0; a user's mistake ends with one line `mjxevo: error: ...` and exit 2.
 """
 from __future__ import annotations
 
@@ -30,11 +31,17 @@ def _user_errors():
   return (ConfigError, RunError, GLUnavailable)
 
 
-class _Parser(argparse.ArgumentParser):
-  """argparse whose mistakes are one line and exit status 2, like the rest of the CLI."""
+class Parser(argparse.ArgumentParser):
+  """argparse whose mistakes are one line and exit status 2, like the rest of the CLI.
+
+  `-h`/`--help` prints the usage and exits 0, as argparse does.
+  """
 
   def error(self, message):
     _fail(f'{self.prog.split()[-1]}: {message}')
+
+
+_Parser = Parser  # the name study_report.py imports
 
 
 def _positive_int(text: str) -> int:
@@ -84,26 +91,23 @@ def check_every(run_dir: Path, every: int | None) -> int | None:
 # ------------------------------------------------------------------------------------ eval
 
 
-def split_record_args(args: list[str]) -> tuple[bool, int | None, list[str]]:
-  """(record, every, the other args) from cmd_eval's arguments: `--record [--every K]`."""
-  record, every, rest = False, None, []
-  it = iter(args)
-  for a in it:
-    if a == '--record':
-      record = True
-    elif a == '--every' or a.startswith('--every='):
-      value = a.split('=', 1)[1] if '=' in a else next(it, None)
-      if value is None:
-        _fail('--every: expected a number of control steps, e.g. --every 2')
-      try:
-        every = _positive_int(value)
-      except argparse.ArgumentTypeError as e:
-        _fail(f'--every {e}')
-    else:
-      rest.append(a)
-  if every is not None and not record:
+def record_every(value: str | None, record: bool) -> int | None:
+  """`mjxevo eval`'s `--every K` as an int; None where not given, '' where given bare.
+
+  A mistake ends the command with one line: no number, not a positive integer, or
+  `--every` without `--record`.
+  """
+  if value is None:
+    return None
+  if not value:
+    _fail('--every: expected a number of control steps, e.g. --every 2')
+  try:
+    every = _positive_int(value)
+  except argparse.ArgumentTypeError as e:
+    _fail(f'--every {e}')
+  if not record:
     _fail('--every sets the sampling rate of --record; add --record')
-  return record, every, rest
+  return every
 
 
 def record_for_eval(run_dir: Path, every: int | None) -> list[str]:
@@ -118,7 +122,7 @@ def record_for_eval(run_dir: Path, every: int | None) -> list[str]:
 
 
 def cmd_gait(argv: list[str]):
-  p = _Parser(prog='mjxevo gait', description="Gait summary of each run's champions.")
+  p = Parser(prog='mjxevo gait', description="Gait summary of each run's champions.")
   p.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
   p.add_argument('--seed', type=int, action='append', help='only this seed (repeatable)')
   p.add_argument('--every', type=_positive_int, default=None,
@@ -148,8 +152,8 @@ def cmd_gait(argv: list[str]):
 
 
 def cmd_render(argv: list[str]):
-  p = _Parser(prog='mjxevo render',
-              description="mp4 and interactive 3D page of a champion's episode.")
+  p = Parser(prog='mjxevo render',
+             description="mp4 and interactive 3D page of a champion's episode.")
   p.add_argument('run_dir', metavar='RUN_DIR')
   p.add_argument('--seed', type=int, default=None, help='default: the best champion')
   p.add_argument('--out', type=Path, default=None,
@@ -189,8 +193,8 @@ def cmd_render(argv: list[str]):
 
 def cmd_report(argv: list[str]):
   from mjxevo.analysis.report import VIDEO_CHOICES
-  p = _Parser(prog='mjxevo report',
-              description='One folder (index.html, index.md) showing a set of runs.')
+  p = Parser(prog='mjxevo report',
+             description='One folder (index.html, index.md) showing a set of runs.')
   p.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
   p.add_argument('--out', type=Path, required=True, metavar='DIR')
   hand = p.add_mutually_exclusive_group()

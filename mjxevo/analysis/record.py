@@ -72,9 +72,8 @@ def path_for(run_dir: Path, seed: int) -> Path:
 
 
 def _progress(total: int, desc: str, enabled: bool):
-  from tqdm import tqdm
-  return tqdm(total=total, desc=desc, unit='champion', file=sys.stderr, disable=not enabled,
-              dynamic_ncols=True)
+  from mjxevo import progress
+  return progress.bar(total=total, desc=desc, unit='champion', enabled=enabled, stream=sys.stderr)
 
 
 def check_every(every, steps: int) -> int:

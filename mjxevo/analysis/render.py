@@ -191,10 +191,9 @@ def frames(xml: str, qpos: np.ndarray, width: int = WIDTH, height: int = HEIGHT,
            camera: str = CAMERA, progress: bool = False,
            desc: str = 'render') -> Iterator[np.ndarray]:
   """Renders each row of `qpos` (n, nq); a generator, so frames stream to the encoder."""
-  from tqdm import tqdm
+  from mjxevo import progress as progress_lib
   with FrameRenderer(xml, width, height, camera) as r:
-    for q in tqdm(qpos, desc=desc, unit='frame', file=sys.stderr, disable=not progress,
-                  dynamic_ncols=True):
+    for q in progress_lib.bar(qpos, desc=desc, unit='frame', enabled=progress):
       yield r.frame(q)
 
 

@@ -143,7 +143,7 @@ def build(run_dirs: Sequence[Path], out: Path, hand: float | str | None = 'auto'
   every experiment; None leaves it out. `videos`: 'best' (the best champion of each run),
   'all' or 'none'; if no OpenGL is available the videos are left out with a warning.
   """
-  from tqdm import tqdm
+  from mjxevo.progress import bar as progress_bar
   from mjxevo.analysis import render, viewer
   if videos not in VIDEO_CHOICES:
     raise ValueError(f'videos={videos!r}: allowed: {", ".join(VIDEO_CHOICES)}')
@@ -183,8 +183,7 @@ def build(run_dirs: Sequence[Path], out: Path, hand: float | str | None = 'auto'
     champs = gaits_of(recs, name, run_dir)
     xml = (run_dir / 'model.xml').read_text()
     best = max(champs, key=lambda c: c.fitness).seed
-    for c in tqdm(champs, desc=f'plot {name}', unit='champion', file=sys.stderr,
-                  disable=not progress, dynamic_ncols=True):
+    for c in progress_bar(champs, desc=f'plot {name}', unit='champion', enabled=progress):
       rec = recs[c.seed]
       stem = f'{_slug(name)}-seed{c.seed}'
       rel = f'angles/{stem}.png'
@@ -315,7 +314,7 @@ def _html(names, meta, hand_rows, entries, gl_note) -> str:
       parts.append(f'<video controls="controls" muted="muted" loop="loop" width="640" '
                    f'src="{esc(e.video)}"></video>')
     if e.viewer:
-      parts.append(f'<p><a href="{esc(e.viewer)}">interactive 3D view</a> (brax viewer; '
-                   f'loads three.js from a CDN)</p>')
+      parts.append(f'<p><a href="{esc(e.viewer)}">interactive 3D view</a> (brax viewer, '
+                   f'self-contained: works offline)</p>')
   parts += ['</body>', '</html>', '']
   return '\n'.join(parts)

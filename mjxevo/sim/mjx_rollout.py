@@ -6,15 +6,17 @@ state is tested (NaN/inf, |qvel| > diverge_speed, |z| > diverge_height); a robot
 fails is frozen at its last good state and scored 0 (fitness.score).
 
 The step is ``mjx.step`` with two corrections (:func:`physics_step`), each where MJX
-3.17 differs from MuJoCo's C engine. (1) MJX's implicitfast integrator keeps the velocity
-derivative of a force-limited actuator even when its force is clamped, where the C engine
-drops it (a clamped force does not depend on velocity); our servos saturate most of the
-time under random controllers, so this was artificial damping. (2) MJX orients the
-tangents of a capsule–plane contact by a fixed frame when the capsule is within 30° of
-vertical, the C engine along the capsule axis' projection; pyramidal friction cones then
-pointed differently on every standing foot. Corrected, one step matches the C engine to
-1e-13 in float64 and 5 s episodes stay within 1e-12 of it (tests/test_backends.py,
-benchmarks/NOTES.md §1).
+(3.17, and 4.1 still: benchmarks/NOTES.md §3) differs from MuJoCo's C engine. (1) MJX's
+implicitfast integrator keeps the velocity derivative of a force-limited actuator even when
+its force is clamped, where the C engine drops it (a clamped force does not depend on
+velocity); our servos saturate most of the time under random controllers, so this was
+artificial damping. (2) MJX orients the tangents of a capsule–plane contact by a fixed
+frame when the capsule is within 30° of vertical, the C engine along the capsule axis'
+projection; pyramidal friction cones then pointed differently on every standing foot.
+Corrected, one step matches the C engine to 1e-13 in float64 and 5 s episodes stay within
+1e-12 of it (tests/test_backends.py, benchmarks/NOTES.md §1). The private MJX modules below
+and the stages :func:`forward` inlines are mujoco-mjx 4.1's (re-checked line for line,
+NOTES.md §3; mjxevo.sim refuses another minor release at import).
 """
 from __future__ import annotations
 
@@ -396,6 +398,40 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
   out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(d, best, bad))
   t = jnp.arange(1, qpos.shape[0] + 1) * sim.cfg.sim.dt
   return thin(Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out), record_every)
+
+
+def from_starts(sim: Simulator, genomes: jax.Array, dqvel: jax.Array, keep: jax.Array,
+                record_every: int = 1) -> Trajectory:
+  """N robots (genomes (N, G)) started from ``data0`` with joint velocities ``qvel + dqvel``
+  ((N, nv)), stepped in lockstep as :func:`evaluate` steps them; the outcome of every robot,
+  and the trajectories of the lanes ``keep`` (K,) sampled after every ``record_every``-th
+  step (Trajectory fields with a leading K axis; ``outcome`` is of all N).
+
+  The robust champion fitness of the study (study.py): a float32 episode is chaotic, so a
+  champion's saved score is one draw; its median over starts 1e-6 apart says what the
+  controller does, whatever batch, lane or backend it runs in. Only ``qvel`` differs
+  between the starts: mjx.step recomputes every derived quantity from the state.
+  """
+  params = jax.vmap(sim.controller.prepare)(genomes)
+  step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
+  n = genomes.shape[0]
+  d0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), sim.data0)
+  d0 = d0.replace(qvel=d0.qvel + dqvel.astype(d0.qvel.dtype))
+
+  def body(carry, k):
+    carry, ctrl = step(params, carry, k)
+    return carry, (carry[0].qpos[keep], ctrl[keep])
+
+  init = (d0, jnp.zeros((n,), sim.data0.qpos.dtype), jnp.zeros((n,), jnp.bool_))
+  (d, best, bad), (qpos, ctrl) = jax.lax.scan(body, init, jnp.arange(sim.cfg.sim.steps),
+                                              unroll=sim.cfg.sim.unroll)
+  out = jax.vmap(lambda *c: _outcome(sim, *c))(d, best, bad)
+  t = jnp.arange(1, qpos.shape[0] + 1) * sim.cfg.sim.dt
+  qpos, ctrl = jnp.swapaxes(qpos, 0, 1), jnp.swapaxes(ctrl, 0, 1)  # (K, T, ·)
+  traj = Trajectory(t, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
+  kept = slice(record_every - 1, None, record_every)
+  return traj._replace(time=t[kept], qpos=qpos[:, kept], angles=traj.angles[:, kept],
+                       ctrl=ctrl[:, kept])
 
 
 def thin(traj: Trajectory, every: int) -> Trajectory:

@@ -31,7 +31,7 @@ Everything else — warm start, constraint update, the Hessian's terms, the conv
 is MJX's own code (``mujoco.mjx._src.solver``), so the solution differs from MJX's only by
 where the line search stops and by round-off: in float64 at 100 iterations both are
 ``mj_step``'s to 1e-13 (tests/test_solver.py). Re-check on a mujoco-mjx upgrade: this uses
-MJX's private solver pieces.
+MJX's private solver pieces (last checked against 4.1: benchmarks/NOTES.md §3).
 """
 from __future__ import annotations
 

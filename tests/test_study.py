@@ -1,0 +1,127 @@
+"""mjxevo study (study.py): settings, the folder, and the toy study killed, resumed, reported."""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjxevo import study
+from mjxevo.config import ConfigError
+from mjxevo.runio import RunError, read_metrics
+
+
+def test_defaults_are_the_paper_s_workload():
+  s = study.from_dict({})
+  assert s.experiments == ('flat', 'bumps', 'hexapod', 'universal')
+  assert (len(s.seeds), s.generations, s.population, s.episode_s) == (10, 500, 200, 60.0)
+  assert s.schedule() == [50, 100, 250, 500]
+  assert s.robust_generations(120) == [50, 100]
+  assert s.robust_generations(500) == list(range(50, 501, 50))
+  job = study.job_overrides(s, 'bumps')
+  assert 'controller=pair' in job and 'experiment=bumps' in job and 'population=200' in job
+
+
+@pytest.mark.parametrize('raw, key', [
+    ({'seeds': []}, 'study.seeds'),
+    ({'generations': 0}, 'study.generations'),
+    ({'robust_eps': -1}, 'study.robust_eps'),
+    ({'experiments': ['flat', 'flat']}, 'study.experiments'),
+    ({'budget_s': 50, 'reserve_s': 60}, 'study.reserve_s'),
+    ({'genrations': 5}, 'study.genrations'),
+])
+def test_bad_settings_are_one_line_errors(raw, key):
+  with pytest.raises(ConfigError) as e:
+    study.from_dict(raw)
+  assert str(e.value).startswith(key) and '\n' not in str(e.value)
+
+
+def test_a_study_folder_refuses_other_results_settings(tmp_path):
+  s = study.from_dict({'seeds': [0, 1], 'generations': 4})
+  study.open_study(s, tmp_path / 'st')
+  study.open_study(study.from_dict({'seeds': [0, 1], 'generations': 8,
+                                    'budget_s': 100}), tmp_path / 'st')  # may grow
+  with pytest.raises(RunError, match='study.population was 200, now 100'):
+    study.open_study(study.from_dict({'seeds': [0, 1], 'population': 100}), tmp_path / 'st')
+  (tmp_path / 'other').mkdir()
+  (tmp_path / 'other' / 'x').write_text('')
+  with pytest.raises(RunError, match='not empty and holds no study.json'):
+    study.open_study(s, tmp_path / 'other')
+
+
+def test_starts_are_fixed_and_start_zero_is_unperturbed():
+  s = study.from_dict({'robust_starts': 8})
+  a, b = study.starts_noise(s, 10), study.starts_noise(s, 10)
+  assert a.shape == (8, 10) and np.array_equal(a, b)
+  assert not a[0].any() and 1e-7 < np.abs(a[1:]).mean() < 1e-5
+
+
+def _study(args, env, cwd):
+  return subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'study', *args], env=env, cwd=cwd,
+                        capture_output=True, text=True, timeout=900)
+
+
+# (experiments, the checkpoint.saved hit to kill at: each half's checkpoint is one hit, so
+# the kill lands between flat's two halves' checkpoints of generation 2)
+TOYS = {'flat': (('flat',), 3),
+        'flat+bumps': (('flat', 'bumps'), 5)}
+
+
+@pytest.mark.parametrize('toy', [
+    'flat', pytest.param('flat+bumps', marks=pytest.mark.slow)])
+def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
+  """The whole study at toy size (configs/study/toy.yaml: 2 seeds, 2 generations of 8 robots,
+  0.2 s episodes; the default run takes its flat experiment alone, ~6 compiles fewer, and
+  `-m slow` both of flat and bumps): killed by SIGKILL between the two halves' checkpoints
+  of flat's second generation, continued by the same command, then reported."""
+  experiments, kill_at = TOYS[toy]
+  root = tmp_path / 'toy'
+  env = {**os.environ, 'JAX_PLATFORMS': 'cpu', 'PYTHONPATH': str(Path(__file__).parents[1]),
+         # one cache for both processes: the resumed one compiles nothing again
+         'JAX_COMPILATION_CACHE_DIR': str(tmp_path / 'cache'),
+         'JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS': '0'}
+  # the kill, not the budget, stops the first piece
+  args = ['study=toy', f'study.dir={root}', 'study.budget_s=3000',
+          f'study.experiments=[{",".join(experiments)}]']
+  killed = _study(args, {**env, 'MJXEVO_CRASH_AT': f'checkpoint.saved@{kill_at}'}, tmp_path)
+  assert killed.returncode == -9, killed.stdout[-2000:] + killed.stderr[-2000:]
+  assert study.reached_generation(root, 'flat') == 1
+  assert (root / 'robust' / experiments[-1] / 'g0001.npz').is_file()
+  done = _study(args, env, tmp_path)
+  assert done.returncode == 0, done.stderr[-2000:]
+  assert 'mjxevo study: done: ' + ', '.join(f'{e} 2/2' for e in experiments) in done.stdout
+
+  pieces = [json.loads(x) for x in (root / 'pieces.jsonl').read_text().splitlines()]
+  assert [p['stopped'] for p in pieces] == ['running', 'done']
+  assert pieces[1]['device'] == 'cpu' and pieces[1]['mujoco_mjx']
+  for e in experiments:
+    assert study.reached_generation(root, e) == 2
+    for c in study.CONTROLLERS:
+      rows = read_metrics(root / 'jobs' / e / c)
+      assert sorted((r['generation'], r['seed']) for r in rows) == [
+          (g, s) for g in (0, 1) for s in (0, 1)]  # nothing lost, nothing doubled
+    for g in (1, 2):
+      with np.load(study.robust_path(root, e, g)) as z:
+        assert z['fitness'].shape == (4, 4) and list(z['controllers']) == [
+            'modular', 'modular', 'nonmodular', 'nonmodular']
+        assert z['angles'].shape[:2] == (4, 10) and z['xy'].shape == (4, 10, 2)
+        assert int(z['generation']) == g
+        # start 0 is the unperturbed episode; the perturbed ones stay within round-off of
+        # it over 20 steps, far from the spread of 60 s
+        np.testing.assert_allclose(z['fitness'], z['fitness'][:, :1].repeat(4, 1),
+                                   rtol=1e-3, atol=1e-5)
+      with np.load(study.history_path(root, e, 'modular', g)) as h:
+        assert int(h['generation']) == g
+    with np.load(study.hand_path(root, e)) as z:
+      assert z['fitness'].shape == (4,) and not z['diverged'].any()
+
+  report = subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'study-report', str(root),
+                           '--out', str(tmp_path / 'report')], env=env, cwd=tmp_path,
+                          capture_output=True, text=True, timeout=600)
+  assert report.returncode == 0, report.stderr[-2000:]
+  assert (tmp_path / 'report' / 'REPORT.md').is_file()
+  assert (tmp_path / 'report' / 'index.html').is_file()

@@ -1,0 +1,370 @@
+"""The study report (mjxevo.analysis.study_claims, study_report) on a synthetic study folder.
+
+`make_study` writes a folder exactly as `mjxevo study` does (study.json, pieces.jsonl,
+jobs/, robust/, hand/) with numbers and gaits chosen here, so every verdict, count and
+'not measured' below is known in advance; nothing is simulated. Flat: modular clearly
+above non-modular and hand (reproduced); bumps: the reverse (reversed), and three of four
+modular champions switch from bound to trot at the first wall (§4.3, Fig. 8). Modular
+champions trot, non-modular ones have a locked leg (§4.2).
+"""
+import json
+import math
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjxevo import config, runio
+from mjxevo.analysis import study_claims as sc
+from mjxevo.analysis import study_gaits as sg
+from mjxevo.analysis import study_report
+
+SEEDS = [0, 1, 2, 3]
+STARTS = 8
+DT_REC = 0.1
+DURATION = 20.0
+TROT = (0.0, 0.5, 0.5, 0.0)
+BOUND = (0.0, 0.0, 0.5, 0.5)
+LEVELS = {  # robust fitness of each seed's champion, m
+    ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0],
+    ('flat', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
+    ('bumps', 'modular'): [2.0, 3.0, 4.0, 5.0],
+    ('bumps', 'nonmodular'): [10.0, 11.0, 12.0, 13.0],
+}
+HAND = {'flat': 6.5, 'bumps': 12.0}
+REACHED = {'flat': 4, 'bumps': 3}  # generations completed; the study plans 6
+SWITCHERS = (0, 1, 2)  # bumps modular seeds that switch bound -> trot at 10 s
+WALL_T = 10.0 - 0.95  # x = t m/s reaches bump_first - (body_length/2 + leg_length)
+
+
+WAVE = (0.0, 0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3)  # §4.4, the hexapod's longitudinal wave
+LEG_NAMES = {4: ['LF', 'RF', 'LR', 'RR'], 6: ['LF', 'RF', 'LM', 'RM', 'LR', 'RR']}
+
+
+def legs(phase_fn, t, locked=()):
+  """(T, L, 1) angles of legs turning full circles at 1 Hz with phases phase_fn(t) (T, L)."""
+  a = 2 * np.pi * (t[:, None] + phase_fn(t))
+  for leg in locked:
+    a[:, leg] = 0.3
+  return a[:, :, None]
+
+
+def hips(phases, t, locked=()):
+  """(T, 4, 2) universal hips (§4.5) swinging ±0.4 rad, the lateral angle a quarter period
+  behind the longitudinal one (the hand-designed trot's)."""
+  u = t[:, None] + np.asarray(phases)[None, :]
+  a = 0.4 * np.stack([np.sin(2 * np.pi * u), np.sin(2 * np.pi * (u - 0.25))], axis=2)
+  for leg in locked:
+    a[:, leg] = 0.1
+  return a
+
+
+def gait_angles(experiment, controller, seed, t):
+  locked = (0,) if controller == 'nonmodular' else ()
+  if experiment == 'universal':
+    return hips(TROT, t, locked)
+  if experiment == 'hexapod':
+    return legs(lambda t: np.array(WAVE)[None, :], t, locked)
+  if experiment == 'bumps' and seed in SWITCHERS and not locked:
+    return legs(lambda t: np.where(t[:, None] < 10.0, BOUND, TROT), t)
+  return legs(lambda t: np.array(TROT)[None, :], t, locked)
+
+
+def _arrays(angles):
+  return dict(dt_record=np.float64(DT_REC), leg_names=np.array(LEG_NAMES[angles.shape[-2]]),
+              joint_names=np.array(['pitch', 'roll'] if angles.shape[-1] == 2 else ['hip']),
+              hip=np.array('universal' if angles.shape[-1] == 2 else 'hinge'),
+              starts=np.int64(STARTS), eps=np.float64(1e-6))
+
+
+def robust_file(path, experiment, generation, levels=LEVELS):
+  t = np.arange(int(DURATION / DT_REC)) * DT_REC
+  rows = [(c, s) for c in ('modular', 'nonmodular') for s in SEEDS]
+  spread = np.linspace(-0.3, 0.3, STARTS)
+  fit = np.array([levels[experiment, c][s] + spread for c, s in rows], np.float32)
+  xy = np.stack([t, 0 * t], axis=1)
+  angles = np.stack([gait_angles(experiment, c, s, t) for c, s in rows]).astype(np.float32)
+  np.savez(path, generation=np.int64(generation),
+           controllers=np.array([c for c, _ in rows]), seeds=np.array([s for _, s in rows]),
+           saved=fit.max(axis=1) + 3.0, fitness=fit, diverged=np.zeros(fit.shape, bool),
+           final_xy=np.zeros((len(rows), STARTS, 2), np.float32), time=t.astype(np.float32),
+           angles=angles, xy=np.stack([xy] * len(rows)).astype(np.float32), **_arrays(angles))
+
+
+def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
+  spec = {'name': 'synthetic', 'experiments': list(reached),
+          'controllers': ['modular', 'nonmodular'], 'seeds': SEEDS, 'generations': 6,
+          'population': 8, 'episode_s': DURATION, 'dt': 0.01, 'milestones': [2, 4, 6],
+          'robust_every': 2, 'robust_starts': STARTS, 'robust_eps': 1e-6, 'record_every': 5,
+          'overrides': [], 'format': 1}
+  root.mkdir(parents=True)
+  (root / 'study.json').write_text(json.dumps(spec))
+  piece = {'started': '2026-12-17T10:00:00Z', 'ended': '2026-12-17T10:09:00Z',
+           'budget_s': 540, 'wall_s': 530.0, 'device': 'cpu', 'backend': 'cpu',
+           'jax': '0.10.2', 'mujoco': '3.3', 'mujoco_mjx': '3.3', 'revision': 'abc123',
+           'host': 'testhost', 'stopped': 'budget',
+           'jobs': [{'experiment': e, 'from': 0, 'to': reached[e], 'seconds': 100.0,
+                     'compile_s': 20.0, 'robust': [2] + [4] * (reached[e] >= 4)}
+                    for e in spec['experiments']]}
+  (root / 'pieces.jsonl').write_text(json.dumps(piece) + '\n')
+  for e in spec['experiments']:
+    cfg = config.from_dict({'experiment': e, 'terrain': {'kind': 'bumps' if e == 'bumps'
+                                                         else 'flat'}})
+    for c in spec['controllers']:
+      run_dir = root / 'jobs' / e / c
+      run_dir.mkdir(parents=True)
+      runio.write_config(run_dir, cfg, '<mujoco/>')
+      level = levels[e, c]
+      runio.append_metrics(run_dir, [
+          {'generation': g, 'seed': s, 'best': level[s], 'champion': level[s] * (g + 1) / 4,
+           'mean': 1.0, 'std': 0.5, 'diverged': 0, 'seconds': 1.0, 'steps_per_s': 1e3}
+          for g in range(reached[e]) for s in SEEDS])
+    (root / 'robust' / e).mkdir(parents=True)
+    for g in range(2, reached[e] + 1, 2):
+      robust_file(root / 'robust' / e / f'g{g:04d}.npz', e, g, levels)
+    (root / 'hand').mkdir(exist_ok=True)
+    t = np.arange(int(DURATION / DT_REC)) * DT_REC
+    angles = gait_angles(e, 'modular', len(SEEDS), t)[None]
+    np.savez(root / 'hand' / f'{e}.npz', fitness=hand[e] + np.linspace(-0.4, 0.4, STARTS),
+             diverged=np.zeros(STARTS, bool), final_xy=np.tile([hand[e], 0.5], (STARTS, 1)),
+             time=t, angles=angles, xy=np.zeros((1, t.size, 2)), **_arrays(angles))
+  return root
+
+
+def swapped(study, experiment):
+  """The study with the controllers' robust numbers exchanged on one experiment."""
+  robust = {}
+  for g, rob in study.robust[experiment].items():
+    c = rob['controllers']
+    robust[g] = {**rob, 'controllers': np.where(c == 'modular', 'nonmodular', 'modular')}
+  return study._replace(robust={**study.robust, experiment: robust})
+
+
+@pytest.fixture(scope='module')
+def study(tmp_path_factory):
+  return sc.load_study(make_study(tmp_path_factory.mktemp('s') / 'study'))
+
+
+@pytest.fixture(scope='module')
+def claims(study):
+  return {c['id']: c for c in sc.evaluate_claims(study)}
+
+
+def test_reached_and_robust_figures(study):
+  assert study.reached == {('flat', 'modular'): 4, ('flat', 'nonmodular'): 4,
+                           ('bumps', 'modular'): 3, ('bumps', 'nonmodular'): 3}
+  assert sorted(study.robust['flat']) == [2, 4] and sorted(study.robust['bumps']) == [2]
+  ch = sc.champions(study.robust['flat'][4], 'modular')
+  np.testing.assert_allclose(ch.median, LEVELS['flat', 'modular'], atol=1e-5)
+  np.testing.assert_allclose(ch.saved, np.array(LEVELS['flat', 'modular']) + 3.3, atol=1e-5)
+  np.testing.assert_allclose(ch.iqr, 0.3, atol=1e-5)  # quartiles of linspace(-.3, .3, 8)
+
+
+def test_claims_verdicts_from_numbers(claims):
+  c1 = claims['1']  # flat, modular > non-modular through all generations
+  assert [c1['cells'][g]['verdict'] for g in ('2', '4', '6')] == [
+      'reproduced', 'reproduced', 'not measured']
+  assert c1['verdict'] == 'reproduced' and c1['judged_at'] == [2, 4] and not c1['complete']
+  assert c1['cells']['4']['p'] == pytest.approx(2 / 70)  # 4 vs 4, separated: exact MWU
+  assert c1['cells']['4']['values'] == {'modular': pytest.approx(11.5),
+                                        'nonmodular': pytest.approx(3.5)}
+  assert claims['2']['verdict'] == 'reproduced'  # flat modular 11.5 > hand 6.5
+  assert claims['3a']['cells']['2']['verdict'] == 'reversed'
+  assert claims['3a']['cells']['4']['verdict'] == 'not measured'
+  assert 'not reached' in claims['3a']['cells']['4']['text']
+  assert claims['3a']['verdict'] == 'reversed' and claims['3a']['judged_at'] == [2]
+  assert claims['3b']['verdict'] == 'reversed'  # bumps modular 3.5 < hand 12
+  for cid in ('4', '5', '6a', '6b', '9a', '9b', '10', '11'):  # no hexapod, no universal
+    assert claims[cid]['verdict'] == 'not measured', cid
+  assert claims['7']['verdict'] == 'reproduced'  # hand ends at 12 m < 20 m on every start
+  assert claims['7']['cells']['hand']['values']['share'] == 1.0
+  assert claims['7']['cells']['hand']['values']['limit_m'] == 20.0
+  assert claims['7']['cells']['hand']['values']['passed_share'] == 0.0
+  assert claims['8a']['cells']['2']['values'] == {
+      'modular': 1.0, 'nonmodular': 0.0, 'experiments': ['flat', 'bumps']}
+  assert claims['8a']['cells']['2']['verdict'] == 'reproduced'
+  assert claims['8a']['cells']['4']['p'] == pytest.approx(2 / 70)  # flat only: 4/4 vs 0/4
+  assert claims['8b']['verdict'] == 'reproduced'
+  assert claims['12']['cells']['2']['values'] == {'modular': 3, 'n': 4}
+  assert claims['12']['verdict'] == 'reproduced'
+
+
+def test_reversed_data_reads_reversed(study):
+  claims = {c['id']: c for c in sc.evaluate_claims(swapped(study, 'flat'))}
+  assert claims['1']['verdict'] == 'reversed'
+  assert claims['1']['cells']['2']['verdict'] == 'reversed'
+  assert claims['2']['verdict'] == 'reversed'  # flat modular now 3.5 < hand 6.5
+
+
+def test_hand_stall_needs_the_first_wall(study):
+  def at(x):
+    hand = {**study.hand['bumps'], 'final_xy': np.tile([x, 0.0], (STARTS, 1))}
+    return sc._stall(study._replace(hand={**study.hand, 'bumps': hand})).verdict
+  assert at(12.0) == 'reproduced'  # between the first wall and the third
+  assert at(0.5) == 'not reproduced'  # never reached a bump: it did not stall at one
+  assert at(26.0) == 'reversed'  # past the third wall
+
+
+FOUR = {  # ratio of medians modular/non-modular: flat 1.7, bumps 6.6, hexapod 6.1, universal 4.1
+    ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0], ('flat', 'nonmodular'): [6.0, 6.5, 7.0, 7.5],
+    ('bumps', 'modular'): [10.0, 11.0, 12.0, 13.0], ('bumps', 'nonmodular'): [1.0, 1.5, 2.0, 2.5],
+    ('hexapod', 'modular'): [20.0, 21.0, 22.0, 23.0],
+    ('hexapod', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
+    ('universal', 'modular'): [12.0, 13.0, 14.0, 15.0],
+    ('universal', 'nonmodular'): [3.0, 3.2, 3.4, 3.6]}
+
+
+def test_all_four_experiments(tmp_path):
+  root = make_study(tmp_path / 'study', levels=FOUR,
+                    hand={'flat': 6.5, 'bumps': 12.0, 'hexapod': 3.5, 'universal': 12.5},
+                    reached={'flat': 2, 'bumps': 2, 'hexapod': 2, 'universal': 2})
+  study = sc.load_study(root)
+  claims = {c['id']: c for c in sc.evaluate_claims(study)}
+  cell = {k: claims[k]['cells']['2'] for k in ('4', '5', '6a', '6b', '10', '11')}
+  assert cell['4']['verdict'] == 'reproduced', cell['4']['text']
+  assert cell['4']['values']['ratio'] == pytest.approx(
+      {'flat': 11.5 / 6.75, 'bumps': 11.5 / 1.75, 'hexapod': 21.5 / 3.5, 'universal': 13.5 / 3.3})
+  assert cell['5']['verdict'] == 'reproduced' and cell['5']['p'] > 0.05  # 3.5 against 3.5
+  assert cell['5']['values']['relative_difference'] == pytest.approx(0.0, abs=1e-6)
+  assert cell['6a']['verdict'] == 'reproduced'  # 4.1 within [3, 5]
+  assert cell['6b']['verdict'] == 'reproduced'  # 13.5 is 8 % above the hand's 12.5
+  assert cell['10']['verdict'] == 'reproduced' and cell['10']['values']['share'] == 1.0
+  assert cell['11']['verdict'] == 'reproduced' and cell['11']['values']['share'] == 1.0
+  for k in ('4', '5', '6a', '6b', '10', '11'):
+    assert claims[k]['verdict'] == 'reproduced' and claims[k]['judged_at'] == [2]
+  hexa = sg.census([r for r in sc.study_gaits(study, 'hexapod', 2)])
+  assert hexa['gaits']['wave'] == 4 and hexa['locked_leg'] == 4 and hexa['n'] == 8
+  univ = [r for r in sc.study_gaits(study, 'universal', 2) if r.controller == 'nonmodular']
+  assert all(r.locked == ('LF',) and r.fixed_joints == 2 for r in univ)
+  # the widening and the 4x rule read the other way round when the gaps shrink
+  claims = {c['id']: c for c in sc.evaluate_claims(swapped(study, 'universal'))}
+  assert claims['4']['verdict'] == 'reversed' and claims['6a']['verdict'] == 'reversed'
+  assert claims['6b']['verdict'] == 'reversed'  # modular 3.3 against the hand's 12.5
+
+
+def test_rules_of_approx_ratio_and_widening():
+  a = np.array([10.0, 11.0, 12.0, 13.0])
+  assert sc.mwu(a, a / 4) == (pytest.approx(2 / 70), 1)
+  assert sc.mwu(a / 4, a)[1] == -1
+  assert sc.ratio(12.0, 3.0) == 4.0 and sc.ratio(1.0, 0.0) == math.inf
+  # ratio 8 against ratio 1.1, seeds well separated: the gap widens, bootstrap p small
+  assert sc.bootstrap_p(a * 8, a, a * 1.1, a) < 0.05
+  assert sc.bootstrap_p(a, a, a, a) == 1.0
+
+
+def test_gait_census(study):
+  flat = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'modular'])
+  assert flat['n'] == 4 and flat['gaits']['trot'] == 4 and flat['named'] == 4
+  assert flat['crippled'] == 0 and flat['locked_leg'] == 0
+  non = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'nonmodular'])
+  assert non['gaits']['irregular'] == 4 and non['locked_leg'] == 4 and non['crippled'] == 4
+  assert non['fixed_joint'] == 4
+  bumps = sg.census([r for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'])
+  assert bumps['gaits']['switch'] == 3 and bumps['gaits']['trot'] == 1
+  labels = {r.seed: r.label for r in sc.study_gaits(study, 'bumps', 2)
+            if r.controller == 'modular'}
+  assert labels == {0: 'bound→trot', 1: 'bound→trot', 2: 'bound→trot', 3: 'trot'}
+
+
+def test_unanalysable_recordings_are_left_out():
+  t = np.arange(10) * 0.1  # fewer samples than gait.analyze needs (a toy study's episode)
+  short = sg.gait_of(legs(lambda t: np.array(TROT)[None, :], t), 0.1, ['LF', 'RF', 'LR', 'RR'])
+  still = sg.gait_of(np.zeros((200, 4, 1)), 0.1, ['LF', 'RF', 'LR', 'RR'])
+  assert not short.analysed and 'time steps' in short.note
+  assert still.analysed and still.crippled and still.locked == ('LF', 'RF', 'LR', 'RR')
+  c = sg.census([short, still])
+  assert c['n'] == 1 and c['unanalysed'] == 1 and c['crippled'] == 1 and c['fixed_joint'] == 1
+
+
+def test_gait_switch_at_the_first_wall(study):
+  sw = sc.last_switching(study, 'bumps')
+  assert sc.last_switching(study, 'flat') is None and list(study.switch) == [('bumps', 2)]
+  assert sw['generation'] == 2 and sw['threshold'] == pytest.approx(9.05)
+  assert sw['switches'] == {'modular': 3, 'nonmodular': 0}
+  rows = {(r['controller'], r['seed']): r for r in sw['rows']}
+  assert rows['modular', 0]['t_wall'] == pytest.approx(WALL_T, abs=DT_REC)
+  assert (rows['modular', 0]['before'], rows['modular', 0]['after']) == ('bound', 'trot')
+  assert rows['modular', 3]['status'] == 'same gait'
+  assert rows['nonmodular', 0]['status'] == 'same gait'  # irregular throughout
+  t = np.arange(100) * 0.1
+  far = sg.switch_at_wall(t, np.zeros((100, 2)), None, 9.05)
+  assert far['status'] == 'never reaches the wall' and far['t_wall'] is None
+
+
+@pytest.fixture(scope='module')
+def report_dir(study, tmp_path_factory):
+  out = tmp_path_factory.mktemp('report') / 'out'
+  assert study_report.write_report(study, out) == out / 'index.html'
+  return out
+
+
+def test_report_files(report_dir):
+  out = report_dir
+  index = out / 'index.html'
+  for name in ('REPORT.md', 'index.html', 'claims.json', 'figure6.png', 'switch_bumps.png'):
+    assert (out / name).stat().st_size > 500, name
+  data = json.loads((out / 'claims.json').read_text())
+  verdicts = {c['id']: c['verdict'] for c in data['claims']}
+  assert verdicts['1'] == 'reproduced' and verdicts['3a'] == 'reversed'
+  assert data['jobs'][0] == {'experiment': 'flat', 'controller': 'modular', 'reached': 4,
+                             'planned': 6, 'seeds': 4, 'robust': [2, 4], 'seconds': 100.0,
+                             'pieces': 1}
+  census = {(r['experiment'], r['controller']): r for r in data['census']}
+  assert census['bumps', 'modular']['gaits']['switch'] == 3
+  assert census['flat', 'hand']['gaits']['trot'] == 1
+  md = (out / 'REPORT.md').read_text()
+  assert 'INCOMPLETE' in md and 'flat/modular 4' in md and 'bumps/non-modular 3' in md
+  assert md.count('not measured') >= 10 and 'abc123' in md
+  for section in ('1. Figure 6', '2. Robust', '3. The claims', '4. Gait census',
+                  '5. Gait switching', '6. Jobs and pieces'):
+    assert f'## {section}' in md
+  page = index.read_text()
+  assert 'src="figure6.png"' in page and 'src="switch_bumps.png"' in page
+  assert '<script' not in page and 'http' not in page.replace('http-equiv', '')
+
+
+def test_page_renders_in_chromium(report_dir, tmp_path):
+  check_page = pytest.importorskip('benchmarks.check_page')
+  if check_page.find_chromium() is None:
+    pytest.skip('no chromium on PATH (CI installs Debian\'s chromium)')
+  result = check_page.check_page(report_dir / 'index.html', tmp_path / 'shots')
+  assert result.ok, result.problems
+  assert result.images == 2 and len(result.sections) == 6
+  assert result.screenshot.stat().st_size > 10_000
+
+
+def _cli(argv, capsys):
+  with pytest.raises(SystemExit) as e:
+    study_report.cmd_study_report(argv)
+  err = capsys.readouterr().err.strip()
+  return e.value.code, err
+
+
+def test_cli_errors(tmp_path, capsys):
+  code, err = _cli([str(tmp_path / 'nope'), '--out', str(tmp_path / 'o')], capsys)
+  assert code == 2 and err == f'mjxevo: error: {tmp_path / "nope"}: no such study folder'
+  code, err = _cli([str(tmp_path), '--out', str(tmp_path / 'o')], capsys)
+  assert code == 2 and err.startswith('mjxevo: error: ') and 'not a study folder' in err
+  assert '\n' not in err
+  (tmp_path / 'study.json').write_text('{"format": 7}')
+  code, err = _cli([str(tmp_path), '--out', str(tmp_path / 'o')], capsys)
+  assert code == 2 and 'format 7' in err and '\n' not in err
+  code, err = _cli([str(tmp_path)], capsys)  # --out is required
+  assert code == 2 and '--out' in err and '\n' not in err
+  code, err = _cli([str(tmp_path), '--out', str(tmp_path / 'study.json')], capsys)
+  assert code == 2 and err.endswith('study.json: is a file, not a folder')
+  code, _ = _cli(['--help'], capsys)
+  assert code == 0
+
+
+def test_cli_writes_report(study, tmp_path, capsys):
+  root = tmp_path / 'copy'
+  shutil.copytree(study.root, root)
+  (root / 'robust' / 'flat' / 'g0004.npz').write_bytes(b'not a zip')
+  code, err = _cli([str(root), '--out', str(tmp_path / 'o')], capsys)
+  assert code == 2 and 'g0004.npz: corrupt or truncated' in err
+  (root / 'robust' / 'flat' / 'g0004.npz').unlink()
+  shutil.rmtree(root / 'robust' / 'bumps')  # fewer gaits to read: this tests the command
+  study_report.cmd_study_report([str(root), '--out', str(tmp_path / 'o')])
+  assert capsys.readouterr().out.strip() == str(tmp_path / 'o' / 'index.html')
