@@ -5,7 +5,7 @@ the fitness distribution and what the joints actually do over the episode: how f
 move (the spread of each angle as a share of its range, 2π for a hinge), the share of time
 at a limit, the mean |joint velocity|, the share of steps with a saturated command, and
 the spread of the hidden units' pre-activations (how much the sigmoid units see of their
-inputs). Findings: benchmarks/notes_universal.md. Usage (overrides as on the command line):
+inputs). Findings: benchmarks/NOTES.md §5. Usage (overrides as on the command line):
 
   python benchmarks/universal_probe.py experiment=universal controller.input_scale=raw
   python benchmarks/universal_probe.py experiment=universal --n 1024 --seconds 6 --seed 2

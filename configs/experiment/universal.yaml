@@ -11,7 +11,7 @@ defaults:
   - override /cell_system: quadruped
 # The networks read each limited angle mapped from its range onto the hinge's input chart,
 # (−π, π] (controller.input_scale, controllers.joint_ranges): the paper gives the inputs as
-# joint angles and leaves their units open; benchmarks/notes_universal.md says why.
+# joint angles and leaves their units open; benchmarks/NOTES.md §5 says why.
 experiment: universal
 controller:
   hand_pattern: trot
