@@ -3,28 +3,29 @@
     STUDY/study.json                  the study's settings (StudyConfig.doc())
     STUDY/pieces.jsonl                one line per `mjxevo study` process: when, where, what
     STUDY/jobs/<experiment>/          a controller=pair run: modular/ and nonmodular/ halves
-    STUDY/jobs/<experiment>/<half>/history/g0050.npz
-                                      the half's champions.npz as at generation 50 (each
+    STUDY/jobs/<experiment>/<half>/history/g0025.npz
+                                      the half's champions.npz as at generation 25 (each
                                       multiple of robust_every, and the last generation)
-    STUDY/robust/<experiment>/g0050.npz
-                                      both halves' champions of generation 50, re-evaluated
+    STUDY/robust/<experiment>/g0025.npz
+                                      both halves' champions of generation 25, re-evaluated
                                       on ``robust_starts`` perturbed starts (robust_eval)
     STUDY/hand/<experiment>.npz       the hand-designed controller (§3.2) on the same starts
 
 Each experiment (§4.2–4.5) is one ``controller=pair`` job: the modular (§3.4) and the
 non-modular (§3.3) controller evolved side by side in one compiled generation, the fastest
 layout measured (benchmarks/RESULTS.md). A piece (one process) runs breadth first: every
-job to the first milestone, then every job to the next, the time left shared evenly among
-the jobs still short of it, and stops within ``budget_s`` at a checkpoint, so that a series
-of short GPU jobs advances the study to the end; the same command with the same folder
-continues it, and ``generations`` may grow. A killed piece loses the generations since the
-last checkpoint, nothing else (loop.run).
+job to the first milestone (25, 50, 100, 250, 500), then every job to the next, the time
+left shared evenly among the jobs still short of it, and stops within ``budget_s`` at a
+checkpoint, so that a series of short GPU jobs advances the study to the end; the same
+command with the same folder continues it, and ``generations`` may grow. A killed piece
+loses the generations since the last checkpoint, nothing else (loop.run).
 
 Robust champion fitness. A float32 episode is chaotic: the last bit of a lane's round-off
 moves a champion's fitness by tens of percent, so its saved training score is one lucky
-draw. Each champion is re-evaluated from ``robust_starts`` initial states whose joint
-velocities differ by ``robust_eps``·N(0, 1) (start 0 unperturbed; the same starts for every
-champion and for the hand-designed controller), and judged by the median over them.
+draw. Each kept champion (every 25th generation's, and the last) is re-evaluated from
+``robust_starts`` initial states whose joint velocities differ by ``robust_eps``·N(0, 1)
+(start 0 unperturbed; the same starts for every champion and for the hand-designed
+controller), and judged by the median over them.
 Perturbed starts rather than the lanes of a training-shaped batch: lane round-off is a
 property of one compiled program (batch size, backend, XLA version), whereas a perturbed
 start asks what the controller does near its initial condition on any backend, and it is the
@@ -64,8 +65,10 @@ class StudyConfig:
   generations: int = 500  # §4.1
   population: int = 200  # §4.1
   episode_s: float = 60.0  # §4.1: one minute of simulated time
-  milestones: tuple[int, ...] = (50, 100, 250, 500)  # breadth first: every job to each in turn
-  robust_every: int = 50  # champions re-evaluated at every multiple, and at the last generation
+  # Breadth first: every job to each in turn. 25 comes first so that one session's GPU time
+  # (about 20 min) gives a complete, robust if short Figure 6.
+  milestones: tuple[int, ...] = (25, 50, 100, 250, 500)
+  robust_every: int = 25  # champions re-evaluated at every multiple, and at the last generation
   robust_starts: int = 32
   robust_eps: float = 1e-6  # rad/s: std of the joint-velocity perturbation of starts 1..
   record_every: int = 5  # control steps between samples of the recorded trajectories

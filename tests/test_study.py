@@ -19,9 +19,9 @@ def test_defaults_are_the_paper_s_workload():
   s = study.from_dict({})
   assert s.experiments == ('flat', 'bumps', 'hexapod', 'universal')
   assert (len(s.seeds), s.generations, s.population, s.episode_s) == (10, 500, 200, 60.0)
-  assert s.schedule() == [50, 100, 250, 500]
-  assert s.robust_generations(120) == [50, 100]
-  assert s.robust_generations(500) == list(range(50, 501, 50))
+  assert s.schedule() == [25, 50, 100, 250, 500]
+  assert s.robust_generations(120) == [25, 50, 75, 100]
+  assert s.robust_generations(500) == list(range(25, 501, 25))
   job = study.job_overrides(s, 'bumps')
   assert 'controller=pair' in job and 'experiment=bumps' in job and 'population=200' in job
 
