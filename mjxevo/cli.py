@@ -391,6 +391,9 @@ def cmd_study(argv: list[str]):
     fail(f'{flags[0]}: no such option of mjxevo study (see mjxevo study --help)')
   own = [a for a in argv if a.split('=', 1)[0].lstrip('+~').split('.')[0] == 'study']
   jobs_extra = [a for a in argv if a not in own]
+  # A study's YAML holds only what differs from StudyConfig's defaults, so `study.KEY=V`
+  # may name a key the YAML lacks: add or override it (study.from_dict refuses unknown keys).
+  own = [f'++{a}' if a.startswith('study.') else a for a in own]
   try:
     with initialize_config_dir(config_dir=configs_dir(), version_base=None):
       node = hydra_compose('studies', overrides=own)

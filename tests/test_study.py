@@ -53,6 +53,20 @@ def test_a_study_folder_refuses_other_results_settings(tmp_path):
     study.open_study(s, tmp_path / 'other')
 
 
+def test_cli_takes_any_study_key_and_refuses_unknown_ones(tmp_path):
+  def study_cli(*args):
+    return subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'study', *args], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=300,
+                          env={**os.environ, 'JAX_PLATFORMS': 'cpu'})
+  # figure6.yaml names no budget: the key is added; 0 is refused before anything runs
+  bad = study_cli('study.budget_s=0', f'study.dir={tmp_path / "st"}')
+  assert bad.returncode == 2 and bad.stderr.strip() == (
+      'mjxevo: error: study.budget_s=0: a number > 0')
+  typo = study_cli('study.budgett_s=10')
+  assert typo.returncode == 2 and 'study.budgett_s: no such key' in typo.stderr
+  assert not (tmp_path / 'st').exists()
+
+
 def test_starts_are_fixed_and_start_zero_is_unperturbed():
   s = study.from_dict({'robust_starts': 8})
   a, b = study.starts_noise(s, 10), study.starts_noise(s, 10)
