@@ -2,8 +2,8 @@
 
     RUN_DIR/checkpoints/gen_00000010/
         state.npz    every leaf of the stacked run state (EvoState: PRNG keys, populations,
-                     generation counters, champions, their fitness and lanes), by its pytree
-                     path
+                     generation counters, champions, their fitness and lanes, the
+                     strategy's state), by its pytree path
         meta.json    format, generation, the run's config.json document (config, hashes),
                      how far metrics.jsonl had been written (lines, bytes, sha256), and
                      shape, dtype and digest of every array
@@ -238,7 +238,9 @@ def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
 # number of the evolution. champion_lane (train.EvoState): 0, robot 0, where the champions
 # were then taken to have scored; it is right again once each seed finds a new champion,
 # and until then `mjxevo eval` may not reproduce that seed's saved fitness exactly.
-ADDED = ('champion_lane',)
+# strategy.* (train.EvoState.strategy): the paper's GA's state after its last tell
+# (strategies/paper_ga.py), which its next tell replaces without reading it.
+ADDED = ('champion_lane', 'strategy.population', 'strategy.fitness', 'strategy.told')
 
 
 def predates(ckpt: Checkpoint) -> list[str]:

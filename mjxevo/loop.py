@@ -29,7 +29,7 @@ from mjxevo.runio import RunError, WriteError
 
 def _champion(x) -> float | None:
   """A seed's champion fitness, or None while it has none: every robot so far diverged,
-  and a diverged robot is never the champion (train.make_advance); None is JSON's null,
+  and a diverged robot is never the champion (strategies/champion.py); None is JSON's null,
   where -inf would make metrics.jsonl invalid JSON."""
   x = float(x)
   return x if np.isfinite(x) else None

@@ -1,9 +1,11 @@
 """The compiled generation and the run loop (§4.1).
 
-One generation — evaluate every genome on MJX, select, mutate — is one jitted function of
-the evolution state. Independent runs (seeds) are vmapped into the same call, so ten
-populations of 200 are 2,000 robots in lockstep; ``run.generations_per_call`` generations
-are scanned inside one call so the host is visited rarely.
+One generation — evaluate every genome on MJX, update the champion, tell the strategy the
+fitness and ask it for the next genomes (strategies/: the paper's GA selects and mutates) —
+is one jitted function of the evolution state. Independent runs (seeds) are vmapped into
+the same call, so ten populations of 200 are 2,000 robots in lockstep;
+``run.generations_per_call`` generations are scanned inside one call so the host is
+visited rarely.
 
 With ``sim.backend=mujoco`` the evaluation runs on the host (CPU MuJoCo, mujoco.batch, every
 seed's population in one threaded batch) and only selection and mutation are jitted; the
@@ -14,30 +16,37 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import NamedTuple, Sequence
+from typing import Any, NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxevo import controllers, distributed, evolution, networks
+from mjxevo import controllers, distributed, networks
 from mjxevo.config import Config, ConfigError
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
+from mjxevo.strategies import champion as champion_lib, paper_ga
+from mjxevo.strategies.base import Strategy
 
 
 class EvoState(NamedTuple):
-  """Everything the next generation needs; one per seed (leading axis when vmapped)."""
+  """Everything the next generation needs; one per seed (leading axis when vmapped).
+
+  The run's bookkeeping (key, generation, champion: strategies/champion.py) around the
+  strategy's state. ``population`` is what the strategy last asked for: the genomes the
+  next generation evaluates. ``strategy`` is the strategy's state after its last ``tell``
+  (a fresh run: after ``init``); checkpoints written before it existed restore it from a
+  fresh state (checkpoint.ADDED), which the paper's GA never reads.
+  """
 
   key: jax.Array
   population: jax.Array  # (P, G)
   generation: jax.Array  # int32: generations completed
-  champion: jax.Array  # (G,) best genome evaluated so far
+  champion: jax.Array  # (G,) best genome evaluated so far (champion.Champion.genome)
   champion_fitness: jax.Array  # float32
-  # int32: the population index (lane) at which the champion scored champion_fitness; 0
-  # while there is none. Kept because a lane's round-off is its own (evaluate_population):
-  # re-simulated elsewhere, even as the elite at robot 0, the champion may score otherwise.
-  champion_lane: jax.Array
+  champion_lane: jax.Array  # int32: the lane it scored at (champion.Champion.lane)
+  strategy: Any = ()
 
 
 class GenMetrics(NamedTuple):
@@ -56,6 +65,7 @@ class Experiment:
   spec: table.RobotSpec
   controller: controllers.Controller
   sim: mjx_rollout.Simulator | mujoco_cpu.CpuSimulator
+  strategy: Strategy | None = None  # None: a controller with nothing to evolve (hand)
 
   @property
   def on_host(self) -> bool:
@@ -73,14 +83,20 @@ def make_experiment(cfg: Config) -> Experiment:
   else:  # several processes: on this one's own device (make_simulator says why)
     device = jax.local_devices()[0] if jax.process_count() > 1 else None
     sim = mjx_rollout.make_simulator(cfg, spec, controller, device=device)
-  return Experiment(cfg, spec, controller, sim)
+  layout = controller.layout
+  strategy = None if layout is None else paper_ga.from_config(cfg.evolution, layout)
+  return Experiment(cfg, spec, controller, sim, strategy)
 
 
 def init_state(exp: Experiment, seed: int) -> EvoState:
+  """Seed ``seed``'s run: PRNGKey(seed) split into the strategy's init key and the run key."""
   key = jax.random.PRNGKey(seed)
   k_init, key = jax.random.split(key)
-  pop = exp.controller.init(k_init, exp.cfg.evolution.population)
-  return EvoState(key, pop, jnp.int32(0), pop[0], jnp.float32(-jnp.inf), jnp.int32(0))
+  s = exp.strategy.init(k_init, exp.cfg.evolution.population)
+  # The first ask's key is folded from init's, so the run key is split as before there was a
+  # strategy (the paper's GA draws nothing in its first ask: its init is the generation).
+  pop = exp.strategy.ask(jax.random.fold_in(k_init, 1), s)
+  return EvoState(key, pop, jnp.int32(0), *champion_lib.init(pop), s)
 
 
 def init_states(exp: Experiment) -> EvoState:
@@ -89,29 +105,21 @@ def init_states(exp: Experiment) -> EvoState:
 
 
 def make_advance(exp: Experiment):
-  """One seed's selection and mutation (§4.1), given its population's fitness."""
-  e = exp.cfg.evolution
-  types = jnp.asarray(exp.controller.param_types)
-  params = evolution.EvolutionParams(e.sigma, e.mutation_prob)
+  """One seed's generation after its population's evaluation: the champion updated
+  (strategies/champion.py), then the strategy told the fitness and asked for the next
+  genomes (the paper's GA: selection and mutation, §4.1). One key split per generation."""
+  strategy = exp.strategy
 
   def advance(state: EvoState, fit: jax.Array, diverged: jax.Array):
-    key, k_next = jax.random.split(state.key)
-    i = jnp.argmax(fit)
-    # A diverged robot scores 0 but is never the champion, even when all of them diverge.
-    alive = jnp.where(diverged, -jnp.inf, fit)
-    j = jnp.argmax(alive)
-    better = alive[j] > state.champion_fitness
-    champion = jnp.where(better, state.population[j], state.champion)
-    champion_fitness = jnp.where(better, alive[j], state.champion_fitness)
-    # Where it scored that: the elite (robot 0) from the next generation on, it replaces
-    # the saved score only by beating it there.
-    champion_lane = jnp.where(better, j, state.champion_lane).astype(jnp.int32)
-    pop = evolution.next_population(k_next, state.population, fit, types, params,
-                                    tournament_size=e.tournament, elitism=e.elitism)
-    metrics = GenMetrics(fit[i], jnp.mean(fit), jnp.std(fit),
-                         jnp.sum(diverged).astype(jnp.int32), champion_fitness)
-    return EvoState(key, pop, state.generation + 1, champion, champion_fitness,
-                    champion_lane), metrics
+    key, k_ask = jax.random.split(state.key)
+    champ = champion_lib.update(
+        champion_lib.Champion(state.champion, state.champion_fitness, state.champion_lane),
+        state.population, fit, diverged)
+    told = strategy.tell(state.strategy, state.population, fit, diverged)
+    pop = strategy.ask(k_ask, told)
+    metrics = GenMetrics(fit[jnp.argmax(fit)], jnp.mean(fit), jnp.std(fit),
+                         jnp.sum(diverged).astype(jnp.int32), champ.fitness)
+    return EvoState(key, pop, state.generation + 1, *champ, told), metrics
 
   return advance
 
@@ -160,6 +168,19 @@ def champion_lanes(cfg: Config, robots: Sequence[int]) -> tuple[int, list[int]]:
   b = chunks.shape[1]
   where = {int(r): j % b for j, r in enumerate(chunks.reshape(-1))}
   return b, [where[s * p + int(r)] for s, r in enumerate(robots)]
+
+
+def evaluate_batch(exp: Experiment, genomes: jax.Array) -> mjx_rollout.Outcome:
+  """Outcome (fitness §3.5, diverged, final position) of each of (n, G) ``genomes``: their
+  episodes stepped on MJX as one vmapped batch; pure and jittable (``mjxevo.evaluate_batch``).
+
+  The training step cuts its robots into ``run.eval_chunks`` batches (evaluate_population);
+  this is one batch, whose lanes round as lanes of an n-robot batch do.
+  """
+  if exp.on_host:
+    raise ConfigError('sim.backend=mujoco steps episodes on the host; evaluate_batch runs '
+                      'them on MJX (sim.backend=mjx)')
+  return mjx_rollout.evaluate(exp.sim, genomes)
 
 
 def evaluate_population(exp: Experiment, population: jax.Array,

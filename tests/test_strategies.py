@@ -6,10 +6,15 @@ became a strategy: the refactor must reproduce today's runs bit for bit on the C
 import hashlib
 import json
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxevo import cli, loop
+from mjxevo import checkpoint, cli, evolution, loop, networks, symmetry
+from mjxevo.config import CellSystemConfig
+from mjxevo.robots.table import leg_names
+from mjxevo.strategies import champion, paper_ga
 
 # Short trainings whose metrics, champions and final populations are pinned.
 RUNS = {
@@ -119,6 +124,85 @@ def digests(name: str, tmp_path) -> dict:
                                   for n in RUNS])
 def test_paper_ga_reproduces_the_runs_recorded_before_the_strategy_protocol(name, tmp_path):
   assert digests(name, tmp_path) == PINNED[name]
+
+
+def _as_written_before_strategies(ckpt_dir):
+  """Rewrites a checkpoint as mjxevo wrote it before EvoState.strategy: without its leaves."""
+  with np.load(ckpt_dir / 'state.npz') as z:
+    arrays = {k: z[k] for k in z.files if not k.startswith('strategy.')}
+  assert sorted(arrays) == sorted(OLD_LEAVES)
+  np.savez(ckpt_dir / 'state.npz', **arrays)
+  meta = json.loads((ckpt_dir / 'meta.json').read_text())
+  meta['arrays'] = {k: v for k, v in meta['arrays'].items() if k in arrays}
+  data = json.dumps(meta, indent=1).encode()
+  (ckpt_dir / 'meta.json').write_bytes(data)
+  (ckpt_dir / 'COMMITTED').write_bytes(_sha(data).encode())
+
+
+def test_a_checkpoint_from_before_the_strategy_state_resumes_to_the_pinned_run(tmp_path):
+  """Old checkpoints hold no strategy state; the GA's tell never reads it, so a resume from
+  one ends exactly as the run recorded before the change."""
+  quiet = dict(log=lambda *a, **k: None)
+  base = RUNS['flat-modular'] + SMALL
+  loop.run(cli.compose(base + ['generations=2']), tmp_path, **quiet)
+  _as_written_before_strategies(checkpoint.latest(tmp_path).path)
+  assert checkpoint.predates(checkpoint.latest(tmp_path)) == [
+      'strategy.population', 'strategy.fitness', 'strategy.told']
+  loop.run(cli.compose(base + ['generations=3', 'resume=true']), tmp_path, **quiet)
+  assert {'.': _digest(tmp_path)} == PINNED['flat-modular']
+
+
+# ---------------------------------------------------------------------------- no simulation
+
+
+@pytest.fixture(scope='module')
+def layout():
+  system = symmetry.from_config(CellSystemConfig(), leg_names(4))
+  return networks.make_layout(system, leg_names(4), 1, 2, True)
+
+
+def test_paper_ga_first_ask_is_the_init_of_section_4_1(layout):
+  ga = paper_ga.paper_ga(layout, init_weight=2.0)
+  state = ga.init(jax.random.PRNGKey(3), 8)
+  want = networks.init_genomes(jax.random.PRNGKey(3), layout, 8, 2.0)
+  for k in (0, 1):  # the first generation draws nothing from ask's key
+    np.testing.assert_array_equal(ga.ask(jax.random.PRNGKey(k), state), want)
+  types = layout.param_types()
+  assert np.all(np.abs(np.asarray(want)[:, types == networks.WEIGHT]) <= 2.0)
+  np.testing.assert_array_equal(np.asarray(want)[:, types == networks.BIAS], 0.0)
+  np.testing.assert_array_equal(np.asarray(want)[:, types == networks.SLOPE], 1.0)
+
+
+def test_paper_ga_ask_after_tell_is_next_population_and_tell_forgets(layout):
+  ga = paper_ga.paper_ga(layout, tournament=2, elitism=1, sigma=0.2, prob=0.5)
+  genomes = jax.random.normal(jax.random.PRNGKey(0), (8, layout.genome_size))
+  fit = jnp.arange(8.0)[::-1] % 5
+  div = jnp.zeros(8, bool).at[2].set(True)
+  k = jax.random.PRNGKey(7)
+  a = ga.tell(ga.init(jax.random.PRNGKey(1), 8), genomes, fit, div)
+  b = ga.tell(ga.init(jax.random.PRNGKey(2), 8), genomes, fit, ~div)  # other state, flags
+  types, params = jnp.asarray(layout.param_types()), evolution.EvolutionParams(0.2, 0.5)
+  want = evolution.next_population(k, genomes, fit, types, params)
+  # Compiled, noise may be fused otherwise than op by op (1 ulp): compared compiled alike.
+  jitted = jax.jit(lambda k, g, f: evolution.next_population(k, g, f, types, params))(
+      k, genomes, fit)
+  for state in (a, b):
+    np.testing.assert_array_equal(ga.ask(k, state), want)
+    np.testing.assert_array_equal(jax.jit(ga.ask)(k, state), jitted)
+  np.testing.assert_array_equal(want[0], genomes[3])  # elitism 1: the fittest (4.0), unchanged
+
+
+def test_champion_is_the_best_non_diverged_and_keeps_its_lane_on_ties():
+  g = jnp.arange(12.0).reshape(4, 3)
+  c = champion.init(g)
+  assert c.fitness == -jnp.inf and c.lane == 0
+  all_diverged = champion.update(c, g, jnp.zeros(4), jnp.ones(4, bool))
+  assert all_diverged.fitness == -jnp.inf  # a diverged robot is never the champion
+  c = champion.update(c, g, jnp.array([1.0, 5.0, 3.0, 9.0]), jnp.array([0, 0, 0, 1], bool))
+  assert (float(c.fitness), int(c.lane)) == (5.0, 1)
+  np.testing.assert_array_equal(c.genome, g[1])
+  same = champion.update(c, g[::-1], jnp.array([5.0, 0, 0, 0]), jnp.zeros(4, bool))
+  assert int(same.lane) == 1 and np.array_equal(same.genome, g[1])  # equal is not better
 
 
 if __name__ == '__main__':  # records PINNED (run on the commit whose numbers are the truth)

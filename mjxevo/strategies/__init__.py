@@ -1,0 +1,6 @@
+"""Evolution strategies: the init/ask/tell protocol (base.py), the paper's GA (paper_ga.py)
+and the champion tracking every strategy shares (champion.py)."""
+from mjxevo.strategies import base, champion, paper_ga
+from mjxevo.strategies.base import Strategy
+
+__all__ = ['Strategy', 'base', 'champion', 'paper_ga']
