@@ -238,9 +238,10 @@ def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
 # number of the evolution. champion_lane (train.EvoState): 0, robot 0, where the champions
 # were then taken to have scored; it is right again once each seed finds a new champion,
 # and until then `mjxevo eval` may not reproduce that seed's saved fitness exactly.
-# strategy.* (train.EvoState.strategy): the paper's GA's state after its last tell
-# (strategies/paper_ga.py), which its next tell replaces without reading it.
-ADDED = ('champion_lane', 'strategy.population', 'strategy.fitness', 'strategy.told')
+ADDED = ('champion_lane',)
+# Likewise, but silently: the paper's GA's state after its last tell (train.EvoState.strategy,
+# strategies/paper_ga.py), which its next tell replaces without reading it.
+UNREAD = ('strategy.population', 'strategy.fitness', 'strategy.told')
 
 
 def predates(ckpt: Checkpoint) -> list[str]:
@@ -252,8 +253,8 @@ def restore(ckpt: Checkpoint, template):
   """The saved state, as arrays shaped, typed and placed like the leaves of ``template``.
 
   ``template`` is a freshly initialised state of the current config (train.init_states):
-  a leaf missing (but one of ``ADDED``), extra, or of another shape (a genome of the wrong
-  size) raises RunError.
+  a leaf missing (but one of ``ADDED`` or ``UNREAD``), extra, or of another shape (a genome
+  of the wrong size) raises RunError.
   """
   path, spec = ckpt.path, ckpt.meta['arrays']
   try:
@@ -264,7 +265,7 @@ def restore(ckpt: Checkpoint, template):
   except Exception as e:  # truncated zip, bad header, …
     raise _corrupt(path, f'state.npz unreadable: {type(e).__name__}') from None
   names = [n for n, _ in _leaves(template)]
-  absent = [n for n in names if n in ADDED and n not in saved and n not in spec]
+  absent = [n for n in names if n in ADDED + UNREAD and n not in saved and n not in spec]
   held = sorted(set(names) - set(absent))
   if sorted(saved) != held or sorted(spec) != held:
     raise RunError(f'checkpoint {path}: holds {", ".join(sorted(saved))}; this mjxevo needs '
