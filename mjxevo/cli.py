@@ -56,16 +56,28 @@ def to_config(cfg_node):
   return config.from_dict(OmegaConf.to_container(cfg_node, resolve=True))
 
 
-def compose(overrides: list[str]):
-  """Hydra's compose API, for commands that take overrides but are not Hydra apps."""
+def compose_config(overrides: list[str]):
+  """The validated Config of ``mjxevo train OVERRIDES...`` (configs/: groups, experiments and
+  presets applied), through Hydra's compose API; the library's ``mjxevo.compose``.
+
+  A bad override raises config.ConfigError with the one line the command would print.
+  """
   from hydra import compose as hydra_compose, initialize_config_dir
   from hydra.errors import HydraException
   from omegaconf.errors import OmegaConfBaseException
+  from mjxevo.config import ConfigError
   try:
     with initialize_config_dir(config_dir=configs_dir(), version_base=None):
-      return to_config(hydra_compose('config', overrides=overrides))
+      return to_config(hydra_compose('config', overrides=list(overrides)))
   except (HydraException, OmegaConfBaseException) as e:
-    fail(' '.join(str(e).split()).split(' Config search path')[0])
+    raise ConfigError(' '.join(str(e).split()).split(' Config search path')[0]) from None
+
+
+def compose(overrides: list[str]):
+  """compose_config, for commands that take overrides but are not Hydra apps: a bad
+  override ends the command with its one line (exit 2)."""
+  try:
+    return compose_config(overrides)
   except _user_errors() as e:
     fail(str(e))
 
