@@ -346,7 +346,9 @@ def test_mjx_resume_of_a_checkpoint_from_before_champion_lanes(mjx_reference, tm
   ck = checkpoint.latest(run_dir)
   with np.load(ck.path / 'state.npz') as z:
     arrays = dict(z)
-  before = collections.namedtuple('EvoState', [k for k in arrays if k != 'champion_lane'])
+  # Then there was no strategy state either (EvoState.strategy, checkpoint.UNREAD).
+  before = collections.namedtuple('EvoState', [k for k in arrays if k != 'champion_lane'
+                                               and not k.startswith('strategy.')])
   checkpoint.save(run_dir, before(**{k: arrays[k] for k in before._fields}), generation=2,
                   config_doc=ck.meta['run'], metrics=ck.meta['metrics'], keep=2)
   champs = runio.load_champions(run_dir)
