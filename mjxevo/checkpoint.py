@@ -2,8 +2,8 @@
 
     RUN_DIR/checkpoints/gen_00000010/
         state.npz    every leaf of the stacked run state (EvoState: PRNG keys, populations,
-                     generation counters, champions, their fitness and lanes), by its pytree
-                     path
+                     generation counters, champions, their fitness and lanes, the
+                     strategy's state), by its pytree path
         meta.json    format, generation, the run's config.json document (config, hashes),
                      how far metrics.jsonl had been written (lines, bytes, sha256), and
                      shape, dtype and digest of every array
@@ -239,6 +239,9 @@ def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
 # were then taken to have scored; it is right again once each seed finds a new champion,
 # and until then `mjxevo eval` may not reproduce that seed's saved fitness exactly.
 ADDED = ('champion_lane',)
+# Likewise, but silently: the paper's GA's state after its last tell (train.EvoState.strategy,
+# strategies/paper_ga.py), which its next tell replaces without reading it.
+UNREAD = ('strategy.population', 'strategy.fitness', 'strategy.told')
 
 
 def predates(ckpt: Checkpoint) -> list[str]:
@@ -250,8 +253,8 @@ def restore(ckpt: Checkpoint, template):
   """The saved state, as arrays shaped, typed and placed like the leaves of ``template``.
 
   ``template`` is a freshly initialised state of the current config (train.init_states):
-  a leaf missing (but one of ``ADDED``), extra, or of another shape (a genome of the wrong
-  size) raises RunError.
+  a leaf missing (but one of ``ADDED`` or ``UNREAD``), extra, or of another shape (a genome
+  of the wrong size) raises RunError.
   """
   path, spec = ckpt.path, ckpt.meta['arrays']
   try:
@@ -262,7 +265,7 @@ def restore(ckpt: Checkpoint, template):
   except Exception as e:  # truncated zip, bad header, …
     raise _corrupt(path, f'state.npz unreadable: {type(e).__name__}') from None
   names = [n for n, _ in _leaves(template)]
-  absent = [n for n in names if n in ADDED and n not in saved and n not in spec]
+  absent = [n for n in names if n in ADDED + UNREAD and n not in saved and n not in spec]
   held = sorted(set(names) - set(absent))
   if sorted(saved) != held or sorted(spec) != held:
     raise RunError(f'checkpoint {path}: holds {", ".join(sorted(saved))}; this mjxevo needs '
