@@ -10,6 +10,7 @@
                                       both halves' champions of generation 25, re-evaluated
                                       on ``robust_starts`` perturbed starts (robust_eval)
     STUDY/hand/<experiment>.npz       the hand-designed controller (§3.2) on the same starts
+    STUDY/hand/<experiment>.config.json   its config (the experiment's robot, terrain, sim)
 
 Each experiment (§4.2–4.5) is one ``controller=pair`` job: the modular (§3.4) and the
 non-modular (§3.3) controller evolved side by side in one compiled generation, the fastest
@@ -322,6 +323,8 @@ def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path
   fit, div, final_xy, t, angles, xy = _simulate(exp, np.zeros((1, 0), np.float32), s, 1)
   path = hand_path(root, experiment)
   runio.ensure_dir(path.parent)
+  # The experiment's settings (robot, terrain, sim) for the report, before any job has run.
+  _write_json(path.with_suffix('.config.json'), runio.config_doc(hand))
   runio.atomic_write_bytes(path, _npz_bytes(
       fitness=fit[0], diverged=div[0], final_xy=final_xy[0], time=t, angles=angles, xy=xy,
       **_meta(exp, s)))

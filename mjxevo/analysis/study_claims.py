@@ -145,6 +145,8 @@ def load_study(root: Path) -> Study:
     for c in spec['controllers']:
       champion[e, c], done[e, c] = _champion_table(root / 'jobs' / e / c)
     cfg_path = root / 'jobs' / e / spec['controllers'][0] / 'config.json'
+    if not cfg_path.is_file():  # no job yet: the hand-designed controller's, same robot
+      cfg_path = root / 'hand' / f'{e}.config.json'
     doc = runio.read_json(cfg_path) if cfg_path.is_file() else {}
     configs[e] = doc.get('config', {}) if isinstance(doc, dict) else {}
     robust[e] = {}
