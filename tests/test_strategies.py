@@ -27,7 +27,7 @@ RUNS = {
 }
 SMALL = ['seeds=[0,1]', 'population=8', 'generations=3', 'sim.episode_s=0.3',
          'run.progress=false']
-DEFAULT = ('flat-modular', 'flat-pair')  # the rest are marked slow
+DEFAULT = ('flat-modular',)  # the rest are marked slow (the pair's bits: tests/test_pair.py)
 # The run state's leaves before EvoState.strategy, which the digest of a checkpoint covers.
 OLD_LEAVES = ('key', 'population', 'generation', 'champion', 'champion_fitness', 'champion_lane')
 
