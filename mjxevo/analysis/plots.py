@@ -246,6 +246,24 @@ def learning_curves(run_dirs: Sequence[Path], out: Path, *args, **kw) -> Path:
   return save(learning_curves_figure(run_dirs, *args, **kw), out)
 
 
+def fitness_axes(ax, title: str, legend_loc: str = 'best', legend_size: int = 7):
+  """The labels, grid and legend of a panel of champion fitness against generation."""
+  ax.set_title(title)
+  ax.set_xlabel('generation')
+  ax.set_ylabel('champion fitness (m)')
+  ax.grid(True, alpha=0.3)
+  ax.legend(loc=legend_loc, fontsize=legend_size)
+
+
+def finish_panels(fig, axes, used: int, head: str, fontsize: int = 10):
+  """Hides the panels after the first ``used``, titles and lays out the figure."""
+  for ax in axes[used:]:
+    ax.set_visible(False)
+  fig.suptitle(head, fontsize=fontsize, wrap=True)
+  fig.tight_layout()
+  fig.mjxevo_title = head
+
+
 def learning_curves_figure(run_dirs: Sequence[Path],
                            hand: float | Mapping[str, float] | None = None,
                            names: Sequence[str] | None = None, title: str | None = None):
@@ -275,17 +293,9 @@ def learning_curves_figure(run_dirs: Sequence[Path],
     if value is not None:
       ax.axhline(value, color=CONTROLLER_COLORS['hand'], ls='--', lw=1.5,
                  label=f'hand-designed ({value:.2f})')
-    ax.set_title(experiment)
-    ax.set_xlabel('generation')
-    ax.set_ylabel('champion fitness (m)')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='lower right', fontsize=8)
-  for ax in axes[len(experiments):]:
-    ax.set_visible(False)
+    fitness_axes(ax, experiment, legend_loc='lower right', legend_size=8)
   head = title or f'Champion fitness, mean ± std over seeds — runs: {", ".join(names)}'
-  fig.suptitle(head, fontsize=10, wrap=True)
-  fig.tight_layout()
-  fig.mjxevo_title = head
+  finish_panels(fig, axes, len(experiments), head, fontsize=10)
   fig.mjxevo_description = 'runs: ' + ', '.join(
       f'{n} ({Path(d)})' for n, d in zip(names, run_dirs))
   return fig

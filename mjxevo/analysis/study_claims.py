@@ -311,14 +311,22 @@ def _need(study, experiment, generation, *controllers):
   return out
 
 
-def greater(study, experiment, generation, a='modular', b='nonmodular') -> Cell:
-  """'a > b' on one experiment (RULES['greater'])."""
+def _compare(study, experiment, generation, a, b):
+  """(p, direction, median of a, median of b) of a against b over their robust medians
+  (two-sided Mann–Whitney U), or the unmeasured Cell that says why not."""
   got = _need(study, experiment, generation, a, b)
   if isinstance(got, Cell):
     return got
-  xa, xb = got
-  p, direction = mwu(xa, xb)
-  ma, mb = _median(xa), _median(xb)
+  p, direction = mwu(*got)
+  return p, direction, _median(got[0]), _median(got[1])
+
+
+def greater(study, experiment, generation, a='modular', b='nonmodular') -> Cell:
+  """'a > b' on one experiment (RULES['greater'])."""
+  got = _compare(study, experiment, generation, a, b)
+  if isinstance(got, Cell):
+    return got
+  p, direction, ma, mb = got
   verdict = 'not reproduced'
   if p < ALPHA:
     verdict = 'reproduced' if direction > 0 else 'reversed'
@@ -327,11 +335,10 @@ def greater(study, experiment, generation, a='modular', b='nonmodular') -> Cell:
 
 
 def _approx(study, experiment, generation, a='nonmodular', b='hand') -> Cell:
-  got = _need(study, experiment, generation, a, b)
+  got = _compare(study, experiment, generation, a, b)
   if isinstance(got, Cell):
     return got
-  p, _ = mwu(*got)
-  ma, mb = _median(got[0]), _median(got[1])
+  p, _, ma, mb = got
   rel = abs(ma - mb) / abs(mb) if mb else math.inf
   verdict = 'reproduced' if p >= ALPHA and rel <= NEAR else 'not reproduced'
   return Cell(verdict, p, {a: ma, b: mb, 'relative_difference': rel},
@@ -339,11 +346,10 @@ def _approx(study, experiment, generation, a='nonmodular', b='hand') -> Cell:
 
 
 def _four_times(study, experiment, generation) -> Cell:
-  got = _need(study, experiment, generation, 'modular', 'nonmodular')
+  got = _compare(study, experiment, generation, 'modular', 'nonmodular')
   if isinstance(got, Cell):
     return got
-  p, direction = mwu(*got)
-  mm, mn = _median(got[0]), _median(got[1])
+  p, direction, mm, mn = got
   r = ratio(mm, mn)
   verdict = 'not reproduced'
   if RATIO_4X[0] <= r <= RATIO_4X[1]:
@@ -355,11 +361,10 @@ def _four_times(study, experiment, generation) -> Cell:
 
 
 def _slightly_above(study, experiment, generation) -> Cell:
-  got = _need(study, experiment, generation, 'modular', 'hand')
+  got = _compare(study, experiment, generation, 'modular', 'hand')
   if isinstance(got, Cell):
     return got
-  p, direction = mwu(*got)
-  mm, mh = _median(got[0]), _median(got[1])
+  p, direction, mm, mh = got
   rel = (mm - mh) / abs(mh) if mh else math.inf
   verdict = 'not reproduced'
   if (p < ALPHA and direction > 0) or 0 <= rel <= NEAR:

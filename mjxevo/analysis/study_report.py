@@ -90,17 +90,9 @@ def figure6(study: sc.Study, out: Path) -> Path:
       ax.axhline(med, color='black', lw=1.5, label=f'hand-designed (median {med:.2f})')
       ax.axhspan(q25, q75, color='black', alpha=0.1, lw=0)
     ax.set_xlim(0, n_gen)
-    ax.set_title(f'({_letter(i, e)}) {e}')
-    ax.set_xlabel('generation')
-    ax.set_ylabel('champion fitness (m)')
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc='best', fontsize=7)
-  for ax in axes[len(exps):]:
-    ax.set_visible(False)
+    plots.fitness_axes(ax, f'({_letter(i, e)}) {e}')
   head = f'Figure 6 — study {study.spec.get("name", "")}: mean ± std over seeds'
-  fig.suptitle(head, fontsize=11)
-  fig.tight_layout()
-  fig.mjxevo_title = head
+  plots.finish_panels(fig, axes, len(exps), head, fontsize=11)
   return plots.save(fig, out)
 
 
