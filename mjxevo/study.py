@@ -249,24 +249,40 @@ def starts_noise(s: StudyConfig, nv: int) -> np.ndarray:
   return noise.astype(np.float32)
 
 
-def _simulate(exp, genomes: np.ndarray, s: StudyConfig, copies: int):
-  """Every genome on the study's starts: (fitness, diverged, final_xy) as (n, S[, 2]), and
-  start 0's trajectory of each genome (time, angles (n, T, legs, joints), xy (n, T, 2))."""
+_EVALUATORS: dict = {}
+
+
+def _evaluator(cfg: Config, record_every: int):
+  """(Experiment, jitted mjx_rollout.from_starts) of ``cfg``, built and traced once per
+  process: a piece re-evaluates the champions of several generations of one job."""
+  key = (cfg.results_hash(), record_every)
+  if key not in _EVALUATORS:
+    import jax
+    from mjxevo import train
+    from mjxevo.sim import mjx_rollout
+    exp = train.make_experiment(cfg)
+    _EVALUATORS[key] = exp, jax.jit(
+        lambda g, dq, k: mjx_rollout.from_starts(exp.sim, g, dq, k, record_every))
+  return _EVALUATORS[key]
+
+
+def _simulate(cfg: Config, genomes: np.ndarray, s: StudyConfig, copies: int):
+  """Every genome on the study's starts under ``cfg``: (fitness, diverged, final_xy) as
+  (n, S[, 2]), and start 0's trajectory of each genome (time, angles (n, T, legs, joints),
+  xy (n, T, 2)); and the Experiment."""
   import jax
   import jax.numpy as jnp
-  from mjxevo.sim import mjx_rollout
-  sim = exp.sim
-  nv = int(sim.data0.qvel.shape[0])
+  exp, fn = _evaluator(cfg, s.record_every)
+  nv = int(exp.sim.data0.qvel.shape[0])
   noise = starts_noise(s, nv)
   S = s.robust_starts
   batch = np.repeat(np.asarray(genomes, np.float32), S, axis=0)
   dqvel = np.tile(noise, (copies, 1))
   keep = np.arange(copies) * S
-  fn = jax.jit(lambda g, dq, k: mjx_rollout.from_starts(sim, g, dq, k, s.record_every))
   traj = jax.tree.map(np.asarray, fn(jnp.asarray(batch), jnp.asarray(dqvel), jnp.asarray(keep)))
   out = traj.outcome
   return (out.fitness.reshape(copies, S), out.diverged.reshape(copies, S),
-          out.final_xy.reshape(copies, S, 2), traj.time, traj.angles, traj.qpos[..., :2])
+          out.final_xy.reshape(copies, S, 2), traj.time, traj.angles, traj.qpos[..., :2]), exp
 
 
 def _meta(exp, s: StudyConfig) -> dict:
@@ -281,10 +297,10 @@ def robust_eval(s: StudyConfig, root: Path, experiment: str, generation: int, jo
   """Both halves' champions of ``generation`` (history/), each on the study's starts, in
   one batch in the non-modular genome space (as the pair trains them); written to
   robust/<experiment>/gNNNN.npz. Returns its path."""
-  from mjxevo import networks, train
+  from mjxevo import networks
   halves = config_lib.pair_halves(job)
-  exps = [train.make_experiment(h) for h in halves]
-  host = exps[CONTROLLERS.index('nonmodular')]
+  exps = [_evaluator(h, s.record_every)[0] for h in halves]  # built once per process
+  host = halves[CONTROLLERS.index('nonmodular')]
   genomes, controllers, seeds, saved = [], [], [], []
   for c, e in zip(CONTROLLERS, exps):
     champs = _load_history(history_path(root, experiment, c, generation),
@@ -294,13 +310,13 @@ def robust_eval(s: StudyConfig, root: Path, experiment: str, generation: int, jo
     seeds += champs['seeds'].tolist()
     saved += champs['fitness'].tolist()
   genomes = np.concatenate(genomes)
-  fit, div, final_xy, t, angles, xy = _simulate(host, genomes, s, len(genomes))
+  (fit, div, final_xy, t, angles, xy), host_exp = _simulate(host, genomes, s, len(genomes))
   path = robust_path(root, experiment, generation)
   runio.ensure_dir(path.parent)
   runio.atomic_write_bytes(path, _npz_bytes(
       generation=np.int64(generation), controllers=np.asarray(controllers),
       seeds=np.asarray(seeds, np.int64), saved=np.asarray(saved, np.float32), fitness=fit,
-      diverged=div, final_xy=final_xy, time=t, angles=angles, xy=xy, **_meta(host, s)))
+      diverged=div, final_xy=final_xy, time=t, angles=angles, xy=xy, **_meta(host_exp, s)))
   return path
 
 
@@ -318,9 +334,7 @@ def _load_history(path: Path, genome_size: int) -> dict:
 
 def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path:
   """The hand-designed controller on the study's starts: hand/<experiment>.npz."""
-  from mjxevo import train
-  exp = train.make_experiment(hand)
-  fit, div, final_xy, t, angles, xy = _simulate(exp, np.zeros((1, 0), np.float32), s, 1)
+  (fit, div, final_xy, t, angles, xy), exp = _simulate(hand, np.zeros((1, 0), np.float32), s, 1)
   path = hand_path(root, experiment)
   runio.ensure_dir(path.parent)
   # The experiment's settings (robot, terrain, sim) for the report, before any job has run.
@@ -417,11 +431,11 @@ def run(s: StudyConfig, jobs: dict[str, Config], hands: dict[str, Config], root:
   t0 = clock()
   deadline = t0 + s.budget_s
   root = Path(root)
-  open_study(s, root)
   for e, cfg in jobs.items():
     if cfg.sim.backend != 'mjx':
       raise ConfigError(f'sim.backend={cfg.sim.backend}: a study runs on MJX (its robust '
                         'evaluation batches perturbed starts); leave sim.backend=mjx')
+  open_study(s, root)
   record = {'started': _now(), 'ended': None, 'budget_s': s.budget_s, 'wall_s': 0.0,
             **environment(), 'jobs': [], 'stopped': 'running'}
   pieces = _Pieces(root, record)
