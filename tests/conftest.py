@@ -8,7 +8,28 @@ import os
 os.environ.setdefault('JAX_PLATFORMS', 'cpu')
 os.environ.setdefault('MUJOCO_GL', 'osmesa')
 
+import atexit  # noqa: E402
+import shutil  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
+
+
+def _session_compilation_cache() -> None:
+  """One JAX persistent compilation cache for the whole test session, fresh each session,
+  inherited by every subprocess the tests start (the CLI, resumes, a second process): a
+  program that one process compiled another one loads instead of compiling it again. The
+  cache holds XLA's executables keyed by their whole program and options, so results do not
+  change (tests/test_resume.py resumes in new processes through it). A cache directory the
+  caller set is kept; the session's own is removed at exit."""
+  if 'JAX_COMPILATION_CACHE_DIR' not in os.environ:
+    path = tempfile.mkdtemp(prefix='mjxevo-jaxcache-')
+    atexit.register(shutil.rmtree, path, ignore_errors=True)
+    os.environ['JAX_COMPILATION_CACHE_DIR'] = path
+  os.environ.setdefault('JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS', '0')
+  os.environ.setdefault('JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES', '0')
+
+
+_session_compilation_cache()
 
 import pytest  # noqa: E402
 
