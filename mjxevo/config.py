@@ -18,6 +18,8 @@ import re
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
+from mjxevo import fitness
+
 
 class ConfigError(ValueError):
   """A user's configuration mistake; its message is one line meant for the user."""
@@ -98,7 +100,9 @@ class SimConfig:
   broadphase: str = 'walls'  # 'walls' | 'mjx'
   integrator: str = 'implicitfast'  # 'euler' | 'implicitfast'
   cone: str = 'pyramidal'
-  fitness: str = 'final'  # 'final': Chebyshev distance at the end; 'max': over the episode
+  # A name of fitness.FITNESSES: 'final' (the Chebyshev distance at the end), 'max' (its
+  # maximum over the episode), or one a user registered (fitness.register).
+  fitness: str = 'final'
   diverge_speed: float = 100.0  # |qvel| beyond this (or NaN/inf) marks a robot diverged
   diverge_height: float = 10.0  # |z| of the body beyond this marks it diverged
   unroll: int = 1  # lax.scan unroll of the step loop (speed only)
@@ -573,7 +577,8 @@ def validate(cfg: Config) -> Config:
          "allowed: 'euler', 'implicitfast'")
   _check(s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone,
          "allowed: 'pyramidal', 'elliptic'")
-  _check(s.fitness in ('final', 'max'), 'sim.fitness', s.fitness, "allowed: 'final', 'max'")
+  _check(s.fitness in fitness.FITNESSES, 'sim.fitness', s.fitness,
+         'allowed: ' + ', '.join(map(repr, fitness.FITNESSES)))
   if s.backend == 'mjx' and s.linesearch == 'exact':  # its cost is piecewise quadratic only so
     _check(s.solver == 'newton', 'sim.solver', s.solver,
            "sim.linesearch=exact needs 'newton' (or set sim.linesearch=mjx)")

@@ -37,6 +37,7 @@ class Controller:
   prepare: Callable[[jax.Array], Any]  # genome -> params pytree
   act: Callable[[Any, jax.Array, jax.Array], jax.Array]  # (params, t, angles (L,J)) -> (L·J,)
   layout: networks.Layout | None = None
+  max_speed: float | None = None  # a network's commands span ±max_speed rad/s (robot.max_speed)
 
 
 def joint_ranges(cfg: Config, spec: RobotSpec):
@@ -74,6 +75,7 @@ def network_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem
       prepare=lambda g: networks.build(layout, g),
       act=act,
       layout=layout,
+      max_speed=vmax,
   )
 
 

@@ -26,6 +26,7 @@ from mjxevo import controllers, distributed, networks
 from mjxevo.config import Config, ConfigError
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
+from mjxevo.sim.episode import EpisodeSpec
 from mjxevo.strategies import champion as champion_lib, paper_ga
 from mjxevo.strategies.base import Strategy
 
@@ -78,11 +79,12 @@ def make_experiment(cfg: Config) -> Experiment:
   spec = table.build(cfg.robot, cfg.terrain, dt=s.dt, solver=s.solver, iterations=s.iterations,
                      ls_iterations=s.ls_iterations, integrator=s.integrator, cone=s.cone)
   controller = controllers.make_controller(cfg, spec)
+  episode = EpisodeSpec.from_config(cfg)
   if s.backend == 'mujoco':
-    sim = mujoco_cpu.make_simulator(cfg, spec, controller)
+    sim = mujoco_cpu.make_simulator(episode, spec, controller)
   else:  # several processes: on this one's own device (make_simulator says why)
     device = jax.local_devices()[0] if jax.process_count() > 1 else None
-    sim = mjx_rollout.make_simulator(cfg, spec, controller, device=device)
+    sim = mjx_rollout.make_simulator(episode, spec, controller, device=device)
   layout = controller.layout
   strategy = None if layout is None else paper_ga.from_config(cfg.evolution, layout)
   return Experiment(cfg, spec, controller, sim, strategy)

@@ -44,7 +44,7 @@ def reference(exp) -> mujoco_cpu.CpuSimulator:
   """CPU MuJoCo on the same robot at MuJoCo's default solver settings."""
   m = table.compile_model(exp.spec)
   m.opt.iterations, m.opt.ls_iterations = REF_ITERATIONS, REF_LS_ITERATIONS
-  return mujoco_cpu.make_simulator(exp.cfg, exp.spec, exp.controller, m)
+  return mujoco_cpu.make_simulator(exp.sim.episode, exp.spec, exp.controller, m)
 
 
 def make_exp(kind='modular', episode_s=5.0, **sim):
@@ -156,7 +156,7 @@ def test_float64_step_tracks_c_engine_over_an_episode():
   """In float64 the step is the C step: 5 s of a random genome stay within 1e-9 of mj_step
   (measured 1e-12), where float32 parts at 1e-6 within a second."""
   exp = make_exp()
-  cpu = mujoco_cpu.make_simulator(exp.cfg, exp.spec, exp.controller)
+  cpu = mujoco_cpu.make_simulator(exp.sim.episode, exp.spec, exp.controller)
   genome = exp.controller.init(jax.random.PRNGKey(0), 1)
   params = jax.tree.map(np.asarray, jax.vmap(exp.controller.prepare)(genome))
   m = table.compile_model(exp.spec)
@@ -246,9 +246,9 @@ def _noisy_c_fitness(sim: mujoco_cpu.CpuSimulator, genomes, eps: float):
   qpos, qvel, ctrl = b.bind('qpos'), b.bind('qvel'), b.bind('ctrl')
   xy0 = qpos[:, :2].copy()
   rng = np.random.default_rng(0)
-  for k in range(sim.cfg.sim.steps):
+  for k in range(sim.episode.steps):
     qvel[:] += eps * rng.standard_normal(qvel.shape) * (1.0 + np.abs(qvel))
-    ctrl[:] = sim.policy(params, k * sim.cfg.sim.dt, qpos[:, sim.qpos_adr].astype(np.float32))
+    ctrl[:] = sim.policy(params, k * sim.episode.dt, qpos[:, sim.qpos_adr].astype(np.float32))
     b.step()
   return np.abs(qpos[:, :2] - xy0).max(1)
 

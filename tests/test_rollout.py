@@ -66,8 +66,7 @@ def test_diverged_neighbour_does_not_change_others(exp, genomes, outcomes):
 
 def test_absurd_state_is_divergence(exp, genomes):
   """A robot beyond diverge_speed is frozen and scored 0, as a NaN one is."""
-  cfg = exp.cfg.replace(sim=dataclasses.replace(exp.cfg.sim, diverge_speed=1e-3))
-  sim = exp.sim._replace(cfg=cfg)
+  sim = exp.sim._replace(episode=dataclasses.replace(exp.sim.episode, diverge_speed=1e-3))
   o = jax.jit(lambda g: mjx_rollout.evaluate(sim, g))(jnp.asarray(genomes))
   assert np.all(np.asarray(o.diverged)) and np.all(np.asarray(o.fitness) == 0)
 

@@ -1,22 +1,24 @@
-"""Episodes on MJX (§4.1): each genome drives one robot for ``sim.steps`` steps.
+"""Episodes on MJX (§4.1): each genome drives one robot for ``episode.steps`` control steps.
 
-The whole population is stepped in lockstep by ``vmap`` under one ``lax.scan``; nothing
-per step leaves the scan. MJX never checks for divergence, so every step each robot's
-state is tested (NaN/inf, |qvel| > diverge_speed, |z| > diverge_height); a robot that
-fails is frozen at its last good state and scored 0 (fitness.score).
+The whole population is stepped in lockstep by ``vmap`` under one ``lax.scan``; nothing per
+step leaves the scan. The :class:`~mjxevo.sim.episode.EpisodeSpec` says what an episode is:
+after every step each robot's state is tested by its divergence rule
+(``EpisodeSpec.healthy``: MJX never checks for divergence itself), and a robot that fails is
+frozen at its last good state and scores 0 (§3.5, fitness.scored); its fitness object
+(fitness.py, the same one CPU MuJoCo calls) is updated in the scan with the last good state.
 
-The step is ``mjx.step`` with two corrections (:func:`physics_step`), each where MJX
-(3.17, and 4.1 still: benchmarks/NOTES.md §3) differs from MuJoCo's C engine. (1) MJX's
-implicitfast integrator keeps the velocity derivative of a force-limited actuator even when
-its force is clamped, where the C engine drops it (a clamped force does not depend on
-velocity); our servos saturate most of the time under random controllers, so this was
-artificial damping. (2) MJX orients the tangents of a capsule–plane contact by a fixed
-frame when the capsule is within 30° of vertical, the C engine along the capsule axis'
-projection; pyramidal friction cones then pointed differently on every standing foot.
-Corrected, one step matches the C engine to 1e-13 in float64 and 5 s episodes stay within
-1e-12 of it (tests/test_backends.py, benchmarks/NOTES.md §1). The private MJX modules below
-and the stages :func:`forward` inlines are mujoco-mjx 4.1's (re-checked line for line,
-NOTES.md §3; mjxevo.sim refuses another minor release at import).
+The step is ``mjx.step`` with two corrections (:func:`physics_step`), each where mujoco-mjx
+(4.1, the release mjxevo.sim accepts) differs from MuJoCo's C engine. (1) MJX's implicitfast
+integrator keeps the velocity derivative of a force-limited actuator even when its force is
+clamped, where the C engine drops it (a clamped force does not depend on velocity); the
+servos saturate most of the time under random controllers, so MJX would damp them where the
+C engine does not. (2) MJX orients the tangents of a capsule–plane contact by a fixed frame
+when the capsule is within 30° of vertical, the C engine along the capsule axis' projection;
+pyramidal friction cones would point differently on every standing foot. Corrected, a float64
+step is the C engine's ``mj_step`` up to round-off (tests/test_backends.py; the measured
+agreement: benchmarks/NOTES.md §1, §3b). The private MJX modules below and the stages
+:func:`forward` inlines are mujoco-mjx 4.1's (NOTES.md §3a compares them line for line with
+3.17; mjxevo.sim refuses another minor release at import).
 """
 from __future__ import annotations
 
@@ -42,17 +44,19 @@ from mujoco.mjx._src import solver as _mjx_solver
 from mujoco.mjx._src import support as _mjx_support
 
 from mjxevo import fitness
-from mjxevo.sim import solver as _solver
-from mjxevo.sim import walls as _walls
-from mjxevo.config import Config
 from mjxevo.controllers import Controller
 from mjxevo.robots import table
+from mjxevo.sim import solver as _solver
+from mjxevo.sim import walls as _walls
+from mjxevo.sim.episode import EpisodeSpec
 
 
 class Outcome(NamedTuple):
-  fitness: jax.Array  # (N,)
-  diverged: jax.Array  # (N,) bool
-  final_xy: jax.Array  # (N, 2)
+  """What an episode gives a strategy (§3.5): the score, and where the robot ended."""
+
+  fitness: jax.Array  # (N,): the EpisodeSpec's fitness; 0 for a diverged robot
+  diverged: jax.Array  # (N,) bool: failed EpisodeSpec.healthy at some step
+  final_xy: jax.Array  # (N, 2): the body's (x, y) at its last good state
 
 
 class Trajectory(NamedTuple):
@@ -66,20 +70,25 @@ class Trajectory(NamedTuple):
 
 
 class Simulator(NamedTuple):
-  """What an evaluator needs, built once per config: static model and initial state."""
+  """What an evaluator needs, built once: static model, initial state, step and episode.
+
+  Closed over by the jitted evaluation (never its argument): every field is a constant of
+  the compiled program. ``_replace`` makes a variant (another step, another episode).
+  """
 
   model: mjx.Model
-  data0: mjx.Data
-  qpos_adr: np.ndarray
+  data0: mjx.Data  # the initial state, forward-computed
+  qpos_adr: np.ndarray  # (legs, joints): the joint angles' qpos addresses
   controller: Controller
-  cfg: Config
+  episode: EpisodeSpec
   step: object  # (model, data) -> data: physics_step or mjx.step
 
 
-def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
+def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller,
                    mj_model=None, device=None) -> Simulator:
-  """``mj_model`` overrides the model compiled from ``spec`` (e.g. other solver settings).
+  """The MJX simulator of the robot ``spec`` driven by ``controller`` for ``episode``.
 
+  ``mj_model`` overrides the model compiled from ``spec`` (e.g. other solver settings).
   ``device``: where the model and initial state are made (default: MJX's choice,
   ``jax.devices()[0]``). In a run of several processes that is process 0's device, which
   the others cannot write, so train.make_experiment passes this process's own; the model
@@ -88,13 +97,13 @@ def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
   """
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
   model = mjx.put_model(mj_model, device=device)
-  solve, _, mass = solvers(cfg.sim.linesearch, cfg.sim.linsolve)
-  collide = collider(mj_model, cfg.sim.broadphase)
-  # Jitted: eager mjx.forward dispatches op by op and took 38–100 s on a 2-core CPU.
+  solve, _, mass = solvers(episode.linesearch, episode.linsolve)
+  collide = collider(mj_model, episode.broadphase)
+  # Jitted: eager mjx.forward dispatches op by op, minutes on a CPU (NOTES.md §6).
   data0 = jax.jit(functools.partial(forward, solve=solve, collide=collide, mass=mass))(
       model, mjx.make_data(model, device=device))
-  step = make_step(mj_model, cfg.sim.linesearch, cfg.sim.linsolve, cfg.sim.broadphase)
-  return Simulator(model, data0, spec.qpos_adr, controller, cfg, step)
+  step = make_step(mj_model, episode.linesearch, episode.linsolve, episode.broadphase)
+  return Simulator(model, data0, spec.qpos_adr, controller, episode, step)
 
 
 # As ints: a jax array compared with a pybind enum is a scalar False, not elementwise.
@@ -106,14 +115,13 @@ _IMPLICITFAST = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
 def solvers(linesearch: str = 'exact', linsolve: str = 'auto'):
   """(constraint solve (m, d) -> d, spd_solve method of the implicit integrator, spd_solve
   method of the unconstrained acceleration M⁻¹·qfrc_smooth or None for MJX's factor_m and
-  solve_m) of ``sim.linesearch``/``sim.linsolve``: sim/solver.py's, or MJX's own with its
-  Cholesky. The block eliminations, newer than 'elimination', take the last library
-  Cholesky of the step (MJX's, in fwd_position/fwd_acceleration) too; 'elimination' and
-  'cholesky' leave it to MJX, as when they were adopted (runs made with them resume
-  bitwise). 'auto': block4 on a GPU, where it is the fastest step at 2,000 robots and more
-  (5.02 M robot-steps/s against 4.60 M for elimination on an H100), elimination elsewhere:
-  on a CPU the blocks' scalar arithmetic compiled 2.1× as long and ran 2.5× as slow
-  (benchmarks/NOTES.md §2e). The two differ by round-off only, as any two backends do."""
+  solve_m) of ``linesearch``/``linsolve`` (EpisodeSpec's): sim/solver.py's, or MJX's own
+  with its Cholesky. The block eliminations take the last library Cholesky of the step
+  (MJX's, in fwd_position/fwd_acceleration) too; 'elimination' and 'cholesky' leave it to
+  MJX, so that runs made with them before the blocks existed resume bitwise. 'auto': block4
+  on a GPU, where it is the fastest step for the paper's 2,000 robots, elimination
+  elsewhere, where the blocks compile and run slower (benchmarks/NOTES.md §2e). The two
+  differ by round-off only, as any two backends do."""
   if linsolve == 'auto':
     linsolve = 'block4' if jax.default_backend() == 'gpu' else 'elimination'
   if linesearch == 'exact':
@@ -182,7 +190,7 @@ def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   plane_capsule (mjx/_src/collision_primitive.py) falls back to the fixed frame of the
   normal when the projection is shorter than 0.5, i.e. for a capsule within 30° of
   vertical, which a standing leg always is. The pyramidal cone's edges lie along the
-  tangents, so the two engines had different friction on every standing foot
+  tangents, so uncorrected the two engines give every standing foot different friction
   (benchmarks/NOTES.md §1). Only the tangents change; the normal, points and depths of
   both engines are the same.
   """
@@ -251,10 +259,9 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
 
   Without the barrier XLA fuses com_vel's tree sums and the rebuilt cinert into rne's
   per-body force products (inert_mul, motion_cross_force), one kernel that re-evaluates
-  them for each element of its (robots, bodies, 6) output: on an H100 it took 22 µs of a
-  307 µs step at 200 robots. With the barrier the stage takes 12.6 µs in three kernels and
-  the step runs 4–6 % faster (benchmarks/NOTES.md §2g). The barrier is an identity: the
-  same arithmetic in separate kernels (bitwise the same fitness on the CPU).
+  them for each element of its (robots, bodies, 6) output; with it they are separate
+  kernels, faster on a GPU (benchmarks/NOTES.md §2g). The barrier is an identity: the same
+  arithmetic (bitwise the same fitness on the CPU; test_fwd_velocity_is_mjx_s).
   """
   d = d.tree_replace({
       '_impl.actuator_velocity': d._impl.actuator_moment @ d.qvel,
@@ -297,59 +304,67 @@ def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
   return _mjx_forward._advance(m, d, d.act_dot, qacc)
 
 
-def _healthy(sim: Simulator, d: mjx.Data) -> jax.Array:
-  s = sim.cfg.sim
-  finite = jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel))
-  sane = (jnp.max(jnp.abs(d.qvel)) < s.diverge_speed) & (jnp.abs(d.qpos[2]) < s.diverge_height)
-  return finite & sane
-
-
 # The state mjx.step reads (besides ctrl and the model): all else it recomputes.
 _STATE = ('qpos', 'qvel', 'act', 'qacc_warmstart', 'time')
 
 
 def _select(bad, a: mjx.Data, b: mjx.Data) -> mjx.Data:
-  """b's state where bad, else a's; only the fields of _STATE (benchmarks/NOTES.md)."""
+  """b's state where bad, else a's; only the fields of _STATE (all mjx.step reads)."""
   return a.replace(**{f: jnp.where(bad, getattr(b, f), getattr(a, f)) for f in _STATE})
 
 
+def _observe(d: mjx.Data) -> fitness.Observation:
+  return fitness.Observation(d.qpos, d.qvel)
+
+
+def _start(sim: Simulator, d0: mjx.Data):
+  """The scan's carry at the start of one robot's episode from ``d0``: (state, fitness
+  state, diverged)."""
+  return d0, sim.episode.fitness.init(_observe(d0)), jnp.bool_(False)
+
+
 def _episode_step(sim: Simulator, params, freeze: str = 'state'):
-  """One control step of one robot: act, step, test, freeze, track distance.
+  """One control step of one robot: act, step, test (EpisodeSpec.healthy), freeze, update
+  the fitness with the last good state. (carry, k) -> (carry, ctrl); carry as :func:`_start`.
 
   ``freeze='state'``: a diverged robot keeps its last good state in the carry, but is
   stepped from the initial state instead (a benign, converging solve, while re-stepping the
   failing state would keep the batch's solver loops at their iteration limit), and its
-  result is discarded. ``'all'``: the whole Data is selected every step (the first
-  version, kept for benchmarks).
+  result is discarded. ``'all'``: the whole Data is selected every step, the plain form
+  of the same rule (tests/test_rollout.py holds 'state' to it).
   """
-  dt = sim.cfg.sim.dt
-  xy0 = sim.data0.qpos[:2]
+  ep = sim.episode
 
   def step(carry, k):
-    d, best, bad = carry
+    d, score, bad = carry
     angles = d.qpos[sim.qpos_adr]
-    ctrl = sim.controller.act(params, k * dt, angles)
+    ctrl = sim.controller.act(params, k * ep.dt, angles)
     if freeze == 'all':
       new = sim.step(sim.model, d.replace(ctrl=ctrl))
-      bad = bad | ~_healthy(sim, new)
+      bad = bad | ~ep.healthy(new.qpos, new.qvel)
       d = jax.tree.map(lambda old, n: jnp.where(bad, old, n), d, new)
     else:
       new = sim.step(sim.model, _select(bad, d, sim.data0).replace(ctrl=ctrl))
-      bad = bad | ~_healthy(sim, new)
+      bad = bad | ~ep.healthy(new.qpos, new.qvel)
       d = _select(bad, new, d)
-    best = jnp.maximum(best, jnp.where(bad, 0.0, fitness.chebyshev(d.qpos[:2], xy0)))
-    return (d, best, bad), ctrl
+    score = ep.fitness.update(score, _observe(d))
+    return (d, score, bad), ctrl
 
   return step
 
 
-def _outcome(sim: Simulator, d, best, bad) -> Outcome:
-  final = fitness.chebyshev(d.qpos[:2], sim.data0.qpos[:2])
-  return Outcome(fitness.score(final, best, bad, sim.cfg.sim.fitness), bad, d.qpos[:2])
+def _outcome(sim: Simulator, d, score, bad) -> Outcome:
+  """One robot's Outcome from its carry at the end of the episode."""
+  value = sim.episode.fitness.final(score, _observe(d))
+  return Outcome(fitness.scored(value, bad), bad, d.qpos[:2])
+
+
+def _scan(sim: Simulator, body, init):
+  return jax.lax.scan(body, init, jnp.arange(sim.episode.steps), unroll=sim.episode.unroll)
 
 
 def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome:
-  """Fitness of one genome; vmap it over a population."""
+  """The Outcome of one genome's episode; vmap it over a population."""
   params = sim.controller.prepare(genome)
   step = _episode_step(sim, params, freeze)
 
@@ -357,10 +372,8 @@ def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome
     carry, _ = step(carry, k)
     return carry, None
 
-  init = (sim.data0, jnp.zeros((), sim.data0.qpos.dtype), jnp.bool_(False))
-  (d, best, bad), _ = jax.lax.scan(body, init, jnp.arange(sim.cfg.sim.steps),
-                                   unroll=sim.cfg.sim.unroll)
-  return _outcome(sim, d, best, bad)
+  carry, _ = _scan(sim, body, _start(sim, sim.data0))
+  return _outcome(sim, *carry)
 
 
 def evaluate(sim: Simulator, genomes: jax.Array, freeze: str = 'state') -> Outcome:
@@ -374,13 +387,12 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
 
   Why a whole batch for one robot: XLA compiles the episode for a batch size, and its
   float32 round-off differs between batch sizes and between lanes of one batch (vectorized
-  and remainder code paths); episodes are chaotic and contacts amplify the difference
-  (benchmarks/NOTES.md §1). Stepped in the batch it was scored in, at its lane, a robot
-  repeats that episode bit for bit; alone it may walk elsewhere. So the batch is stepped as
-  in :func:`evaluate` (one scan of the vmapped step, unrolled alike) and only the lane's
-  pose and commands leave the scan. ``lane`` may be traced: one compile per batch size
-  serves every lane. The outcome is of the whole episode, also when ``record_every`` does
-  not divide it.
+  and remainder code paths); episodes are chaotic and contacts amplify the difference.
+  Stepped in the batch it was scored in, at its lane, a robot repeats that episode bit for
+  bit; alone it may walk elsewhere. So the batch is stepped as in :func:`evaluate` (one scan
+  of the vmapped step, unrolled alike) and only the lane's pose and commands leave the scan.
+  ``lane`` may be traced: one compile per batch size serves every lane. The outcome is of
+  the whole episode, also when ``record_every`` does not divide it.
   """
   params = jax.vmap(sim.controller.prepare)(genomes)
   step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
@@ -391,12 +403,11 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
 
   n = genomes.shape[0]
   init = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)),
-                      (sim.data0, jnp.zeros((), sim.data0.qpos.dtype), jnp.bool_(False)))
-  (d, best, bad), (qpos, ctrl) = jax.lax.scan(body, init, jnp.arange(sim.cfg.sim.steps),
-                                              unroll=sim.cfg.sim.unroll)
+                      _start(sim, sim.data0))
+  carry, (qpos, ctrl) = _scan(sim, body, init)
   # The outcome as evaluate computes it, under the vmap, then the lane's.
-  out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(d, best, bad))
-  t = jnp.arange(1, qpos.shape[0] + 1) * sim.cfg.sim.dt
+  out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(*carry))
+  t = jnp.arange(1, qpos.shape[0] + 1) * sim.episode.dt
   return thin(Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out), record_every)
 
 
@@ -422,11 +433,9 @@ def from_starts(sim: Simulator, genomes: jax.Array, dqvel: jax.Array, keep: jax.
     carry, ctrl = step(params, carry, k)
     return carry, (carry[0].qpos[keep], ctrl[keep])
 
-  init = (d0, jnp.zeros((n,), sim.data0.qpos.dtype), jnp.zeros((n,), jnp.bool_))
-  (d, best, bad), (qpos, ctrl) = jax.lax.scan(body, init, jnp.arange(sim.cfg.sim.steps),
-                                              unroll=sim.cfg.sim.unroll)
-  out = jax.vmap(lambda *c: _outcome(sim, *c))(d, best, bad)
-  t = jnp.arange(1, qpos.shape[0] + 1) * sim.cfg.sim.dt
+  carry, (qpos, ctrl) = _scan(sim, body, jax.vmap(lambda d: _start(sim, d))(d0))
+  out = jax.vmap(lambda *c: _outcome(sim, *c))(*carry)
+  t = jnp.arange(1, qpos.shape[0] + 1) * sim.episode.dt
   qpos, ctrl = jnp.swapaxes(qpos, 0, 1), jnp.swapaxes(ctrl, 0, 1)  # (K, T, ·)
   traj = Trajectory(t, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
   kept = slice(record_every - 1, None, record_every)

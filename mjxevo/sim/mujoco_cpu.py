@@ -1,18 +1,19 @@
-"""Episodes on CPU MuJoCo (``mujoco.batch``): the second, independent evaluator.
+"""Episodes on CPU MuJoCo (``mujoco.batch``): the second, independent evaluator (§4.1).
 
-The same robot (``table.compile_model``) and the same controller as on MJX: the batch
-steps every robot on a thread pool (``sim.threads``, 0: all cores), and every step the
-controller is evaluated for all robots at once on the host: networks by
-:func:`numpy_network` (the network of networks.apply, in float32 numpy: a jitted JAX call
-costs ~0.36 ms of dispatch a step, more than the network), the hand-designed controller by
-its own jitted JAX code on the CPU device. The divergence rule is
-MJX's (NaN/inf, |qvel| > diverge_speed, |z| > diverge_height) plus MuJoCo's own warnings
-(a bad qacc makes mj_step reset the robot, which would otherwise hide the blow-up); a robot
-that fails stops stepping at its last good state and is scored 0 (fitness.score).
+The same robot (``table.compile_model``), controller, :class:`~mjxevo.sim.episode.EpisodeSpec`
+and fitness object as on MJX: the batch steps every robot on a thread pool
+(``episode.threads``, 0: all cores), and every step the controller is evaluated for all
+robots at once on the host: networks by :func:`numpy_network` (the network of
+networks.apply, in float32 numpy, which per step costs less than a jitted JAX call's
+dispatch: benchmarks/NOTES.md §6), the hand-designed controller by its own jitted JAX code
+on the CPU device. The divergence rule is MJX's (EpisodeSpec.healthy) plus MuJoCo's own
+warnings (a bad qacc makes mj_step reset the robot, which would otherwise hide the
+blow-up); a robot that fails stops stepping at its last good state and scores 0 (§3.5,
+fitness.scored). The fitness is updated with every robot's last good state, in float64.
 
 This is the reference the tests hold MJX to (tests/test_backends.py), usually built at
 MuJoCo's converged solver settings, and a training backend in its own right
-(``sim.backend=mujoco``): on a few CPU cores it is the faster one (benchmarks/RESULTS.md).
+(``sim.backend=mujoco``; its speed against MJX's: benchmarks/RESULTS.md).
 """
 from __future__ import annotations
 
@@ -24,9 +25,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxevo import fitness
-from mjxevo.config import Config
 from mjxevo.controllers import Controller
 from mjxevo.robots import table
+from mjxevo.sim.episode import EpisodeSpec
 
 
 class Outcome(NamedTuple):
@@ -38,11 +39,14 @@ class Outcome(NamedTuple):
 
 
 class CpuSimulator(NamedTuple):
+  """As mjx_rollout.Simulator, for CPU MuJoCo; ``batches`` is its one mutable part (a
+  cache)."""
+
   model: object  # mujoco.MjModel
   qpos_adr: np.ndarray  # (legs, joints)
   controller: Controller
-  cfg: Config
-  threads: int
+  episode: EpisodeSpec
+  threads: int  # episode.threads, 0 resolved to the cores
   batches: dict  # nsim → mujoco.batch.Batch, made on first use and reused
   policy: object  # (params (N,…), t, angles (N, L, J)) → ctrl (N, nu), on the host
 
@@ -51,17 +55,20 @@ def cpu_device():
   return jax.devices('cpu')[0]
 
 
-def make_simulator(cfg: Config, spec: table.RobotSpec, controller: Controller,
+def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller,
                    mj_model=None) -> CpuSimulator:
-  """``mj_model`` overrides the model built from ``spec`` (e.g. at other solver settings)."""
+  """The CPU MuJoCo simulator of the robot ``spec`` driven by ``controller`` for
+  ``episode``; ``mj_model`` overrides the model built from ``spec`` (e.g. at other solver
+  settings)."""
   model = mj_model if mj_model is not None else table.compile_model(spec)
-  threads = cfg.sim.threads or os.cpu_count() or 1
+  threads = episode.threads or os.cpu_count() or 1
   if controller.layout is not None:
-    policy = numpy_network(controller.layout, cfg.robot.max_speed)
+    policy = numpy_network(controller.layout, controller.max_speed)
   else:
     jitted = jax.jit(jax.vmap(controller.act, in_axes=(0, None, 0)))
     policy = lambda p, t, a: np.asarray(jitted(p, jnp.float32(t), a))
-  return CpuSimulator(model, np.asarray(spec.qpos_adr), controller, cfg, threads, {}, policy)
+  return CpuSimulator(model, np.asarray(spec.qpos_adr), controller, episode, threads, {},
+                      policy)
 
 
 def numpy_network(layout, max_speed: float):
@@ -95,14 +102,6 @@ def _batch(sim: CpuSimulator, n: int):
   return sim.batches[n]
 
 
-def _healthy(cfg: Config, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
-  s = cfg.sim
-  with np.errstate(invalid='ignore'):
-    finite = np.isfinite(qpos).all(1) & np.isfinite(qvel).all(1)
-    sane = (np.abs(qvel).max(1) < s.diverge_speed) & (np.abs(qpos[:, 2]) < s.diverge_height)
-  return finite & sane
-
-
 class Trajectory(NamedTuple):
   """As mjx_rollout.Trajectory, in numpy, with a leading robot axis."""
 
@@ -114,16 +113,16 @@ class Trajectory(NamedTuple):
 
 
 def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
-  """(N, G) genomes → Outcome of N robots, each for ``steps`` (default sim.steps) steps."""
-  return _episodes(sim, genomes, sim.cfg.sim.steps if steps is None else steps)[0]
+  """(N, G) genomes → Outcome of N robots, each for ``steps`` (default episode.steps) steps."""
+  return _episodes(sim, genomes, sim.episode.steps if steps is None else steps)[0]
 
 
 def record(sim: CpuSimulator, genomes, every: int = 1) -> Trajectory:
   """The episodes of `genomes`, sampled after every ``every``-th step as on MJX
   (mjx_rollout.record): a run trained on CPU MuJoCo is recorded on CPU MuJoCo, since the
   two engines' float32 round-off sends chaotic episodes apart (benchmarks/NOTES.md §1)."""
-  out, (qpos, ctrl) = _episodes(sim, genomes, sim.cfg.sim.steps, every)
-  time = np.arange(1, qpos.shape[1] + 1) * every * sim.cfg.sim.dt
+  out, (qpos, ctrl) = _episodes(sim, genomes, sim.episode.steps, every)
+  time = np.arange(1, qpos.shape[1] + 1) * every * sim.episode.dt
   time = np.broadcast_to(time, qpos.shape[:2])
   return Trajectory(time, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
 
@@ -132,7 +131,7 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
   """(Outcome, samples): samples are (qpos (N, T, nq), ctrl (N, T, nu)) after every
   ``every``-th step when every > 0 (a diverged robot's: its last good state), else None."""
   import mujoco.batch
-  cfg, dt = sim.cfg, sim.cfg.sim.dt
+  ep = sim.episode
   cpu = cpu_device()
   genomes = jax.device_put(jnp.asarray(genomes, jnp.float32), cpu)
   n = genomes.shape[0]
@@ -142,40 +141,39 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
   b = _batch(sim, n)
   b.reset()
   qpos, qvel, ctrl = b.bind('qpos'), b.bind('qvel'), b.bind('ctrl')
-  xy0 = qpos[:, :2].copy()
   bad = np.zeros(n, bool)
-  best = np.zeros(n, np.float64)
   warn0 = b.warning[..., 1].sum(-1).copy()  # (lastinfo, number) per warning type
   alive = np.arange(n)
-  good = qpos.copy()  # last good state of each robot: its position scores it
+  # Each robot's last good state, which the fitness sees (replaced, never written into).
+  good = fitness.Observation(qpos.copy(), qvel.copy())
+  score = ep.fitness.init(good)
   samples = None
   if every:
     samples = (np.zeros((n, steps // every, qpos.shape[1])),
                np.zeros((n, steps // every, ctrl.shape[1]), np.float32))
   for k in range(steps):
     angles = qpos[:, sim.qpos_adr].astype(np.float32)
-    ctrl[:] = sim.policy(params, k * dt, angles)
+    ctrl[:] = sim.policy(params, k * ep.dt, angles)
     try:
       b.step(None if len(alive) == n else alive)
     except mujoco.batch.SimulationError as e:  # MuJoCo raised: those robots diverged
       bad[e.ids] = True
     warned = b.warning[..., 1].sum(-1) > warn0
-    bad |= ~_healthy(cfg, qpos, qvel) | warned
+    bad |= ~ep.healthy(qpos, qvel) | warned
     if bad[alive].any():
       # Frozen: a diverged robot is stepped no more; as on MJX its last good position is
       # kept (the failing step's is not used) and it is scored 0.
       alive = np.flatnonzero(~bad)
       if not alive.size:
         if every:  # all frozen: the rest of the recording is their last good state
-          samples[0][:, k // every:] = good[:, None]
+          samples[0][:, k // every:] = good.qpos[:, None]
           samples[1][:, k // every:] = ctrl[:, None]
         break
-    good = np.where(bad[:, None], good, qpos)
-    best = np.maximum(best, np.abs(good[:, :2] - xy0).max(1))
+    good = fitness.Observation(np.where(bad[:, None], good.qpos, qpos),
+                               np.where(bad[:, None], good.qvel, qvel))
+    score = ep.fitness.update(score, good)
     if every and (k + 1) % every == 0:
-      samples[0][:, k // every] = good
+      samples[0][:, k // every] = good.qpos
       samples[1][:, k // every] = ctrl
-  xy = good[:, :2]
-  final = np.abs(xy - xy0).max(1)
-  score = np.asarray(fitness.score(final, best, bad, cfg.sim.fitness))
-  return Outcome(score.astype(np.float32), bad, xy), samples
+  value = fitness.scored(ep.fitness.final(score, good), bad)
+  return Outcome(np.asarray(value).astype(np.float32), bad, good.qpos[:, :2]), samples

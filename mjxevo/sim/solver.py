@@ -1,7 +1,7 @@
-"""MJX's Newton constraint solver as straight-line code (``sim.linesearch=exact``).
+"""MJX's Newton constraint solver as straight-line code (``linesearch='exact'``).
 
-Why: on the GPU the MJX step is a chain of ~630 small kernels, and ~400 of them are the
-line search (benchmarks/NOTES.md §2b): MJX's zoom search (mjx/_src/solver.py
+Why: on the GPU the MJX step is a long chain of small kernels, most of them the line
+search (benchmarks/NOTES.md §2b): MJX's zoom search (mjx/_src/solver.py
 ``_linesearch``) is a scan of ``ls_iterations`` trips, each a ``lax.cond`` that under vmap
 computes every trip for every robot, and the Newton loop around it is a ``while_loop``
 whose every trip is a host round trip. Here both become straight-line code:
@@ -20,14 +20,12 @@ whose every trip is a host round trip. Here both become straight-line code:
   ``UNROLL_MAX``; a robot whose solve has converged (MJX's own tests: improvement or
   gradient below ``tolerance``) keeps its solution, as under MJX's vmapped ``while_loop``,
   which also computes every trip for every robot of the batch until the slowest converges.
-- **Small SPD solves by elimination** (``sim.linsolve``, :func:`spd_solve`): the Newton
+- **Small SPD solves by elimination** (``linsolve``, :func:`spd_solve`): the Newton
   Hessians, and the implicit integrator's matrix in mjx_rollout.physics_step, without
-  cuSOLVER/cuBLAS calls (their pointer set-up and copies were ~12 kernels a solve); with
-  the block eliminations (the GPU default 'block4') also MJX's own factorisation of M.
+  cuSOLVER/cuBLAS calls and their pointer set-up; with the block eliminations (the GPU
+  default 'block4') also MJX's own factorisation of M.
 
-Together: 630 kernels a step → 171, 2.2–3.3× the robot-steps/s on an H100 (NOTES.md §2c);
-block4 another 6–9 % at 2,000 robots and more (§2e).
-Everything else — warm start, constraint update, the Hessian's terms, the convergence tests —
+What each of these gained on an H100: NOTES.md §2c, §2e. Everything else — warm start, constraint update, the Hessian's terms, the convergence tests —
 is MJX's own code (``mujoco.mjx._src.solver``), so the solution differs from MJX's only by
 where the line search stops and by round-off: in float64 at 100 iterations both are
 ``mj_step``'s to 1e-13 (tests/test_solver.py). Re-check on a mujoco-mjx upgrade: this uses
@@ -46,10 +44,9 @@ from mujoco.mjx._src import solver as _mjx
 from mujoco.mjx._src import support as _support
 from mujoco.mjx._src.types import DisableBit
 
-from mjxevo.config import LINSOLVES
-
-# The methods spd_solve takes: sim.linsolve's values less 'auto' (mjx_rollout.solvers picks).
-METHODS = tuple(m for m in LINSOLVES if m != 'auto')
+# The methods spd_solve takes: sim.linsolve's values less 'auto', which mjx_rollout.solvers
+# resolves (tests/test_solver.py checks the two lists agree).
+METHODS = ('elimination', 'block2', 'block3', 'block4', 'cholesky')
 
 
 # Newton loops of at most this many trips are unrolled (the project's 4; a GPU then runs the
@@ -105,15 +102,12 @@ def exact_step(jaref, jv, efc_d, always, g1, g2):
 def spd_solve(a, b, method: str = 'elimination'):
   """x with a x = b for one small symmetric positive definite matrix (vmap for more).
 
-  'cholesky': jax.scipy's factor and solve, as MJX (on the GPU cuSOLVER's batched potrf
-  and cuBLAS's trsm with their pointer set-up: ~12 kernels a solve). 'elimination':
-  Gauss–Jordan on [a | b] without pivoting (stable for SPD matrices), one fused rank-one
-  update per column: nv kernels (10–14 here), 1.5× the step's speed at 200 robots on an
-  H100 (benchmarks/NOTES.md §2c; a Cholesky written out entry by entry came between).
-  'blockK': the same elimination K columns at a time (:func:`_eliminate`), ⌈nv/K⌉ kernels,
-  each heavier; on an H100 block2 is the fastest step at 200 robots (0.855 M robot-steps/s
-  against 0.739 M for 'elimination') and block4, the GPU default, at 2,000 and more (5.02 M
-  against 4.60 M); on a CPU 'elimination' is faster (NOTES.md §2e).
+  ``method``, one of :data:`METHODS`: 'cholesky': jax.scipy's factor and solve, as MJX
+  (on the GPU cuSOLVER's batched potrf and cuBLAS's trsm). 'elimination': Gauss–Jordan on
+  [a | b] without pivoting (stable for SPD matrices), one fused rank-one update per column:
+  nv kernels. 'blockK': the same elimination K columns at a time (:func:`_eliminate`),
+  ⌈nv/K⌉ kernels, each heavier. All give x up to round-off; which is fastest depends on the
+  device and the batch (benchmarks/NOTES.md §2c, §2e; mjx_rollout.solvers picks for 'auto').
   """
   n = a.shape[-1]
   if method == 'cholesky':
@@ -125,7 +119,7 @@ def spd_solve(a, b, method: str = 'elimination'):
   else:
     raise ValueError(f'sim.linsolve={method!r}: allowed ' + ', '.join(map(repr, METHODS)))
   aug = jnp.concatenate([a, b[:, None]], axis=1)
-  if block == 1:  # as it was adopted (bitwise: runs made with it resume unchanged)
+  if block == 1:  # its own loop, so that runs made with it resume bitwise
     rows = jnp.arange(n)[:, None]
     for k in range(n):
       row = aug[k] / aug[k, k]
@@ -144,8 +138,8 @@ def _eliminate(aug, k: int, size: int):
   Σ_p aug[i, k+p]·(P⁻¹·rows)_p. Written as elementwise arithmetic on slices, with no
   matrix products, so that XLA fuses the whole step into one kernel: one launch per block
   instead of one per column. The kernel recomputes P⁻¹ and the pivot rows for every entry
-  it writes, so it is heavier (block2 at 200 robots: ~7.8 µs against ~1.7 µs for a column):
-  larger blocks pay where launches dominate less, i.e. at larger batches (NOTES.md §2e).
+  it writes, so it is heavier than a column's: larger blocks pay where launches dominate
+  less, i.e. at larger batches (NOTES.md §2e).
   """
   cols = range(k, k + size)
   pinv = _small_inverse([[aug[i, j] for j in cols] for i in cols])
