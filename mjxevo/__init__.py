@@ -11,6 +11,7 @@ The library's surface (README, "Using mjxevo from Python"):
     make_experiment(cfg) -> Experiment    robot, controller, simulator, strategy of a Config
     evaluate_batch(exp, genomes) -> Outcome   (n, G) genomes' episodes, one MJX batch
     Strategy, paper_ga, GAState           init/ask/tell (strategies/), the GA of §4.1
+    evosax_strategy(name, layout, n)      OpenES, SNES, CMA-ES, PGPE of evosax on the same genomes
     Champion, init_champion, update_champion  the best non-diverged genome so far
     run(cfg, run_dir) -> dict             the run loop: a run folder, as `mjxevo train` writes
 
@@ -32,6 +33,7 @@ _SURFACE = {
     'Strategy': ('mjxevo.strategies.base', 'Strategy'),
     'paper_ga': ('mjxevo.strategies.paper_ga', 'paper_ga'),
     'GAState': ('mjxevo.strategies.paper_ga', 'GAState'),
+    'evosax_strategy': ('mjxevo.strategies.evosax', 'evosax_strategy'),
     'Champion': ('mjxevo.strategies.champion', 'Champion'),
     'init_champion': ('mjxevo.strategies.champion', 'init'),
     'update_champion': ('mjxevo.strategies.champion', 'update'),

@@ -126,17 +126,25 @@ class ControllerConfig:
   paired: bool = False
 
 
+# evolution.strategy: the paper's GA (§4.1, strategies/paper_ga.py) or an evosax strategy
+# on the same genomes (strategies/evosax.py).
+STRATEGIES = ('paper', 'openes', 'snes', 'cma_es', 'pgpe')
+
+
 @dataclass(frozen=True)
 class EvolutionConfig:
-  """§4.1."""
+  """§4.1, and the strategy that evolves the genomes."""
 
   population: int = 200
   generations: int = 500
   tournament: int = 2
+  # The GA's mutation σ; an evosax strategy's initial search std (OpenES keeps it fixed).
   sigma: float = 0.2
   mutation_prob: float = 0.5
   init_weight: float = 2.0  # weights uniform in [−init_weight, init_weight]; biases 0, slopes 1
   elitism: int = 1
+  strategy: str = 'paper'  # STRATEGIES; configs/evolution/<name>.yaml
+  lr: float = 0.01  # openes: Adam's learning rate of the mean; pgpe: ClipUp's; others: unused
 
 
 @dataclass(frozen=True)
@@ -212,6 +220,10 @@ class Config:
     """Hash of everything that changes results (all but `run`, except the seeds)."""
     d = self.to_dict()
     d['run'] = {'seeds': d['run']['seeds']}
+    for key, default in HASHED_UNLESS_DEFAULT.items():
+      section, name = key.split('.')
+      if d[section][name] == default:
+        del d[section][name]
     return _hash(d)
 
   def resume_hash(self) -> str:
@@ -222,7 +234,8 @@ class Config:
     arithmetic is the same, but XLA may fuse and order a scan of 2 generations unlike a scan
     of 1, so the last bits of the metrics could differ.
     """
-    return _hash({k: v for k, v in flatten(self).items() if k not in RESUME_FREE})
+    return _hash({k: v for k, v in flatten(self).items() if k not in RESUME_FREE
+                  and not (k in HASHED_UNLESS_DEFAULT and v == HASHED_UNLESS_DEFAULT[k])})
 
 
 # controller=pair: Figure 6 compares these two on the same robot; both populations are
@@ -246,6 +259,12 @@ def pair_host(half: 'Config') -> 'Config':
   non-modular half's (train.make_pair_step)."""
   return pair_halves(pair_of(half))[PAIR.index('nonmodular')]
 
+
+# Keys added after runs had been recorded, with their defaults: at the default a key is left
+# out of both hashes, so a run of the paper's GA keeps the hashes it had before evosax
+# strategies existed (tests/test_strategies.py pins them); any other value enters them, so a
+# run folder of one strategy never resumes, nor re-evaluates, as another's.
+HASHED_UNLESS_DEFAULT = {'evolution.strategy': 'paper', 'evolution.lr': 0.01}
 
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,
 # never the numbers of a generation (see Config.resume_hash).
@@ -611,6 +630,13 @@ def validate(cfg: Config) -> Config:
   _check(e.init_weight >= 0, 'evolution.init_weight', e.init_weight, 'must be >= 0')
   _check(0 <= e.elitism < e.population, 'evolution.elitism', e.elitism,
          f'allowed: 0..population-1 ({e.population - 1})')
+  _check(e.strategy in STRATEGIES, 'evolution.strategy', e.strategy,
+         f'allowed: {", ".join(map(repr, STRATEGIES))} (evolution=NAME: one with its settings)')
+  _check(e.lr > 0, 'evolution.lr', e.lr, 'must be > 0')
+  _check(e.strategy == 'paper' or e.sigma > 0, 'evolution.sigma', e.sigma,
+         f'evolution.strategy={e.strategy} needs an initial search std > 0')
+  _check(e.strategy not in ('openes', 'pgpe') or e.population % 2 == 0, 'evolution.population',
+         e.population, f'evolution.strategy={e.strategy} draws antithetic pairs: must be even')
   _in_range('run.generations_per_call', u.generations_per_call, 1, 100_000)
   _in_range('run.log_every', u.log_every, 1, 10_000_000)
   _in_range('run.checkpoint_every', u.checkpoint_every, 1, 10_000_000)

@@ -83,9 +83,17 @@ def make_experiment(cfg: Config) -> Experiment:
   else:  # several processes: on this one's own device (make_simulator says why)
     device = jax.local_devices()[0] if jax.process_count() > 1 else None
     sim = mjx_rollout.make_simulator(cfg, spec, controller, device=device)
-  layout = controller.layout
-  strategy = None if layout is None else paper_ga.from_config(cfg.evolution, layout)
-  return Experiment(cfg, spec, controller, sim, strategy)
+  return Experiment(cfg, spec, controller, sim, make_strategy(cfg, controller.layout))
+
+
+def make_strategy(cfg: Config, layout: networks.Layout | None) -> Strategy | None:
+  """``evolution.strategy``'s strategy on genomes of ``layout`` (None: nothing to evolve)."""
+  if layout is None:
+    return None
+  if cfg.evolution.strategy == 'paper':
+    return paper_ga.from_config(cfg.evolution, layout)
+  from mjxevo.strategies import evosax  # imports evosax (flax, optax) only when asked for
+  return evosax.from_config(cfg.evolution, layout)
 
 
 def init_state(exp: Experiment, seed: int) -> EvoState:

@@ -91,6 +91,8 @@ BAD_RANGE = {
     'evolution.mutation_prob': floats_outside(0, 1, lo_ok=True, hi_ok=True),
     'evolution.init_weight': negative(),
     'evolution.elitism': ints_outside(0, POP - 1),
+    'evolution.strategy': other_text(*config.STRATEGIES),
+    'evolution.lr': nonpositive(),
     'run.seeds': st.one_of(
         st.just([]), st.lists(st.integers(max_value=-1), min_size=1, max_size=3),
         st.lists(st.integers(min_value=2**31), min_size=1, max_size=3),

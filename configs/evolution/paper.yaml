@@ -1,4 +1,5 @@
 # §4.1: population 200, 2-way tournament, one of three Gaussian mutations (σ 0.2, p 0.5), elitism 1.
+strategy: paper
 population: 200
 generations: 500
 tournament: 2
