@@ -240,27 +240,64 @@ def _scanned(generation, generations: int):
   return jax.jit(many, donate_argnums=0)
 
 
-def make_step(exp: Experiment, generations: int, devices: int = 1, mesh=None):
-  """jit(scan over ``generations`` of (evaluate all seeds' robots, vmap(advance) over seeds)).
+def layout_of(state: EvoState):
+  """The shardings of the run state's leaves where it is placed on a mesh (run.devices=all),
+  else None (one device)."""
+  sharding = getattr(state.population, 'sharding', None)
+  if not isinstance(sharding, jax.sharding.NamedSharding):
+    return None
+  return jax.tree.map(lambda x: x.sharding, state)
 
-  Evaluation is ``evaluate_population`` on the ``devices`` the state is sharded over (the
-  ``mesh`` it is placed on, if any). Selection and mutation stay vmapped over seeds, so the
-  seeds remain independent runs. The old state is donated.
+
+def _advance_on(exp: Experiment, layout):
+  """vmap(advance) over seeds, for a state laid out as ``layout`` (layout_of; None: one
+  device).
+
+  The new state is held to ``layout``: XLA may lay an output out otherwise than the input it
+  next becomes (OpenES's std, alike for every seed, came back replicated), and a compiled
+  call takes only the layout it was compiled for. With run.shard=population a population's
+  robots span the devices; the strategy is told them whole, replicated on every device
+  (seeds × population genomes and floats), so that its reductions over robots run in a
+  single device's order: a mean or std over a split population is summed per device and
+  then across them (1e-7 apart, measured), and CMA-ES's eigen decomposition of a nearly
+  degenerate covariance turns such a difference into other eigenvectors. So a sharded run
+  equals the single-device run to the bit (tests/test_evosax.py, tests/test_distributed.py).
+  Only the strategy's step is replicated: make_step pins the evaluation's genomes to their
+  own layout, without which XLA let the replication reach back into the evaluation (every
+  device stepped every robot, and rounded otherwise than a device stepping its share).
   """
   advance = jax.vmap(make_advance(exp))
-  # run.shard=population: a population's fitness spans the devices, and a mean or std over
-  # it would be summed per device and then across them, in another order than on one
-  # device (1e-7 apart, measured); replicated first (seeds × population floats), every
-  # device reduces the whole row as a single device does.
-  gather = mesh is not None and devices > 1 and exp.cfg.run.shard == 'population'
-  whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec()) if gather else None
+  if layout is None:
+    return advance
+  mesh = layout.population.mesh
+  whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec())
+  by_population = exp.cfg.run.shard == 'population'
+
+  def on_mesh(state: EvoState, fit: jax.Array, diverged: jax.Array):
+    if by_population:
+      state, fit, diverged = jax.lax.with_sharding_constraint((state, fit, diverged), whole)
+    new, metrics = advance(state, fit, diverged)
+    return jax.lax.with_sharding_constraint(new, layout), metrics
+
+  return on_mesh
+
+
+def make_step(exp: Experiment, generations: int, devices: int = 1, layout=None):
+  """jit(scan over ``generations`` of (evaluate all seeds' robots, vmap(advance) over seeds)).
+
+  Evaluation is ``evaluate_population`` on the ``devices`` the state is sharded over
+  (``layout``: its leaves' shardings, layout_of; _advance_on says how the strategy's part
+  is laid out). Selection and mutation stay vmapped over seeds, so the seeds remain
+  independent runs. The old state is donated.
+  """
+  advance = _advance_on(exp, layout)
 
   def generation(state: EvoState):
-    out = evaluate_population(exp, state.population, devices)
-    fit, diverged = out.fitness, out.diverged
-    if gather:
-      fit, diverged = jax.lax.with_sharding_constraint((fit, diverged), whole)
-    return advance(state, fit, diverged)
+    population = state.population
+    if layout is not None:  # evaluated where it lies, whatever layout advance asks for
+      population = jax.lax.with_sharding_constraint(population, layout.population)
+    out = evaluate_population(exp, population, devices)
+    return advance(state, out.fitness, out.diverged)
 
   return _scanned(generation, generations)
 
@@ -301,7 +338,7 @@ class _HostStep:
 
   def __init__(self, exp: Experiment, state: EvoState, generations: int):
     self.exp, self.generations = exp, generations
-    self.advance = jax.jit(jax.vmap(make_advance(exp)), donate_argnums=0).lower(
+    self.advance = jax.jit(_advance_on(exp, layout_of(state)), donate_argnums=0).lower(
         state, jnp.zeros(state.population.shape[:2], jnp.float32),
         jnp.zeros(state.population.shape[:2], bool)).compile()
 
@@ -336,8 +373,7 @@ def compile_step(exp: Experiment | tuple[Experiment, ...], state: EvoState, gene
   else:
     devices = _devices(state)
     check_chunks(exp.cfg, devices)
-    mesh = getattr(state.population.sharding, 'mesh', None)
-    compiled = make_step(exp, generations, devices, mesh).lower(state).compile()
+    compiled = make_step(exp, generations, devices, layout_of(state)).lower(state).compile()
   return compiled, time.perf_counter() - t
 
 
