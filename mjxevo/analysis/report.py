@@ -218,7 +218,8 @@ def _runs_table(run_dirs, names, configs, hand_fit) -> list[dict]:
   for d, name, cfg in zip(run_dirs, names, configs):
     champs = runio.load_champions(d)
     rows.append({'run': name, 'path': str(d), 'experiment': cfg.experiment,
-                 'controller': cfg.controller.kind, 'seeds': len(champs['seeds']),
+                 'controller': cfg.controller.kind, 'strategy': cfg.evolution.strategy,
+                 'seeds': len(champs['seeds']),
                  'generations': int(champs['generation']),
                  'episode_s': cfg.sim.episode_s, 'hand': hand_fit.get(cfg.experiment)})
   return rows
@@ -249,12 +250,12 @@ def _md_row(cells) -> str:
 
 def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
   lines = [f'# {_title(names)}', '', '## Runs', '',
-           _md_row(['run', 'path', 'experiment', 'controller', 'seeds', 'generations',
-                    'episode (s)', 'hand-designed fitness']),
-           _md_row(['---'] * 8)]
+           _md_row(['run', 'path', 'experiment', 'controller', 'strategy', 'seeds',
+                    'generations', 'episode (s)', 'hand-designed fitness']),
+           _md_row(['---'] * 9)]
   for m in meta:
     lines.append(_md_row([m['run'], f'`{m["path"]}`', m['experiment'], m['controller'],
-                          m['seeds'], m['generations'], f'{m["episode_s"]:g}',
+                          m['strategy'], m['seeds'], m['generations'], f'{m["episode_s"]:g}',
                           _fmt(m['hand'])]))
   lines += ['', '## Learning curves (Fig. 6)', '',
             '![champion fitness per generation](learning_curves.png)', '',
@@ -294,10 +295,11 @@ def _html(names, meta, hand_rows, entries, gl_note) -> str:
   parts = ['<!DOCTYPE html>', '<html lang="en">', '<head>', '<meta charset="utf-8"/>',
            f'<title>{esc(title)}</title>', f'<style>{_CSS}</style>', '</head>', '<body>',
            f'<h1>{esc(title)}</h1>', '<h2>Runs</h2>',
-           table(['run', 'path', 'experiment', 'controller', 'seeds', 'generations',
-                  'episode (s)', 'hand-designed fitness'],
-                 [[m['run'], m['path'], m['experiment'], m['controller'], m['seeds'],
-                   m['generations'], f'{m["episode_s"]:g}', _fmt(m['hand'])] for m in meta]),
+           table(['run', 'path', 'experiment', 'controller', 'strategy', 'seeds',
+                  'generations', 'episode (s)', 'hand-designed fitness'],
+                 [[m['run'], m['path'], m['experiment'], m['controller'], m['strategy'],
+                   m['seeds'], m['generations'], f'{m["episode_s"]:g}', _fmt(m['hand'])]
+                  for m in meta]),
            '<h2>Learning curves (Fig. 6)</h2>',
            '<img src="learning_curves.png" alt="champion fitness per generation"/>',
            '<h2>Gaits of the champions</h2>',
