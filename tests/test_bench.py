@@ -89,3 +89,30 @@ def test_profile_names_each_fusion_s_source_line():
   assert any(f'test_bench.py:{line} _scaled_sine' in s for v in sources.values() for s in v), sources
   assert profile_step._stage([]) == '(no fusion: library call or copy)'
   assert profile_step._stage(['math.py:1 f [smooth.py:96 kinematics]']) == 'smooth.py:96 kinematics'
+
+
+def test_strategy_comparison_runs_resumes_and_tables(tmp_path, capsys):
+  """benchmarks/strategies.py end to end at toy size (CPU MuJoCo): two strategies advanced
+  to generation 2 across two calls (the first stopped by its budget after one call), one
+  table row and one figure curve each."""
+  from benchmarks import strategies
+  args = ['--out', str(tmp_path), '--seeds', '2', '--robust-starts', '0', '--experiments',
+          'flat', '--controllers', 'modular', '--strategies', 'paper,openes', 'population=4',
+          'generations=2', 'sim.episode_s=0.2', 'sim.backend=mujoco', 'sim.threads=1']
+  assert strategies.targets(500) == [25, 50, 100, 250, 500] and strategies.targets(2) == [2]
+  assert strategies.main([*args, '--budget-s', '0.001']) == 0
+  assert 'stopped' in capsys.readouterr().out
+  first = json.loads((tmp_path / 'strategies.json').read_text())['runs']
+  assert [(r['strategy'], r['generation']) for r in first] == [('paper', 1)]
+  assert strategies.main(args) == 0
+  assert 'all runs complete' in capsys.readouterr().out
+  doc = json.loads((tmp_path / 'strategies.json').read_text())
+  rows = doc['runs']
+  assert [(r['strategy'], r['generation'], r['generations']) for r in rows] == [
+      ('paper', 2, 2), ('openes', 2, 2)]
+  assert all(len(r['saved']) == 2 and min(r['saved']) > 0 for r in rows)
+  md = (tmp_path / 'strategies.md').read_text()
+  assert '| flat | modular | GA (§4.1) | 2/2 | 4 × 0.2 s | 2 |' in md and '| OpenES |' in md
+  assert (tmp_path / 'strategies.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+  assert strategies.main([a if a != 'paper,openes' else 'paper,nes' for a in args]) == 2
+  assert "Could not find 'evolution/nes'" in capsys.readouterr().err
