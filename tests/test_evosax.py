@@ -22,7 +22,7 @@ from mjxevo.config import CellSystemConfig, ConfigError
 from mjxevo.robots.table import leg_names
 from mjxevo.strategies import evosax as es_lib
 from conftest import memoise_compiles
-from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint, metrics
+from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint
 
 NAMES = es_lib.NAMES
 QUIET = dict(log=lambda *a, **k: None)
