@@ -74,7 +74,8 @@ def makestep(gens_per_call):
     cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, episode_s=steps * cfg.sim.dt),
                       evolution=dataclasses.replace(cfg.evolution, population=n))
     exp = train.make_experiment(cfg)
-    return train.make_step(exp, gens_per_call), train.init_states(exp), n * steps * gens_per_call
+    return (train.make_step([exp], exp, gens_per_call), (train.init_states(exp),),
+            n * steps * gens_per_call)  # a batch of one run
   return make
 
 

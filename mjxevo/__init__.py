@@ -13,6 +13,7 @@ The library's surface (README, "Using mjxevo from Python"):
     Strategy, paper_ga, GAState           init/ask/tell (strategies/), the GA of §4.1
     Champion, init_champion, update_champion  the best non-diverged genome so far
     run(cfg, run_dir) -> dict             the run loop: a run folder, as `mjxevo train` writes
+    run_batch([(cfg, run_dir), ...])      many runs in one compiled generation (batch.py)
 
 Names are imported on first use, so that `import mjxevo` (and the command line) does not
 load JAX and MuJoCo.
@@ -36,6 +37,7 @@ _SURFACE = {
     'init_champion': ('mjxevo.strategies.champion', 'init'),
     'update_champion': ('mjxevo.strategies.champion', 'update'),
     'run': ('mjxevo.loop', 'run'),
+    'run_batch': ('mjxevo.loop', 'run_batch'),
 }
 __all__ = list(_SURFACE)
 

@@ -188,8 +188,8 @@ def generations(run_dir: Path) -> list[int]:
 
 
 def discard_after(run_dir: Path, generation: int):
-  """Removes the checkpoints newer than ``generation`` (a pair's half that ran ahead of
-  the other before a crash: loop.py resumes both where both were saved)."""
+  """Removes the checkpoints newer than ``generation`` (a run of a batch that ran ahead of
+  another before a crash: loop.py resumes all where all were saved)."""
   root = folder(run_dir)
   try:
     for path, g in _listed(root):

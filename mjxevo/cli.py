@@ -171,7 +171,8 @@ def _train_parser():
   p.add_argument('-m', '--multirun', action='store_true',
                  help='a sweep: one job per combination of comma-separated values, e.g. '
                       'experiment=flat,bumps controller=modular,nonmodular '
-                      '(hydra/launcher=submitit_slurm|ray spreads them over a cluster)')
+                      '(hydra/launcher=batched trains the jobs that can share a batch in one '
+                      'compiled call; submitit_slurm|ray spread them over a cluster)')
   return p
 
 
@@ -189,7 +190,7 @@ def cmd_train(argv: list[str]):
   # Hydra reports a run folder it cannot create with a traceback; an explicit one is made
   # (or refused in one line) here first. Its `${now:…}` tail is Hydra's to resolve.
   from mjxevo import runio
-  run_dir = None
+  run_dir = sweep_dir = None
   for a in argv:
     key, _, value = a.partition('=')
     if key in ('hydra.run.dir', 'hydra.sweep.dir') and value:
@@ -200,15 +201,19 @@ def cmd_train(argv: list[str]):
           runio.ensure_dir(Path(target))
         except runio.RunError as e:
           fail(str(e))
-      if key == 'hydra.run.dir' and '${' not in value:
-        run_dir = Path(static)
-  # Hydra rewrites RUN_DIR/.hydra/ before the run can refuse (a resume with a changed
-  # config, a fresh run in a used folder); a refused run puts back the record it replaced,
-  # which `mjxevo resume` replays.
+      if '${' not in value:
+        run_dir, sweep_dir = (Path(static), sweep_dir) if key == 'hydra.run.dir' else \
+            (run_dir, Path(static))
+  # Hydra rewrites RUN_DIR/.hydra/ (a sweep: SWEEP_DIR/multirun.yaml) before the run can
+  # refuse (a resume with a changed config, a fresh run in a used folder); a refused run puts
+  # back the record it replaced, which `mjxevo resume` replays.
   record = {}
   hydra_writes = 'hydra.output_subdir=null' not in argv
   if hydra_writes and run_dir is not None and (run_dir / '.hydra').is_dir():
     record = {p: p.read_bytes() for p in (run_dir / '.hydra').glob('*.yaml')}
+  sweeping = '--multirun' in argv or '-m' in argv
+  if sweeping and sweep_dir is not None and (sweep_dir / 'multirun.yaml').is_file():
+    record[sweep_dir / 'multirun.yaml'] = (sweep_dir / 'multirun.yaml').read_bytes()
 
   # configs/hydra/launcher/ holds mjxevo's defaults for the submitit and Ray launchers under
   # the plugins' own names, so that `hydra/launcher=ray` gets them; Hydra 1.3 then checks
@@ -246,21 +251,66 @@ def cmd_train(argv: list[str]):
     raise
 
 
+def _replayed(old: list[str], extra: list[str], drop: set[str]) -> list[str]:
+  """``old`` overrides less those ``extra`` sets and ``drop``, then ``extra``."""
+  def key(o):
+    return o.split('=', 1)[0].lstrip('+~')
+
+  replaced = {key(o) for o in extra} | drop
+  return [o for o in old if key(o) not in replaced] + extra
+
+
+def _quoted(path: Path) -> str:
+  path = str(path.resolve())
+  if not all(c.isalnum() or c in '/._-' for c in path):
+    path = "'" + path.replace('\\', '\\\\').replace("'", "\\'") + "'"
+  return path
+
+
+def _overrides(path: Path) -> list[str]:
+  import yaml
+  try:
+    old = yaml.safe_load(path.read_text())
+  except (yaml.YAMLError, UnicodeDecodeError, OSError):
+    old = None
+  if not isinstance(old, list) or not all(isinstance(o, str) for o in old):
+    fail(f'{path}: corrupt (expected a list of overrides)')
+  return old
+
+
+def _sweep(path: Path) -> tuple[list[str], list[str]]:
+  """(Hydra's, the jobs') overrides of the sweep recorded in ``path`` (multirun.yaml)."""
+  import yaml
+  try:
+    doc = yaml.safe_load(path.read_text())
+    hydra_ov, task = (doc['hydra']['overrides'][k] for k in ('hydra', 'task'))
+  except (yaml.YAMLError, UnicodeDecodeError, OSError, KeyError, TypeError):
+    hydra_ov = task = None
+  if not all(isinstance(x, list) and all(isinstance(o, str) for o in x)
+             for x in (hydra_ov, task)):
+    fail(f'{path}: corrupt (expected the sweep\'s overrides under hydra.overrides)')
+  return hydra_ov, task
+
+
 def cmd_resume(argv: list[str]):
   """`mjxevo resume RUN_DIR [OVERRIDES...]`: continue a run from its newest checkpoint.
 
   The run's own overrides (Hydra's .hydra/overrides.yaml) are replayed, then OVERRIDES
   (e.g. `generations=1000` to extend a finished run); it is `mjxevo train <those>
-  hydra.run.dir=RUN_DIR resume=true`. A run not launched by Hydra resumes from its
-  config.json, without overrides.
+  hydra.run.dir=RUN_DIR resume=true`. A sweep's folder (Hydra's multirun.yaml) replays the
+  sweep, its launcher included, with resume=true: every job continues (hydra/launcher=
+  batched: every batch). A run not launched by Hydra, or the root of a batch (batch.py)
+  that was not, resumes from its config.json files, without overrides. A run of a batch is
+  resumed only with its batch.
   """
   from mjxevo.analysis.commands import Parser
   example = 'mjxevo resume runs/flat-modular/20250101-120000 generations=1000'
   p = Parser(prog='mjxevo resume', usage='mjxevo resume RUN_DIR [OVERRIDES ...]',
              allow_abbrev=False, epilog=f'e.g. {example}',
-             description='Continues a run from its newest checkpoint with the overrides it was '
-                         'launched with, then OVERRIDES (e.g. generations=1000 to extend a '
-                         'finished run). A change that would change its results is refused.')
+             description='Continues a run (or a sweep, or a batch of runs) from its newest '
+                         'checkpoint with the overrides it was launched with, then OVERRIDES '
+                         '(e.g. generations=1000 to extend a finished run). A change that '
+                         'would change its results is refused.')
   p.add_argument('run_dir', nargs='?', metavar='RUN_DIR', help='the run folder')
   p.add_argument('overrides', nargs='*', metavar='OVERRIDES', help='KEY=VALUE, as for train')
   args = p.parse_intermixed_args(argv)
@@ -269,42 +319,42 @@ def cmd_resume(argv: list[str]):
   run_dir, extra = Path(args.run_dir), args.overrides
   if not run_dir.is_dir():
     fail(f'{run_dir}: no such run folder')
-  saved = run_dir / '.hydra' / 'overrides.yaml'
-  if saved.is_file():
-    import yaml
-    try:
-      old = yaml.safe_load(saved.read_text())
-    except (yaml.YAMLError, UnicodeDecodeError, OSError):
-      old = None
-    if not isinstance(old, list) or not all(isinstance(o, str) for o in old):
-      fail(f'{saved}: corrupt (expected a list of overrides)')
-
-    def key(o):
-      return o.split('=', 1)[0].lstrip('+~')
-
-    replaced = {key(o) for o in extra} | {'resume', 'hydra.run.dir'}
-    path = str(run_dir.resolve())
-    if not all(c.isalnum() or c in '/._-' for c in path):
-      path = "'" + path.replace('\\', '\\\\').replace("'", "\\'") + "'"
-    return cmd_train([o for o in old if key(o) not in replaced] + extra +
-                     ['resume=true', f'hydra.run.dir={path}'])
   from mjxevo import loop, runio
   try:
-    own = (run_dir / 'config.json').is_file()
-    cfg = runio.read_config(run_dir) if own else runio.read_pair_config(run_dir)
+    m = runio.read_run(run_dir)[1] if (run_dir / 'config.json').is_file() else None
   except _user_errors() as e:
     fail(str(e))
-  if cfg is None:
-    fail(f'{run_dir}: not a run folder (no config.json, no .hydra/overrides.yaml)')
-  if cfg.controller.paired:
-    fail(f'{run_dir} is the {cfg.controller.kind} half of a controller=pair run; resume the two '
-         f'halves together: mjxevo resume {run_dir.resolve().parent}')
-  if extra:
-    fail(f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
-         'it without overrides')
+  if m is not None:  # before Hydra rewrites the run's record
+    fail(f'{run_dir} is {m.describe()} trained together; resume the batch: '
+         f'mjxevo resume {m.root_of(run_dir)}')
+  saved = run_dir / '.hydra' / 'overrides.yaml'
+  if saved.is_file():
+    return cmd_train(_replayed(_overrides(saved), extra, {'resume', 'hydra.run.dir'}) +
+                     ['resume=true', f'hydra.run.dir={_quoted(run_dir)}'])
+  sweep = run_dir / 'multirun.yaml'
+  if sweep.is_file():
+    hydra_ov, task = _sweep(sweep)
+    hydra_ov = _replayed(hydra_ov, [], {'hydra.sweep.dir', 'hydra.mode'})
+    return cmd_train(['--multirun', *hydra_ov, *_replayed(task, extra, {'resume'}),
+                      'resume=true', f'hydra.sweep.dir={_quoted(run_dir)}'])
   try:
+    if (run_dir / 'config.json').is_file():
+      batches = [[run_dir]]
+    else:
+      batches = runio.batches_at(run_dir)
+    if not batches:
+      fail(f'{run_dir}: not a run folder (no config.json, no .hydra/overrides.yaml)')
+    if extra:
+      fail(f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
+           'it without overrides')
     import dataclasses
-    loop.run(cfg.replace(run=dataclasses.replace(cfg.run, resume=True)), run_dir)
+    for dirs in batches:
+      runs = [(c.replace(run=dataclasses.replace(c.run, resume=True)), d)
+              for c, d in ((runio.read_config(d), d) for d in dirs)]
+      if len(runs) == 1:
+        loop.run(*runs[0])
+      else:
+        loop.run_batch(runs, run_dir)
   except _user_errors() as e:
     fail(str(e))
 
@@ -416,7 +466,8 @@ def cmd_study(argv: list[str]):
     s = study.from_dict({**raw, 'overrides': [*raw.get('overrides', []), *jobs_extra]})
   except _user_errors() as e:
     fail(str(e))
-  jobs = {e: compose(study.job_overrides(s, e)) for e in s.experiments}
+  jobs = {e: tuple(compose(study.job_overrides(s, e, c)) for c in study.CONTROLLERS)
+          for e in s.experiments}
   hands = {e: compose(study.hand_overrides(s, e)) for e in s.experiments}
   import logging
   logging.raiseExceptions = False

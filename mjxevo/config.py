@@ -113,16 +113,17 @@ class SimConfig:
 class ControllerConfig:
   """§3.2–3.4: hand-designed trot, non-modular and modular networks."""
 
-  kind: str = 'modular'  # 'modular' | 'nonmodular' | 'hand' | 'pair' (PAIR, trained together)
+  kind: str = 'modular'  # 'modular' | 'nonmodular' | 'hand' | 'pair' (PAIR as a batch: batch.py)
   hidden_per_output: int = 2  # Figure 5: each output reads its own two hidden units
   hand_period: float = 1.5  # s, hand-designed gait period (§3.2), calibrated: README
   hand_pattern: str = 'trot'  # a named phase pattern of the cell system (see symmetry.py)
   # How a limited joint's angle enters the network (§3.3 leaves the units open): 'range'
   # maps its range onto the hinge's chart (−π, π]; 'raw' feeds radians. Hinges: no effect.
   input_scale: str = 'raw'
-  # True in the configs of a pair run's two halves (pair_halves), never set by hand: their
-  # robots were evaluated in one batch with the other half's, so a half alone would not
-  # continue its numbers, and it resumes only with the pair.
+  # True in the configs of the runs of a batch of several (batch.py; first the pair's two
+  # halves, whence the name, kept so that earlier runs keep their results hashes), never set
+  # by hand: their robots were evaluated in one batch with the others', so a run alone would
+  # not continue its numbers, and it resumes only with its batch.
   paired: bool = False
 
 
@@ -225,26 +226,9 @@ class Config:
     return _hash({k: v for k, v in flatten(self).items() if k not in RESUME_FREE})
 
 
-# controller=pair: Figure 6 compares these two on the same robot; both populations are
-# evaluated in one batch (train.make_pair_step), so they run as one job.
+# controller=pair: Figure 6 compares these two on the same robot; the alias trains them as
+# one batch (batch.expand), so they run as one job.
 PAIR = ('modular', 'nonmodular')
-
-
-def pair_halves(cfg: 'Config') -> tuple['Config', ...]:
-  """The configs of a controller=pair run's halves: its own, with each controller of PAIR."""
-  return tuple(cfg.replace(controller=dataclasses.replace(cfg.controller, kind=k, paired=True))
-               for k in PAIR)
-
-
-def pair_of(half: 'Config') -> 'Config':
-  """The controller=pair config whose half ``half`` is (the inverse of pair_halves)."""
-  return half.replace(controller=dataclasses.replace(half.controller, kind='pair', paired=False))
-
-
-def pair_host(half: 'Config') -> 'Config':
-  """The config a controller=pair batch is simulated under, given either half: the
-  non-modular half's (train.make_pair_step)."""
-  return pair_halves(pair_of(half))[PAIR.index('nonmodular')]
 
 
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,
@@ -586,13 +570,16 @@ def validate(cfg: Config) -> Config:
   _check(c.kind in ('modular', 'nonmodular', 'hand', 'pair'), 'controller.kind', c.kind,
          "allowed: 'modular', 'nonmodular', 'hand', 'pair'")
   _check(not c.paired or c.kind in PAIR, 'controller.paired', c.paired,
-         f'marks a half ({", ".join(PAIR)}) of a controller=pair run; it is not set by hand')
-  if c.kind == 'pair':  # train.make_pair_step: one jitted generation of both populations
+         f'marks a run ({", ".join(PAIR)}) of a batch of several; it is not set by hand')
+  if c.kind == 'pair':  # batch.expand: both controllers as one batch (train.make_step)
     _check(s.backend == 'mjx', 'sim.backend', s.backend,
            "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
            'the two controllers one after the other on CPU MuJoCo)')
     _check(u.devices == 'one', 'run.devices', u.devices,
            "controller=pair runs on one device: needs 'one'")
+    _check(u.eval_chunks in (0, 1) or u.eval_chunks % 2 == 0, 'run.eval_chunks', u.eval_chunks,
+           'controller=pair cuts each of its two runs into half of the chunks: needs 0, 1 or '
+           'an even number')
   _in_range('controller.hidden_per_output', c.hidden_per_output, 1, 64)
   _check(c.input_scale in ('range', 'raw'), 'controller.input_scale', c.input_scale,
          "allowed: 'range', 'raw'")

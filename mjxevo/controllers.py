@@ -122,7 +122,7 @@ def make_controller(cfg: Config, spec: RobotSpec) -> Controller:
   if cfg.controller.kind in ('modular', 'nonmodular'):
     return network_controller(cfg, spec, system)
   if cfg.controller.kind == 'pair':
-    raise ConfigError('controller=pair trains the modular and non-modular controllers together '
-                      '(mjxevo train); evaluate or benchmark one of them: controller=modular or '
-                      'controller=nonmodular')
+    raise ConfigError('controller=pair trains the modular and non-modular controllers as one '
+                      'batch (mjxevo train); evaluate or benchmark one of them: '
+                      'controller=modular or controller=nonmodular')
   raise ConfigError(f'controller.kind={cfg.controller.kind!r}: allowed: modular, nonmodular, hand')

@@ -8,18 +8,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxevo import config, networks, runio, train
+from mjxevo import batch as batch_lib, runio, train
+from mjxevo.batch import Membership
 from mjxevo.config import Config
 from mjxevo.sim import mjx_rollout, mujoco_cpu
 
 
-def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray, seeds: int = 0) -> dict:
-  """Fitness of each genome (rows), with the seconds the (compiled) call took.
-
-  ``seeds`` > 0: the rows are a run's seeds × population robots, evaluated in the chunks of
-  ``run.eval_chunks`` as in training (train.evaluate_population), so that each lane gets
-  the program it had there; 0: one batch.
-  """
+def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
+  """Fitness of each genome (rows) in one batch, with the seconds the (compiled) call took."""
   genomes = jnp.asarray(genomes, jnp.float32)
   if genomes.ndim != 2 or genomes.shape[1] != exp.controller.genome_size:
     raise ValueError(f'genomes of shape {genomes.shape}, expected (n, {exp.controller.genome_size})')
@@ -28,12 +24,7 @@ def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray, seeds: int = 0)
   if on_cpu:
     out = mujoco_cpu.evaluate(exp.sim, np.asarray(genomes))
   else:
-    if seeds:
-      out = jax.jit(lambda g: train.evaluate_population(exp, g.reshape(seeds, -1, g.shape[1])))(
-          genomes)
-      out = jax.tree.map(lambda x: np.asarray(x).reshape(len(genomes), *x.shape[2:]), out)
-    else:
-      out = jax.tree.map(np.asarray, jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))(genomes))
+    out = jax.tree.map(np.asarray, jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))(genomes))
   return {'backend': 'mujoco' if on_cpu else 'mjx', 'fitness': out.fitness.tolist(),
           'diverged': out.diverged.tolist(),
           'final_xy': out.final_xy.tolist(), 'seconds': time.perf_counter() - t}
@@ -50,24 +41,26 @@ def evaluate_run(run_dir: Path) -> dict:
   at its own lane (champions.npz ``lanes``, EvoState.champion_lane): the population index
   at which it scored its saved fitness. That is not always robot 0, the elite: a champion
   is found at any lane and, as the elite, replaces its saved score only by beating it.
-  Every generation evaluates the same chunks, so this reproduces the saved fitness of a run
-  trained on one device exactly (a sharded run's only where it equals one:
-  tests/test_distributed.py); the spread over all lanes says how much of it is round-off
-  luck. A champions.npz written before lanes were kept reads as lane 0 and may not
-  reproduce. CPU MuJoCo steps each robot alone: one lane per champion.
+  A run of a batch (batch.py) is re-evaluated in its batch: the other runs' blocks filled
+  with copies of its champions too (:func:`in_training_batch`). Every generation evaluates
+  the same chunks, so this reproduces the saved fitness of a run trained on one device
+  exactly (a sharded run's only where it equals one: tests/test_distributed.py); the spread
+  over all lanes says how much of it is round-off luck. A champions.npz written before
+  lanes were kept reads as lane 0 and may not reproduce. CPU MuJoCo steps each robot alone:
+  one lane per champion.
   """
-  cfg = runio.read_config(run_dir)
+  cfg, membership = runio.read_run(run_dir)
   exp = train.make_experiment(cfg)
   p = cfg.evolution.population
   champs = runio.load_champions(run_dir, exp.controller.genome_size, p)
   genomes = champs['genomes']
   lanes = 1 if exp.on_host else p
   at = np.zeros(len(genomes), int) if exp.on_host else champs['lanes']
-  batch = np.repeat(genomes[:, None], lanes, axis=1).reshape(-1, genomes.shape[1])
-  if cfg.controller.paired:
-    res = _in_pair_batch(cfg, exp, batch, len(genomes))
+  if exp.on_host:
+    res = evaluate_genomes(exp, genomes)
   else:
-    res = evaluate_genomes(exp, batch, seeds=0 if exp.on_host else len(genomes))
+    res = in_training_batch(cfg, membership, exp, genomes)
+
   def at_lane(x, *shape):  # each champion's outcome at its own lane
     return np.asarray(x).reshape(len(genomes), lanes, *shape)[np.arange(len(genomes)), at]
 
@@ -88,16 +81,31 @@ def evaluate_run(run_dir: Path) -> dict:
   }
 
 
-def _in_pair_batch(cfg: Config, exp: train.Experiment, batch: np.ndarray, seeds: int) -> dict:
-  """A pair's half re-evaluated in the batch it trained in (train.make_pair_step): both
-  halves' seeds × population robots in the non-modular genome space, these genomes in
-  this half's block and their copies in the other's; only this half's block is returned."""
-  host = train.make_experiment(config.pair_host(cfg))
-  wide = np.asarray(networks.as_nonmodular(exp.controller.layout, jnp.asarray(batch)))
-  res = evaluate_genomes(host, np.concatenate([wide] * len(config.PAIR)),
-                         seeds=seeds * len(config.PAIR))
-  mine = slice(config.PAIR.index(cfg.controller.kind) * len(batch), None)
-  return {k: v[mine][:len(batch)] if isinstance(v, list) else v for k, v in res.items()}
+def in_training_batch(cfg: Config, membership: Membership | None, exp: train.Experiment,
+                      champions: np.ndarray) -> dict:
+  """The (seeds, G) ``champions`` of the run ``cfg`` (``exp``), each in every lane of its
+  seed's block of the batch the run trained in (``membership``; None: the run alone), the
+  other runs' blocks filled with copies of them too, in the batch's genome space
+  (batch.host), evaluated as training evaluates it (train.evaluate_runs); the fitness,
+  divergence and final position of this run's seeds × population robots, flat."""
+  cfgs = batch_lib.layouts(cfg, membership)
+  mine = membership.index if membership is not None else 0
+  host_cfg = batch_lib.host(cfgs)
+  host = exp if host_cfg.controller.kind == cfg.controller.kind else \
+      train.make_experiment(host_cfg)
+  wide = np.asarray(train.to_host(exp.controller.layout, host, jnp.asarray(champions)))
+  pops = []
+  for j, c in enumerate(cfgs):
+    s, p = len(c.run.seeds), c.evolution.population
+    rows = wide if j == mine else wide[np.arange(s) % len(wide)]
+    pops.append(np.repeat(rows[:, None], p, axis=1))
+  t = time.perf_counter()
+  out = jax.jit(lambda *x: train.evaluate_runs(host, cfgs, x)[mine])(*pops)
+  out = jax.tree.map(np.asarray, out)
+  n = len(champions) * cfg.evolution.population
+  return {'backend': 'mjx', 'fitness': out.fitness.reshape(n).tolist(),
+          'diverged': out.diverged.reshape(n).tolist(),
+          'final_xy': out.final_xy.reshape(n, 2).tolist(), 'seconds': time.perf_counter() - t}
 
 
 def evaluate_config(cfg: Config) -> dict:

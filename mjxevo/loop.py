@@ -11,18 +11,24 @@ is cut back to the checkpoint's length and the generations after it run again. T
 holds the PRNG keys and calls keep their boundaries (multiples of generations_per_call), so
 the resumed run computes the same numbers as one never stopped: nothing lost, nothing
 doubled. A config that would compute other numbers is refused (config.resume_conflicts).
+
+One loop for one run or many: :func:`run_batch` trains the runs of a batch (batch.py) in one
+compiled generation, each in its own ordinary run folder, checkpointed together and resumed
+together; :func:`run` is a batch of one (or controller=pair's batch of two).
 """
 from __future__ import annotations
 
 import dataclasses
+import os
 import sys
 from pathlib import Path
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 import jax
 import numpy as np
 
-from mjxevo import checkpoint, config as config_lib, distributed, runio, train
+from mjxevo import batch as batch_lib, checkpoint, config as config_lib, distributed, runio, train
+from mjxevo.batch import Membership
 from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError, WriteError
 
@@ -90,33 +96,57 @@ def _refuse_used(run_dir: Path):
   """A fresh run refuses a folder that already holds one (it would overwrite it)."""
   held = runio.holds_run(run_dir)
   if held:
+    m = runio.membership(run_dir)
+    again = m.root_of(run_dir) if m is not None else run_dir
     raise RunError(f'{run_dir} already holds a run ({held}); continue it with resume=true '
-                   f'(mjxevo resume {run_dir}) or choose another hydra.run.dir')
+                   f'(mjxevo resume {again}) or choose another hydra.run.dir')
 
 
-def plan_start(cfg: Config, run_dir: Path) -> Start:
+def _names(m: Membership) -> str:
+  dirs = [x.dir for x in m.members]
+  return ', '.join(dirs[:3]) + (f' and {len(dirs) - 3} more' if len(dirs) > 3 else '')
+
+
+def _check_batch(run_dir: Path, saved: Membership | None, new: Membership | None):
+  """A run resumes only in the batch it was trained in (alone: alone)."""
+  if saved == new:
+    return
+  if new is None:
+    raise RunError(f'{run_dir} is {saved.describe()} trained together; resume the batch: '
+                   f'mjxevo resume {saved.root_of(run_dir)}')
+  if saved is None:
+    raise RunError(f'cannot resume {run_dir} in a batch: it was trained alone; resume it '
+                   f'alone (mjxevo resume {run_dir})')
+  raise RunError(f'cannot resume {run_dir}: it is {saved.describe()} ({_names(saved)}), not of '
+                 f'this batch of {len(new.members)} ({_names(new)}); resume it with the batch '
+                 'it was trained in')
+
+
+def plan_start(cfg: Config, run_dir: Path, membership: Membership | None = None) -> Start:
   """Where the run begins, checked before anything is built or written.
 
   A fresh run refuses a folder that already holds one (it would overwrite it). A resumed
   run starts at its newest checkpoint, or at 0 if it died before the first one; its saved
-  config must differ from ``cfg`` only in config.RESUME_FREE keys.
+  config must differ from ``cfg`` only in config.RESUME_FREE keys, and it must be resumed in
+  the batch it was trained in (``membership``: this run's record of it; None: alone).
   """
   if not cfg.run.resume:
     _refuse_used(run_dir)
     return Start(0, None)
   ckpt = checkpoint.latest(run_dir)
   if ckpt is not None:
-    saved = runio.config_from_doc(ckpt.meta['run'], ckpt.path / 'meta.json',
-                                  formats=(runio.FORMAT_VERSION,))
+    saved, was = runio.run_from_doc(ckpt.meta['run'], ckpt.path / 'meta.json',
+                                    formats=(runio.FORMAT_VERSION,))
   elif (run_dir / 'config.json').exists():
-    saved = runio.read_config(run_dir, formats=(runio.FORMAT_VERSION,))
+    saved, was = runio.read_run(run_dir, formats=(runio.FORMAT_VERSION,))
   else:
     held = runio.holds_run(run_dir)
-    if held and cfg.controller.kind != 'pair':  # a pair's halves, resumed as one controller
+    if held:  # the root of a batch, resumed as one run
       raise RunError(f'cannot resume {run_dir} as a {cfg.controller.kind} run: it holds a '
-                     f'controller=pair run ({held}); resume it as one: mjxevo resume {run_dir}')
-    saved = None  # killed before it wrote anything: start it afresh
+                     f'batch of runs ({held}); resume them together: mjxevo resume {run_dir}')
+    saved = was = None  # killed before it wrote anything: start it afresh
   if saved is not None:
+    _check_batch(run_dir, was, membership)
     diff = config_lib.resume_conflicts(saved, cfg)
     if diff:
       raise RunError(f'cannot resume {run_dir}: the config differs in {", ".join(diff)} '
@@ -129,36 +159,34 @@ def plan_start(cfg: Config, run_dir: Path) -> Start:
   return Start(start, ckpt)
 
 
-def _check_pair_root(root: Path):
-  """A pair run's folder holds its halves' folders, not a run of its own."""
+def _check_root(root: Path):
+  """A batch's root folder holds its runs' folders, not a run of its own."""
   own = [n for n in ('config.json', checkpoint.DIRNAME, runio.METRICS) if (root / n).exists()]
   if own:
-    raise RunError(f'{root} holds a single-controller run ({own[0]}); a controller=pair run '
-                   'needs a folder of its own')
+    raise RunError(f'{root} holds a run of its own ({own[0]}); a batch of runs needs a folder '
+                   'of its own')
 
 
-def _plan_pair(halves: list[tuple[Config, Path]], root: Path, log) -> list[Start]:
-  """Where each half of a pair run begins: the newest generation both have saved.
+def _plan(runs: list[tuple[Config, Path]], memberships: list, log) -> list[Start]:
+  """Where each run of a batch begins: the newest generation all of them have saved.
 
-  The halves' checkpoints are written one after the other, so a run killed between the two
-  leaves one half a checkpoint ahead; it goes back to the other's (each half keeps at
-  least two checkpoints, so it still holds it) and its newer one is discarded in _open.
+  The runs' checkpoints are written one after the other, so a batch killed between two
+  leaves some a checkpoint ahead; they go back to the others' (each run of a batch keeps at
+  least two checkpoints, so it still holds it) and the newer one is discarded in _open.
   """
-  if not halves[0][0].run.resume:
-    _refuse_used(root)
-  begins = [plan_start(c, d) for c, d in halves]
+  begins = [plan_start(c, d, m) for (c, d), m in zip(runs, memberships)]
   g = min(b.generation for b in begins)
   out = []
-  for (c, d), b in zip(halves, begins):
+  for (c, d), b in zip(runs, begins):
     if b.generation > g:
       ckpt = checkpoint.latest(d, g) if g else None
       if g and ckpt is None:
-        raise RunError(f'cannot resume {root}: {d.name} is saved at generation {b.generation} '
-                       f'but no longer at {g}, where the other half is; the halves cannot be '
+        raise RunError(f'cannot resume {d}: it is saved at generation {b.generation} but no '
+                       f'longer at {g}, where another run of its batch is; the runs cannot be '
                        'brought to one generation')
-      log(f'mjxevo: {d.name} was saved at generation {b.generation}, the other half at {g} '
-          f'(killed between the two): both resume at {g}, {d.name}\'s newer checkpoint is '
-          'discarded')
+      log(f'mjxevo: {d.name} was saved at generation {b.generation}, another run of its batch '
+          f'at {g} (killed between the two): all resume at {g}, {d.name}\'s newer checkpoint '
+          'is discarded')
       b = Start(g, ckpt)
     out.append(b)
   return out
@@ -182,7 +210,7 @@ def _restore(exp: train.Experiment, begin: Start):
 
 
 def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state,
-          writer: bool):
+          writer: bool, membership: Membership | None):
   """The metrics log, the folder brought in line with the ``state`` restored for ``begin``.
 
   The metrics prefix is checked before the first byte is changed (the checkpoint was in
@@ -196,9 +224,9 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state
     metrics.resume(begin.checkpoint.meta['metrics'], begin.generation)
   else:
     metrics.start()
-  if cfg.run.resume:  # a pair's half that was saved once more than the other (_plan_pair)
+  if cfg.run.resume:  # a run of a batch saved once more than another (_plan)
     checkpoint.discard_after(run_dir, begin.generation)
-  runio.write_config(run_dir, cfg, exp.spec.xml)
+  runio.write_config(run_dir, cfg, exp.spec.xml, membership)
   if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
     runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
                          np.asarray(state.champion_fitness), begin.generation,
@@ -207,7 +235,7 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state
 
 
 def _verify_logs(runs: list[tuple[Config, Path]], begins: list[Start]):
-  """Each half's metrics prefix checked (as _open does) before either folder is changed."""
+  """Each run's metrics prefix checked (as _open does) before any folder is changed."""
   for (c, d), b in zip(runs, begins):
     if b.checkpoint is not None:
       runio.MetricsLog(d).verify(b.checkpoint.meta['metrics'], b.generation)
@@ -254,20 +282,23 @@ def _prepare_folder(run_dir: Path) -> Path:
 class _Reporter:
   """Progress bar, or a log line every run.log_every generations; TensorBoard if asked.
 
-  ``runs``: (cfg, run folder) of each run the call advances (a pair run: its two halves).
+  ``runs``: (cfg, run folder) of each run the call advances; ``labels``: their names in the
+  log (a run alone: none).
   """
 
-  def __init__(self, cfg: Config, runs: list[tuple[Config, Path]], start: int, log):
+  def __init__(self, cfg: Config, runs: list[tuple[Config, Path]], labels: list[str],
+               start: int, log):
     self.cfg, self.log, total = cfg, log, cfg.evolution.generations
-    self.kinds = [c.controller.kind for c, _ in runs] if len(runs) > 1 else ['']
+    self.labels = labels
     self.bar = _progress(cfg, total, start)
     self.tbs = [_tensorboard(cfg, d, start) for _, d in runs]
 
   def __call__(self, prev: int, done: int, rows: list[list[dict]], steps_per_s: float):
     bests = []
-    for kind, rs in zip(self.kinds, rows):
+    for label, rs in zip(self.labels, rows):
       found = [r['champion'] for r in rs if r['champion'] is not None]
-      bests.append((kind + ' ' if kind else '') + ('none yet' if not found else f'{max(found):.4f}'))
+      bests.append((label + ' ' if label else '') +
+                   ('none yet' if not found else f'{max(found):.4f}'))
     best = ', '.join(bests)
     diverged = sum(r['diverged'] for rs in rows for r in rs)
     every, total = self.cfg.run.log_every, self.cfg.evolution.generations
@@ -289,141 +320,174 @@ class _Reporter:
         x.close()
 
 
-def _runs(cfg: Config, run_dir: Path) -> list[tuple[Config, Path]]:
-  """(config, folder) of each run one call advances: the run, or a pair run's two halves,
-  each an ordinary run folder RUN_DIR/modular, RUN_DIR/nonmodular (config.pair_halves)."""
-  if cfg.controller.kind != 'pair':
-    return [(cfg, run_dir)]
-  return [(h, run_dir / h.controller.kind) for h in config_lib.pair_halves(cfg)]
-
-
 def run(cfg: Config, run_dir: Path, log=print, stop=None, on_saved=None) -> dict:
-  """Evolves ``cfg.run.seeds`` populations for ``cfg.evolution.generations`` generations.
+  """Evolves ``cfg.run.seeds`` populations for ``cfg.evolution.generations`` generations in
+  the run folder ``run_dir``: :func:`run_batch` of this one run. ``controller=pair`` is the
+  batch of the modular and the non-modular controller (batch.expand), each in its own run
+  folder under ``run_dir``; the summary then has one per run.
+  """
+  run_dir = Path(run_dir)
+  if cfg.controller.paired:
+    m = runio.membership(run_dir)
+    if cfg.run.resume and m is not None:
+      raise RunError(f'{run_dir} is {m.describe()} trained together; resume the batch: '
+                     f'mjxevo resume {m.root_of(run_dir)}')
+    raise ConfigError('controller.paired=true marks the runs of a batch (mjxevo sets it); train '
+                      'them as one (hydra/launcher=batched, controller=pair), or leave '
+                      'controller.paired false')
+  runs, root = batch_lib.expand(cfg, run_dir)
+  return run_batch(runs, root, log=log, stop=stop, on_saved=on_saved)
+
+
+def _root_of(dirs: list[Path], root: Path | None) -> Path:
+  """The batch's root folder: ``root``, or the folder its runs' folders share."""
+  dirs = [Path(os.path.abspath(d)) for d in dirs]
+  root = Path(os.path.abspath(root if root is not None else os.path.commonpath(dirs)))
+  if len(set(dirs)) < len(dirs) or any(root == d or root not in d.parents for d in dirs):
+    raise ConfigError(f'the runs of a batch need folders of their own inside its root {root}: '
+                      + ', '.join(map(str, dirs)))
+  return root
+
+
+def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log=print,
+              stop=None, on_saved=None) -> dict:
+  """Evolves every run ``(cfg, run folder)`` of a batch (batch.py) in one compiled
+  generation: each run's ``run.seeds`` populations for ``evolution.generations``
+  generations, each into its own ordinary run folder, and returns its summary (a batch of
+  several: {'run_dir': root, 'runs': [each run's summary], ...}). ``root`` (default: the
+  folder the runs' folders share) is the batch's folder: `mjxevo resume ROOT` resumes the
+  batch. One run is a batch of one, an ordinary run.
 
   ``stop(done, call_seconds) -> bool``, if given, is asked after every call but the last
   (``done``: generations completed; ``call_seconds``: what that call took): True ends the
   run there, at a checkpoint written at once, so that a later resume continues it (a time
   budget: study.py; over several processes it must answer alike on all).
   ``on_saved(done)``, if given, is called on the writer after each call's metrics and
-  champions are written and before its checkpoint, so that a checkpoint of generation
+  champions are written and before its checkpoints, so that a checkpoint of generation
   ``done`` implies it returned (study.py keeps the champions of chosen generations).
   Neither changes what the generations compute.
 
-  In a distributed run (distributed.py) every process calls this alike: each steps its
-  shard of the state, all of them read the checkpoint to resume from, and only process 0
-  writes the run folder and logs. ``controller=pair`` evolves the modular and the
-  non-modular controller side by side in one compiled generation (train.make_pair_step),
-  each into its own run folder under ``run_dir``; the summary then has one per half.
+  In a distributed run (distributed.py; a run alone) every process calls this alike: each
+  steps its shard of the state, all of them read the checkpoint to resume from, and only
+  process 0 writes the run folder and logs.
   """
-  train.check_trainable(cfg)
-  u = cfg.run
-  run_dir = Path(run_dir)
-  if cfg.controller.paired and u.resume:
-    raise RunError(f'{run_dir} is the {cfg.controller.kind} half of a controller=pair run; '
-                   f'resume the two halves together: mjxevo resume {run_dir.parent}')
-  if cfg.controller.paired:
-    raise ConfigError('controller.paired=true marks the halves of a controller=pair run (it '
-                      'sets it); train controller=pair, or leave controller.paired false')
-  if cfg.controller.kind == 'pair' and jax.process_count() > 1:
-    raise ConfigError(f'controller=pair runs in one process on one device, not over '
-                      f'{jax.process_count()} processes; train the two controllers as two runs')
+  if not runs:
+    raise ValueError('run_batch: no runs')
+  cfgs, dirs = [c for c, _ in runs], [Path(d) for _, d in runs]
+  for c in cfgs:
+    train.check_trainable(c)
+  several = len(cfgs) > 1
+  if several:
+    batch_lib.check(cfgs)
+    root = _root_of(dirs, root)
+    if jax.process_count() > 1:
+      raise ConfigError(f'a batch of runs trains in one process on one device, not over '
+                        f'{jax.process_count()} processes; train its runs apart')
+  cfgs = batch_lib.mark(cfgs)
+  cfg, u = cfgs[0], cfgs[0].run
   distributed.check_run(u.devices, cfg.sim.backend)
   writer, processes = distributed.is_writer(), jax.process_count()
   if not writer:  # one voice: the other processes neither log nor draw progress bars
     log = _quiet
-    cfg = cfg.replace(run=dataclasses.replace(u, progress=False, tensorboard=False))
-  pair = cfg.controller.kind == 'pair'
+    cfgs = [c.replace(run=dataclasses.replace(c.run, progress=False, tensorboard=False))
+            for c in cfgs]
+    cfg = cfgs[0]
 
   def prepare():
-    root = _prepare_folder(run_dir)
-    if pair:
-      _check_pair_root(root)
-    return root, [(c, _prepare_folder(d) if pair else d) for c, d in _runs(cfg, root)]
+    r = _prepare_folder(root) if several else None
+    if several:
+      _check_root(r)
+    return r, [_prepare_folder(d) for d in dirs]
 
   if writer:
-    run_dir, runs = _together('preparing the run folder', prepare)
+    root, dirs = _together('preparing the run folder', prepare)
   else:
     _together('preparing the run folder', lambda: None)
-    runs = _runs(cfg, run_dir)
-  if pair:
-    begins = _together('checking the run folder', _plan_pair, runs, run_dir, log)
-  else:
-    begins = [_together('checking the run folder', plan_start, cfg, run_dir)]
-  for b in begins:
-    _check_same_start(b, run_dir)
+  runs = list(zip(cfgs, dirs))
+  where_to = root if several else dirs[0]
+  memberships = batch_lib.memberships(cfgs, dirs, root) if several else [None]
+  labels = [Path(m.members[m.index].dir).name for m in memberships] if several else ['']
+  begins = _together('checking the run folder', _plan, runs, memberships, log)
+  for b, d in zip(begins, dirs):
+    _check_same_start(b, d)
   begin = begins[0]
-  exps = [train.make_experiment(c) for c, _ in runs]
+  exps = [train.make_experiment(c) for c in cfgs]
+  host_cfg = batch_lib.host(cfgs)
+  host = next((e for e in exps if e.cfg.controller.kind == host_cfg.controller.kind), None) \
+      or train.make_experiment(host_cfg)
   states = [_together('reading the checkpoint', _restore, e, b) for e, b in zip(exps, begins)]
-  for (c, d), b in zip(runs, begins):
+  for d, b in zip(dirs, begins):
     if b.checkpoint is not None and 'champion_lane' in checkpoint.predates(b.checkpoint):
       log(f'mjxevo: {d}: the checkpoint of generation {b.generation} predates champion lanes; '
           'its champions are taken as scored at robot 0, so `mjxevo eval` may not reproduce '
           'their saved fitness exactly until each is beaten')
-  if pair:  # every half read and checked before either folder is changed
-    _together('checking the run folder', _verify_logs, runs, begins)
-  logs = [_together('opening the run folder', _open, c, d, e, b, st, writer)
-          for (c, d), e, b, st in zip(runs, exps, begins, states)]
-  state, exp = (tuple(states), tuple(exps)) if pair else (states[0], exps[0])
+  # every run's log read and checked before any folder is changed
+  _together('checking the run folder', _verify_logs, runs, begins)
+  logs = [_together('opening the run folder', _open, c, d, e, b, st, writer, m)
+          for (c, d), e, b, st, m in zip(runs, exps, begins, states, memberships)]
+  state = tuple(states)
   total = cfg.evolution.generations
   if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned
-    state = distributed.place(state, distributed.make_mesh(u.devices), u.shard)
+    state = (distributed.place(state[0], distributed.make_mesh(u.devices), u.shard),)
   per_call = min(u.generations_per_call, total)
   where = ('new run' if not u.resume else f'resuming at generation {begin.generation}'
            if begin.checkpoint else 'resume: no checkpoint yet, starting at generation 0')
   on = jax.default_backend() + (f' ({processes} processes, {jax.device_count()} devices)'
                                 if processes > 1 else '')
-  what = ' + '.join(f'{e.cfg.controller.kind}: genome {e.controller.genome_size} floats'
-                    for e in exps) if pair else \
-      f'{cfg.controller.kind}: genome {exps[0].controller.genome_size} floats'
-  log(f'mjxevo: {cfg.experiment} / {what}, {len(u.seeds)} seeds × '
-      f'{cfg.evolution.population} robots{" each" if pair else ""}, {cfg.sim.steps} steps, '
-      f'on {on} → {run_dir} ({where})')
+  genomes = list(dict.fromkeys(f'{e.cfg.controller.kind}: genome {e.controller.genome_size} '
+                               'floats' for e in exps))
+  if several:
+    robots = sum(len(c.run.seeds) * c.evolution.population for c in cfgs)
+    what = f'a batch of {len(cfgs)} runs ({", ".join(genomes)}), {robots} robots in all'
+  else:
+    what = f'{genomes[0]}, {len(u.seeds)} seeds × {cfg.evolution.population} robots'
+  log(f'mjxevo: {cfg.experiment} / {what}, {cfg.sim.steps} steps, on {on} → {where_to} '
+      f'({where})')
   compiled, compile_s = {}, [0.0]
 
   def get(n):
     if n not in compiled:
-      compiled[n], secs = train.compile_step(exp, state, n)
+      compiled[n], secs = train.compile_step(tuple(exps), state, n, host)
       compile_s[0] += secs
       log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
     return compiled[n]
 
-  # A pair keeps two checkpoints a half at least, so that a half saved once more than the
-  # other before a crash still holds the other's generation (_plan_pair).
-  keep = max(u.keep_checkpoints, 2) if pair else u.keep_checkpoints
+  # The runs of a batch keep two checkpoints each at least, so that one saved once more than
+  # another before a crash still holds the other's generation (_plan).
+  keep = max(u.keep_checkpoints, 2) if several else u.keep_checkpoints
 
   def write(done, n, rows, champions, host_states):
     if not writer:
       return False
-    for (c, d), m, r in zip(runs, logs, rows):
+    for m, r in zip(logs, rows):
       m.append(r)
     for (c, d), (champion, champion_fitness, lane) in zip(runs, champions):
-      runio.save_champions(d, u.seeds, np.asarray(champion), np.asarray(champion_fitness),
+      runio.save_champions(d, c.run.seeds, np.asarray(champion), np.asarray(champion_fitness),
                            done + n, np.asarray(lane))
     if on_saved is not None:  # before the checkpoint: one at done + n implies it ran
       on_saved(done + n)
     if host_states is not None:
-      for (c, d), m, st in zip(runs, logs, host_states):
-        checkpoint.save(d, st, generation=done + n, config_doc=runio.config_doc(c),
+      for (c, d), m, st, ms in zip(runs, logs, host_states, memberships):
+        checkpoint.save(d, st, generation=done + n, config_doc=runio.config_doc(c, ms),
                         metrics=m.position(), keep=keep)
     return True
 
   done = saved_at = begin.generation
-  report, t_run = _Reporter(cfg, runs, done, log), 0.0
-  robot_steps = len(runs) * len(u.seeds) * cfg.evolution.population * cfg.sim.steps
+  report, t_run = _Reporter(cfg, runs, labels, done, log), 0.0
+  robot_steps = sum(len(c.run.seeds) * c.evolution.population for c in cfgs) * cfg.sim.steps
   try:
     while done < total:
       n = min(per_call - done % per_call, total - done)  # calls keep their boundaries
       res = train.run_call(get(n), state)
       state = res.state
-      each = zip(runs, res.metrics) if pair else [(runs[0], res.metrics)]
-      rows = [list(_rows(c, done, m, res.seconds, robot_steps * n)) for (c, _), m in each]
+      rows = [list(_rows(c, done, m, res.seconds, robot_steps * n))
+              for c, m in zip(cfgs, res.metrics)]
       stopping = stop is not None and done + n < total and bool(stop(done + n, res.seconds))
       due = _due(done, done + n, u.checkpoint_every, total) or stopping
-      halves = state if pair else (state,)
       # Collectives over processes (no-ops in one): every process gathers, one writes.
       champions = [distributed.gather((st.champion, st.champion_fitness, st.champion_lane))
-                   for st in halves]
-      host_states = [distributed.gather(st) for st in halves] if due else None
+                   for st in state]
+      host_states = [distributed.gather(st) for st in state] if due else None
       _together(f'writing generation {done + n}', write, done, n, rows, champions,
                 host_states)
       prev, done = done, done + n
@@ -438,17 +502,16 @@ def run(cfg: Config, run_dir: Path, log=print, stop=None, on_saved=None) -> dict
     safe = (f'the checkpoint of generation {saved_at} is intact' if saved_at else
             'no checkpoint was written yet')
     raise WriteError(f'{e}; {safe}: free space or fix the folder, then resume '
-                     f'(mjxevo resume {run_dir})') from None
+                     f'(mjxevo resume {where_to})') from None
   finally:
     report.close()
-  halves = state if pair else (state,)
-  summaries = [_summary(c, d, distributed.gather(st.champion_fitness), begin, done, t_run,
-                        log, robot_steps) for (c, d), st in zip(runs, halves)]
+  summaries = [_summary(c, d, label, distributed.gather(st.champion_fitness), begin, done,
+                        t_run, log, robot_steps) for (c, d), label, st in zip(runs, labels, state)]
   for x in summaries:
     x['compile_s'] = compile_s[0]
-  if not pair:
+  if not several:
     return summaries[0]
-  return {'run_dir': str(run_dir), 'runs': summaries, 'generations': total, 'reached': done,
+  return {'run_dir': str(root), 'runs': summaries, 'generations': total, 'reached': done,
           'compile_s': compile_s[0],
           'seconds_per_generation': summaries[0]['seconds_per_generation'],
           'robot_steps_per_s': summaries[0]['robot_steps_per_s']}
@@ -458,10 +521,11 @@ def _quiet(*_):
   pass
 
 
-def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, done: int,
+def _summary(cfg: Config, run_dir: Path, label: str, champion_fitness, begin: Start, done: int,
              t_run: float, log, robot_steps: float) -> dict:
-  """``robot_steps``: a generation's, of everything the calls stepped (a pair: both halves);
-  ``done``: the generations completed when the run ended (stopped early: fewer than asked)."""
+  """``robot_steps``: a generation's, of everything the calls stepped (a batch: all its
+  runs); ``done``: the generations completed when the run ended (stopped early: fewer than
+  asked)."""
   total = cfg.evolution.generations
   ran = done - begin.generation
   summary = {
@@ -474,8 +538,7 @@ def _summary(cfg: Config, run_dir: Path, champion_fitness, begin: Start, done: i
       'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
   }
   shown = [None if x is None else round(x, 3) for x in summary['champion_fitness']]
-  label = f'{cfg.controller.kind} ' if cfg.controller.paired else ''
-  log(f'mjxevo: done: {label}champions {shown}; '
+  log(f'mjxevo: done: {label + " " if label else ""}champions {shown}; '
       f'{summary["seconds_per_generation"]:.2f} s/generation, '
       f'{summary["robot_steps_per_s"]:.3g} robot-steps/s')
   return summary

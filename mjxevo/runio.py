@@ -1,6 +1,7 @@
 """The run folder: what a run leaves behind, written so that a crash never corrupts it.
 
-    config.json     the resolved, validated Config (plus format version and results hash)
+    config.json     the resolved, validated Config (plus format version and results hash;
+                    a run of a batch of several: its record of the batch, batch.Membership)
     model.xml       the generated MJCF of the robot and terrain
     metrics.jsonl   one JSON object per generation and seed, appended after every call
     champions.npz   champion genome, fitness and lane of each seed (replaced atomically)
@@ -27,8 +28,9 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from mjxevo import config as config_lib
-from mjxevo.config import PAIR, Config, ConfigError
+from mjxevo import batch as batch_lib, config as config_lib
+from mjxevo.batch import Membership
+from mjxevo.config import Config, ConfigError
 
 # 2: run.checkpoint_every/keep_checkpoints/resume, checkpoints/. Folders of format 1 can
 # still be read (eval, analysis), but not resumed: they hold no checkpoint.
@@ -143,13 +145,19 @@ def ensure_dir(path: Path) -> Path:
 # ---------------------------------------------------------------------------- config
 
 
-def config_doc(cfg: Config) -> dict:
-  return {'format': FORMAT_VERSION, 'results_hash': cfg.results_hash(),
-          'resume_hash': cfg.resume_hash(), 'config': cfg.to_dict()}
+def config_doc(cfg: Config, membership: Membership | None = None) -> dict:
+  """config.json's document (also every checkpoint's ``run``): the config, its hashes and,
+  for a run of a batch of several, its record of the batch."""
+  doc = {'format': FORMAT_VERSION, 'results_hash': cfg.results_hash(),
+         'resume_hash': cfg.resume_hash(), 'config': cfg.to_dict()}
+  if membership is not None:
+    doc['batch'] = membership.to_doc()
+  return doc
 
 
-def write_config(run_dir: Path, cfg: Config, xml: str):
-  atomic_write_bytes(Path(run_dir) / 'config.json', json.dumps(config_doc(cfg), indent=2).encode())
+def write_config(run_dir: Path, cfg: Config, xml: str, membership: Membership | None = None):
+  atomic_write_bytes(Path(run_dir) / 'config.json',
+                     json.dumps(config_doc(cfg, membership), indent=2).encode())
   atomic_write_bytes(Path(run_dir) / 'model.xml', xml.encode())
 
 
@@ -162,8 +170,11 @@ SETTINGS_BEFORE_KEY = {('sim', 'linesearch'): 'mjx', ('sim', 'broadphase'): 'mjx
                        ('terrain', 'contacts_per_leg'): 6}
 
 
-def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
-  """The Config of a config.json (or checkpoint) document; RunError if it is not one."""
+def run_from_doc(doc: Any, where: Path,
+                 formats=READABLE_FORMATS) -> tuple[Config, Membership | None]:
+  """The Config of a config.json (or checkpoint) document and, for a run of a batch of
+  several, its record of the batch (a controller=pair half written before batches: read as
+  the pair's batch, batch.legacy_pair); RunError if it is not one."""
   fmt = doc.get('format') if isinstance(doc, dict) else None
   if fmt not in formats:
     raise RunError(f'{where}: written by an incompatible mjxevo (format {fmt!r}; this '
@@ -174,10 +185,32 @@ def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
   for (section, key), then in SETTINGS_BEFORE_KEY.items():
     if isinstance(raw.get(section), dict) and key not in raw[section]:
       raw = {**raw, section: {**raw[section], key: then}}
+  membership = None
+  paired = isinstance(raw.get('controller'), dict) and raw['controller'].get('paired') is True
   try:
-    return config_lib.from_dict(raw)
+    if 'batch' in doc:
+      membership = Membership.from_doc(doc['batch'])
+    elif paired:
+      raw, membership = batch_lib.legacy_pair(raw)
+  except ValueError as e:
+    what = 'a controller=pair half' if 'batch' not in doc else 'a run of a batch'
+    raise RunError(f'{where}: {what} this mjxevo cannot read ({e})') from None
+  try:
+    cfg = config_lib.from_dict(raw)
   except ConfigError as e:
     raise RunError(f'{where}: its config is not valid for this mjxevo ({e})') from None
+  if membership is not None:
+    mine = membership.members[membership.index]
+    if not cfg.controller.paired or mine != batch_lib.Member.of(cfg, mine.dir):
+      raise RunError(f'{where}: corrupt (its batch record does not describe its config)')
+  elif cfg.controller.paired:
+    raise RunError(f'{where}: corrupt (controller.paired without a batch record)')
+  return cfg, membership
+
+
+def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
+  """The Config of a config.json (or checkpoint) document; RunError if it is not one."""
+  return run_from_doc(doc, where, formats)[0]
 
 
 def read_json(path: Path) -> Any:
@@ -189,45 +222,81 @@ def read_json(path: Path) -> Any:
     raise RunError(f'{path}: cannot read ({e.strerror or e})') from None
 
 
-def _is_pair_root(run_dir: Path) -> bool:
-  """``run_dir`` holds a controller=pair run's halves, not a run of its own."""
-  run_dir = Path(run_dir)
-  return not (run_dir / 'config.json').is_file() and any(
-      (run_dir / h / 'config.json').is_file() for h in PAIR)
-
-
-def _refuse_pair_root(run_dir: Path):
-  """A command that takes one run, given a controller=pair run's folder: name a half."""
-  if _is_pair_root(run_dir):
-    raise RunError(f'{run_dir} holds a controller=pair run: name a half, '
-                   + ' or '.join(str(Path(run_dir) / h) for h in PAIR))
+def read_run(run_dir: Path, formats=READABLE_FORMATS) -> tuple[Config, Membership | None]:
+  """A run folder's Config and, if it is a run of a batch of several, its batch record."""
+  path = Path(run_dir) / 'config.json'
+  if not path.is_file():
+    _refuse_batch_root(run_dir)
+    raise RunError(f'{run_dir}: not a run folder (no config.json)')
+  return run_from_doc(read_json(path), path, formats)
 
 
 def read_config(run_dir: Path, formats=READABLE_FORMATS) -> Config:
+  return read_run(run_dir, formats)[0]
+
+
+def membership(run_dir: Path) -> Membership | None:
+  """The batch record of the run in ``run_dir``, None where there is none or no run."""
   path = Path(run_dir) / 'config.json'
   if not path.is_file():
-    _refuse_pair_root(run_dir)
-    raise RunError(f'{run_dir}: not a run folder (no config.json)')
-  return config_from_doc(read_json(path), path, formats)
+    return None
+  try:
+    return read_run(run_dir)[1]
+  except RunError:
+    return None
 
 
-def run_folders(paths) -> list[Path]:
-  """Run folders named by ``paths``, a controller=pair run's folder standing for its halves."""
-  out = []
-  for p in map(Path, paths):
-    out += [p / h for h in PAIR] if _is_pair_root(p) else [p]
+def batches_at(root: Path) -> list[list[Path]]:
+  """The batches whose root is ``root`` (a sweep's folder may hold several): each a list of
+  its run folders in the batch's order, the batches in the order of their first folder."""
+  root = Path(root)
+  if not root.is_dir() or (root / 'config.json').is_file():
+    return []
+  seen, out = set(), []
+  for child in sorted(p for p in root.iterdir() if p.is_dir()):
+    try:  # (runs in folders below the root's children are not found)
+      m = read_run(child)[1] if (child / 'config.json').is_file() else None
+    except RunError:
+      if _claims_batch(child / 'config.json'):
+        raise  # a run of a batch that cannot be read: say why, not 'no run here'
+      continue
+    if m is None or m.root_of(child) != Path(os.path.normpath(root.absolute())):
+      continue
+    key = m.members
+    if key not in seen:
+      seen.add(key)
+      out.append([root / mem.dir for mem in m.members])
   return out
 
 
-def read_pair_config(run_dir: Path) -> Config | None:
-  """The config of the controller=pair run whose halves ``run_dir`` holds, else None."""
-  half = Path(run_dir) / PAIR[0]
-  if not (half / 'config.json').is_file():
-    return None
-  cfg = read_config(half)
-  if not cfg.controller.paired:
-    return None
-  return config_lib.pair_of(cfg)
+def _claims_batch(path: Path) -> bool:
+  """config.json ``path`` says its run is of a batch (readable or not)."""
+  try:
+    doc = json.loads(Path(path).read_bytes())
+  except (OSError, ValueError):
+    return False
+  ctrl = (doc.get('config') or {}).get('controller') if isinstance(doc, dict) else None
+  return isinstance(doc, dict) and ('batch' in doc or
+                                    (isinstance(ctrl, dict) and ctrl.get('paired') is True))
+
+
+def _refuse_batch_root(run_dir: Path):
+  """A command that takes one run, given a batch's root folder: name one of its runs."""
+  batches = batches_at(run_dir)
+  if batches:
+    runs = [d for b in batches for d in b]
+    names = ' or '.join(map(str, runs)) if len(runs) <= 3 else f'e.g. {runs[0]}'
+    raise RunError(f'{run_dir} holds a batch of {len(runs)} runs trained together: name '
+                   f'one, {names}')
+
+
+def run_folders(paths) -> list[Path]:
+  """Run folders named by ``paths``, a batch's root folder standing for its runs."""
+  out = []
+  for p in map(Path, paths):
+    batches = batches_at(p)
+    out += [d for b in batches for d in b] if batches else [p]
+  return out
 
 
 def holds_run(run_dir: Path) -> str | None:
@@ -235,9 +304,8 @@ def holds_run(run_dir: Path) -> str | None:
   run_dir = Path(run_dir)
   if (run_dir / 'config.json').exists():
     return 'config.json'
-  for half in PAIR:  # a controller=pair run: one run folder per controller (loop.py)
-    if (run_dir / half / 'config.json').exists():
-      return f'{half}/config.json'
+  for b in batches_at(run_dir):  # the root of a batch: its runs' folders (loop.py)
+    return f'{b[0].relative_to(run_dir).as_posix()}/config.json'
   if (run_dir / 'checkpoints').exists():
     return 'checkpoints/'
   m = run_dir / METRICS
@@ -375,7 +443,7 @@ def load_champions(run_dir: Path, genome_size: int | None = None,
   ``population`` (the lanes' bound), where given, are checked."""
   path = Path(run_dir) / 'champions.npz'
   if not path.is_file():
-    _refuse_pair_root(run_dir)
+    _refuse_batch_root(run_dir)
     raise RunError(f'{run_dir}: no champions.npz (has the run finished a generation?)')
   try:
     with np.load(path, allow_pickle=False) as z:

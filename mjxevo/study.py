@@ -2,24 +2,26 @@
 
     STUDY/study.json                  the study's settings (StudyConfig.doc())
     STUDY/pieces.jsonl                one line per `mjxevo study` process: when, where, what
-    STUDY/jobs/<experiment>/          a controller=pair run: modular/ and nonmodular/ halves
-    STUDY/jobs/<experiment>/<half>/history/g0025.npz
-                                      the half's champions.npz as at generation 25 (each
+    STUDY/jobs/<experiment>/          a batch (batch.py) of two runs: modular/, nonmodular/
+    STUDY/jobs/<experiment>/<controller>/history/g0025.npz
+                                      the run's champions.npz as at generation 25 (each
                                       multiple of robust_every, and the last generation)
     STUDY/robust/<experiment>/g0025.npz
-                                      both halves' champions of generation 25, re-evaluated
+                                      both runs' champions of generation 25, re-evaluated
                                       on ``robust_starts`` perturbed starts (robust_eval)
     STUDY/hand/<experiment>.npz       the hand-designed controller (§3.2) on the same starts
     STUDY/hand/<experiment>.config.json   its config (the experiment's robot, terrain, sim)
 
-Each experiment (§4.2–4.5) is one ``controller=pair`` job: the modular (§3.4) and the
-non-modular (§3.3) controller evolved side by side in one compiled generation, the fastest
-layout measured (benchmarks/RESULTS.md). A piece (one process) runs breadth first: every
-job to the first milestone (25, 50, 100, 250, 500), then every job to the next, the time
-left shared evenly among the jobs still short of it, and stops within ``budget_s`` at a
-checkpoint, so that a series of short GPU jobs advances the study to the end; the same
-command with the same folder continues it, and ``generations`` may grow. A killed piece
-loses the generations since the last checkpoint, nothing else (loop.run).
+Each experiment (§4.2–4.5) is one job, a batch of two runs (loop.run_batch): the modular
+(§3.4) and the non-modular (§3.3) controller evolved side by side in one compiled
+generation, the fastest layout measured (benchmarks/RESULTS.md); study folders whose jobs
+were made as ``controller=pair`` runs hold the same folders and continue as that batch. A
+piece (one process) runs breadth first: every job to the first milestone (25, 50, 100, 250,
+500), then every job to the next, the time left shared evenly among the jobs still short of
+it, and stops within ``budget_s`` at a checkpoint, so that a series of short GPU jobs
+advances the study to the end; the same command with the same folder continues it, and
+``generations`` may grow. A killed piece loses the generations since the last checkpoint,
+nothing else (loop.run_batch).
 
 Robust champion fitness. A float32 episode is chaotic: the last bit of a lane's round-off
 moves a champion's fitness by tens of percent, so its saved training score is one lucky
@@ -48,7 +50,7 @@ from typing import Callable
 
 import numpy as np
 
-from mjxevo import checkpoint, config as config_lib, runio
+from mjxevo import batch as batch_lib, checkpoint, config as config_lib, runio
 from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError
 
@@ -145,9 +147,10 @@ def from_dict(raw: dict) -> StudyConfig:
   return s
 
 
-def job_overrides(s: StudyConfig, experiment: str) -> list[str]:
-  """The `mjxevo train` overrides of an experiment's job (cli.py composes them)."""
-  return [f'experiment={experiment}', 'controller=pair',
+def job_overrides(s: StudyConfig, experiment: str, controller: str) -> list[str]:
+  """The `mjxevo train` overrides of the ``controller``'s run of an experiment's job (cli.py
+  composes them; the job trains the runs of every controller of CONTROLLERS as a batch)."""
+  return [f'experiment={experiment}', f'controller={controller}',
           f'seeds=[{",".join(map(str, s.seeds))}]', f'generations={s.generations}',
           f'population={s.population}', f'sim.episode_s={s.episode_s}',
           f'run.checkpoint_every={s.checkpoint_every}', 'run.progress=false',
@@ -205,7 +208,7 @@ def job_dir(root: Path, experiment: str) -> Path:
 
 
 def reached_generation(root: Path, experiment: str) -> int:
-  """Generations both halves of the experiment's job have checkpointed (0: none)."""
+  """Generations both runs of the experiment's job have checkpointed (0: none)."""
   gens = []
   for c in CONTROLLERS:
     ckpt = checkpoint.latest(job_dir(root, experiment) / c)
@@ -226,7 +229,7 @@ def hand_path(root: Path, experiment: str) -> Path:
 
 
 def _keep_history(s: StudyConfig, root: Path, experiment: str) -> Callable[[int], None]:
-  """loop.run's on_saved: the halves' champions at the generations to re-evaluate."""
+  """loop.run_batch's on_saved: the runs' champions at the generations to re-evaluate."""
   def on_saved(done: int):
     if done % s.robust_every and done != s.generations:
       return
@@ -293,19 +296,21 @@ def _meta(exp, s: StudyConfig) -> dict:
               hip=np.asarray(exp.cfg.robot.hip))
 
 
-def robust_eval(s: StudyConfig, root: Path, experiment: str, generation: int, job: Config):
-  """Both halves' champions of ``generation`` (history/), each on the study's starts, in
-  one batch in the non-modular genome space (as the pair trains them); written to
-  robust/<experiment>/gNNNN.npz. Returns its path."""
-  from mjxevo import networks
-  halves = config_lib.pair_halves(job)
-  exps = [_evaluator(h, s.record_every)[0] for h in halves]  # built once per process
-  host = halves[CONTROLLERS.index('nonmodular')]
+def robust_eval(s: StudyConfig, root: Path, experiment: str, generation: int,
+                job: tuple[Config, ...]):
+  """Both runs' champions of ``generation`` (history/), each on the study's starts, in one
+  batch in the genome space of their batch (batch.host: the non-modular one, as the job
+  trains them); written to robust/<experiment>/gNNNN.npz. ``job``: the runs' configs, in
+  CONTROLLERS' order. Returns its path."""
+  from mjxevo import train
+  exps = [_evaluator(c, s.record_every)[0] for c in job]  # built once per process
+  host = batch_lib.host(job)
+  host_exp = _evaluator(host, s.record_every)[0]
   genomes, controllers, seeds, saved = [], [], [], []
   for c, e in zip(CONTROLLERS, exps):
     champs = _load_history(history_path(root, experiment, c, generation),
                            e.controller.genome_size)
-    genomes.append(np.asarray(networks.as_nonmodular(e.controller.layout, champs['genomes'])))
+    genomes.append(np.asarray(train.to_host(e.controller.layout, host_exp, champs['genomes'])))
     controllers += [c] * len(champs['seeds'])
     seeds += champs['seeds'].tolist()
     saved += champs['fitness'].tolist()
@@ -417,12 +422,13 @@ def _pending_robust(s: StudyConfig, root: Path, experiment: str, reached: int) -
           and not robust_path(root, experiment, g).is_file()]
 
 
-def run(s: StudyConfig, jobs: dict[str, Config], hands: dict[str, Config], root: Path,
-        log=print, clock=time.monotonic) -> dict:
+def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Config],
+        root: Path, log=print, clock=time.monotonic) -> dict:
   """Advances the study in ``root`` within ``s.budget_s`` seconds; returns this piece's record.
 
-  ``jobs``/``hands``: each experiment's controller=pair and hand-designed Config, composed
-  from job_overrides/hand_overrides (Hydra stays in cli.py). Order of work: the hand-designed
+  ``jobs``: each experiment's runs' Configs (one per controller of CONTROLLERS, trained as
+  one batch); ``hands``: its hand-designed Config; composed from job_overrides and
+  hand_overrides (Hydra stays in cli.py). Order of work: the hand-designed
   baselines not yet evaluated, then milestone by milestone every job short of it, each given
   an even share of the time left (less ``reserve_s``, kept for the robust evaluations), each
   followed by the robust evaluation of the generations it reached.
@@ -431,10 +437,12 @@ def run(s: StudyConfig, jobs: dict[str, Config], hands: dict[str, Config], root:
   t0 = clock()
   deadline = t0 + s.budget_s
   root = Path(root)
-  for e, cfg in jobs.items():
-    if cfg.sim.backend != 'mjx':
-      raise ConfigError(f'sim.backend={cfg.sim.backend}: a study runs on MJX (its robust '
-                        'evaluation batches perturbed starts); leave sim.backend=mjx')
+  for e, cfgs in jobs.items():
+    for cfg in cfgs:
+      if cfg.sim.backend != 'mjx':
+        raise ConfigError(f'sim.backend={cfg.sim.backend}: a study runs on MJX (its robust '
+                          'evaluation batches perturbed starts); leave sim.backend=mjx')
+    batch_lib.check(cfgs)
   open_study(s, root)
   record = {'started': _now(), 'ended': None, 'budget_s': s.budget_s, 'wall_s': 0.0,
             **environment(), 'jobs': [], 'stopped': 'running'}
@@ -459,15 +467,15 @@ def run(s: StudyConfig, jobs: dict[str, Config], hands: dict[str, Config], root:
              'robust': []}
     t = clock()
     if start < target:
-      cfg = jobs[e]
-      cfg = cfg.replace(evolution=dataclasses.replace(cfg.evolution, generations=target),
-                        run=dataclasses.replace(cfg.run, resume=True))
+      runs = [(cfg.replace(evolution=dataclasses.replace(cfg.evolution, generations=target),
+                           run=dataclasses.replace(cfg.run, resume=True)),
+               job_dir(root, e) / c) for c, cfg in zip(CONTROLLERS, jobs[e])]
 
       def stop(done, call_s):
         return clock() + 1.25 * call_s > share_end
 
-      summary = loop.run(cfg, job_dir(root, e), log=log, stop=stop,
-                         on_saved=_keep_history(s, root, e))
+      summary = loop.run_batch(runs, job_dir(root, e), log=log, stop=stop,
+                               on_saved=_keep_history(s, root, e))
       entry.update(to=summary['reached'], compile_s=round(summary['compile_s'], 2))
     for g in _pending_robust(s, root, e, entry['to']):
       robust_eval(s, root, e, g, jobs[e])

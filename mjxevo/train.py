@@ -3,9 +3,10 @@
 One generation — evaluate every genome on MJX, update the champion, tell the strategy the
 fitness and ask it for the next genomes (strategies/: the paper's GA selects and mutates) —
 is one jitted function of the evolution state. Independent runs (seeds) are vmapped into
-the same call, so ten populations of 200 are 2,000 robots in lockstep;
-``run.generations_per_call`` generations are scanned inside one call so the host is
-visited rarely.
+the same call, so ten populations of 200 are 2,000 robots in lockstep; and the runs of a
+batch (batch.py: other controllers, evolution settings or seeds on the same robot and
+physics) are evaluated in the same MJX batch. ``run.generations_per_call`` generations are
+scanned inside one call so the host is visited rarely.
 
 With ``sim.backend=mujoco`` the evaluation runs on the host (CPU MuJoCo, mujoco.batch, every
 seed's population in one threaded batch) and only selection and mutation are jitted; the
@@ -151,23 +152,78 @@ def to_chunks(cfg: Config, x, devices: int = 1):
   return jnp.swapaxes(x.reshape(devices, c, -1, *t), 0, 1).reshape(c, -1, *t)
 
 
-def champion_lanes(cfg: Config, robots: Sequence[int]) -> tuple[int, list[int]]:
-  """(b, [lane of robot (s, robots[s]) in its chunk, for each seed s]) of a run on one
-  device; ``robots`` holds a population index per seed (EvoState.champion_lane).
+def from_chunks(cfg: Config, x, s: int, p: int, devices: int = 1):
+  """The inverse of :func:`to_chunks`: (c, devices · b, ...) → (s, p, ...)."""
+  k = cfg.run.eval_chunks or devices
+  c = k // devices
+  t = x.shape[2:]
+  x = jnp.swapaxes(x.reshape(c, devices, -1, *t), 0, 1)
+  if cfg.run.shard == 'population':
+    x = jnp.swapaxes(x.reshape(k, s, p // k, *t), 0, 1)
+  return x.reshape(s, p, *t)
+
+
+def batch_chunks(cfgs: Sequence[Config], pops: Sequence, devices: int = 1):
+  """The robots of a batch's runs (configs ``cfgs``, (s, p, ...) arrays ``pops``) as the
+  (C, B, ...) chunks one compiled generation evaluates (batch.py).
+
+  One run: its own chunks (:func:`to_chunks`, on ``devices``). Several (on one device):
+  when every ``run.eval_chunks`` is 0, one chunk of all their robots, run after run, each
+  seed-major; otherwise each run's own chunks, run after run, all of one size (batch.check),
+  so that every robot is stepped in the chunk, and at the lane, its run alone gives it.
+  """
+  if len(cfgs) == 1:
+    return to_chunks(cfgs[0], pops[0], devices)
+  if all(c.run.eval_chunks == 0 for c in cfgs):
+    return jnp.concatenate([p.reshape(1, -1, *p.shape[2:]) for p in pops], axis=1)
+  return jnp.concatenate([to_chunks(c, p) for c, p in zip(cfgs, pops)], axis=0)
+
+
+def batch_unchunks(cfgs: Sequence[Config], shapes: Sequence[tuple[int, int]], x,
+                   devices: int = 1) -> list:
+  """The inverse of :func:`batch_chunks`: (C, B, ...) → each run's (s, p, ...)."""
+  if len(cfgs) == 1:
+    return [from_chunks(cfgs[0], x, *shapes[0], devices)]
+  if all(c.run.eval_chunks == 0 for c in cfgs):
+    cuts = np.cumsum([s * p for s, p in shapes])[:-1].tolist()
+    return [y.reshape(s, p, *x.shape[2:])
+            for y, (s, p) in zip(jnp.split(x[0], cuts), shapes)]
+  cuts = np.cumsum([c.run.eval_chunks for c in cfgs])[:-1].tolist()
+  return [from_chunks(c, y, s, p) for c, y, (s, p) in zip(cfgs, jnp.split(x, cuts), shapes)]
+
+
+def batch_lanes(cfgs: Sequence[Config], run: int, robots: Sequence[int]) -> tuple[int, list[int]]:
+  """(b, [lane of robot (s, robots[s]) of run ``run`` in its chunk, for each of its seeds s])
+  of a batch on one device (a run alone: ``cfgs`` = [its config]); ``robots`` holds a
+  population index per seed (EvoState.champion_lane).
 
   Every generation evaluates the same chunk layout, so a champion re-simulated at its
   robot's lane of a b-robot batch is stepped by the program, and rounds as the lane, that
   gave it its saved fitness (mjx_rollout.record). Found by cutting robot indices into
-  chunks with :func:`to_chunks` itself, so that it cannot drift from the layout of training.
+  chunks with :func:`batch_chunks` itself, so that it cannot drift from the layout of
+  training.
   """
+  cfg = cfgs[run]
   p, seeds = cfg.evolution.population, len(robots)
   bad = [int(r) for r in robots if not 0 <= int(r) < p]
   if bad:
     raise ValueError(f'robot {bad[0]}: a population index must be in 0..{p - 1}')
-  chunks = np.asarray(to_chunks(cfg, np.arange(seeds * p).reshape(seeds, p)))
+  if seeds != len(cfg.run.seeds):
+    raise ValueError(f'{seeds} robots for the {len(cfg.run.seeds)} seeds of run {run}')
+  ids, offset = [], 0  # every robot of the batch numbered, run after run, seed-major
+  for c in cfgs:
+    n = len(c.run.seeds) * c.evolution.population
+    ids.append(np.arange(offset, offset + n).reshape(len(c.run.seeds), -1))
+    offset += n
+  chunks = np.asarray(batch_chunks(cfgs, ids))
   b = chunks.shape[1]
   where = {int(r): j % b for j, r in enumerate(chunks.reshape(-1))}
-  return b, [where[s * p + int(r)] for s, r in enumerate(robots)]
+  return b, [where[int(ids[run][s, int(r)])] for s, r in enumerate(robots)]
+
+
+def champion_lanes(cfg: Config, robots: Sequence[int]) -> tuple[int, list[int]]:
+  """:func:`batch_lanes` of a run alone."""
+  return batch_lanes([cfg], 0, robots)
 
 
 def evaluate_batch(exp: Experiment, genomes: jax.Array) -> mjx_rollout.Outcome:
@@ -183,17 +239,24 @@ def evaluate_batch(exp: Experiment, genomes: jax.Array) -> mjx_rollout.Outcome:
   return mjx_rollout.evaluate(exp.sim, genomes)
 
 
-def evaluate_population(exp: Experiment, population: jax.Array,
-                        devices: int = 1) -> mjx_rollout.Outcome:
-  """Outcome (seeds, population) of every robot of an (S, P, G) population.
+def to_host(layout: networks.Layout, host: Experiment, genomes: jax.Array) -> jax.Array:
+  """A run's (..., G) genomes (``layout``) in the genome space of its batch's ``host``."""
+  return genomes if host.controller.layout.modular else networks.as_nonmodular(layout, genomes)
 
-  The robots of every seed are evaluated as flat batches rather than under a vmap over
-  seeds: a second batch axis made every step of XLA's CPU program 30% slower
-  (benchmarks/NOTES.md). ``run.eval_chunks`` = k cuts the seeds × population robots into k
-  chunks along ``run.shard``: chunk g is the g-th 1/k of the flat batch (``seeds``) or the
-  g-th 1/k of every seed's population (``population``). Each chunk is one vmapped batch;
-  over n devices, device d evaluates chunks d·k/n … (d+1)·k/n − 1 — exactly its shard of
-  the run state, so no genome leaves its device — one after another (``lax.map``).
+
+def evaluate_runs(host: Experiment, cfgs: Sequence[Config], pops: Sequence[jax.Array],
+                  devices: int = 1) -> list[mjx_rollout.Outcome]:
+  """Outcome (s, p) of every robot of a batch's runs: configs ``cfgs``, (s, p, G) genomes
+  ``pops`` in the genome space of ``host``, whose simulator steps them all.
+
+  The robots are evaluated as flat batches rather than under a vmap over seeds: a second
+  batch axis made every step of XLA's CPU program 30% slower (benchmarks/NOTES.md). They are
+  cut into chunks by :func:`batch_chunks`; each chunk is one vmapped batch, and chunks run
+  one after another (``lax.map``). A run alone cuts its seeds × population robots into
+  ``run.eval_chunks`` = k chunks along ``run.shard``: chunk g is the g-th 1/k of the flat
+  batch (``seeds``) or the g-th 1/k of every seed's population (``population``). Over n
+  devices, device d evaluates chunks d·k/n … (d+1)·k/n − 1 — exactly its shard of the run
+  state, so no genome leaves its device.
 
   Why chunks: a device holds one chunk's episode state at a time, which bounds memory for
   big populations; and XLA's CPU code for the episode depends on the batch size, so a robot
@@ -202,24 +265,22 @@ def evaluate_population(exp: Experiment, population: jax.Array,
   run over any n dividing k to the bit (with single-threaded Eigen on the CPU;
   tests/test_distributed.py). k = 0 means one chunk per device.
   """
-  s, p, _ = population.shape
-  k = exp.cfg.run.eval_chunks or devices
-  c = k // devices  # chunks per device
-  by_population = exp.cfg.run.shard == 'population'
-
-  def from_chunks(x):  # the inverse, for (c, devices · b, ...) outcomes
-    t = x.shape[2:]
-    x = jnp.swapaxes(x.reshape(c, devices, -1, *t), 0, 1)
-    if by_population:
-      x = jnp.swapaxes(x.reshape(k, s, p // k, *t), 0, 1)
-    return x.reshape(s, p, *t)
-
-  chunks = to_chunks(exp.cfg, population, devices)
+  chunks = batch_chunks(cfgs, pops, devices)
   # Reshapes and transposes only, so that under sharding a device's chunks stay on it (the
   # partitioner keeps them local; a gather by index would not be).
-  out = jax.lax.map(lambda x: mjx_rollout.evaluate(exp.sim, x), chunks) if c > 1 else \
-      jax.tree.map(lambda x: x[None], mjx_rollout.evaluate(exp.sim, chunks[0]))
-  return jax.tree.map(from_chunks, out)
+  out = jax.lax.map(lambda x: mjx_rollout.evaluate(host.sim, x), chunks) \
+      if chunks.shape[0] > 1 else \
+      jax.tree.map(lambda x: x[None], mjx_rollout.evaluate(host.sim, chunks[0]))
+  shapes = [p.shape[:2] for p in pops]
+  parts = [batch_unchunks(cfgs, shapes, x, devices) for x in out]
+  return [type(out)(*fields) for fields in zip(*parts)]
+
+
+def evaluate_population(exp: Experiment, population: jax.Array,
+                        devices: int = 1) -> mjx_rollout.Outcome:
+  """Outcome (seeds, population) of every robot of a run's (S, P, G) population, on the
+  ``devices`` its state is sharded over (:func:`evaluate_runs` of a run alone)."""
+  return evaluate_runs(exp, [exp.cfg], [population], devices)[0]
 
 
 def _scanned(generation, generations: int):
@@ -232,53 +293,39 @@ def _scanned(generation, generations: int):
   return jax.jit(many, donate_argnums=0)
 
 
-def make_step(exp: Experiment, generations: int, devices: int = 1, mesh=None):
-  """jit(scan over ``generations`` of (evaluate all seeds' robots, vmap(advance) over seeds)).
+def make_step(exps: Sequence[Experiment], host: Experiment, generations: int, devices: int = 1,
+              mesh=None):
+  """jit(scan over ``generations`` of (evaluate every run's robots, vmap(advance) over each
+  run's seeds)) of a batch's runs ``exps`` (a run alone: one), their states a tuple.
 
-  Evaluation is ``evaluate_population`` on the ``devices`` the state is sharded over (the
-  ``mesh`` it is placed on, if any). Selection and mutation stay vmapped over seeds, so the
-  seeds remain independent runs. The old state is donated.
+  Evaluation is ``evaluate_runs`` through ``host``'s simulator (batch.host: the first run's
+  config in the genome space every run converts to; a run alone is its own host) on the
+  ``devices`` the state is sharded over (the ``mesh`` it is placed on, if any: a run alone).
+  Each run then tells its own strategy its own robots' fitness with its own genome layout, so
+  the runs and their seeds remain independent evolutions (§4.1): one batch of all the runs'
+  robots, which on a GPU not full at one run's robots costs less than a call each
+  (benchmarks/RESULTS.md). The old state is donated.
   """
-  advance = jax.vmap(make_advance(exp))
+  advances = [jax.vmap(make_advance(e)) for e in exps]
+  cfgs = [e.cfg for e in exps]
   # run.shard=population: a population's fitness spans the devices, and a mean or std over
   # it would be summed per device and then across them, in another order than on one
   # device (1e-7 apart, measured); replicated first (seeds × population floats), every
   # device reduces the whole row as a single device does.
-  gather = mesh is not None and devices > 1 and exp.cfg.run.shard == 'population'
+  gather = mesh is not None and devices > 1 and cfgs[0].run.shard == 'population'
   whole = jax.sharding.NamedSharding(mesh, jax.sharding.PartitionSpec()) if gather else None
 
-  def generation(state: EvoState):
-    out = evaluate_population(exp, state.population, devices)
-    fit, diverged = out.fitness, out.diverged
-    if gather:
-      fit, diverged = jax.lax.with_sharding_constraint((fit, diverged), whole)
-    return advance(state, fit, diverged)
-
-  return _scanned(generation, generations)
-
-
-def make_pair_step(exps: tuple[Experiment, ...], generations: int):
-  """controller=pair: one jitted scan of generations of both halves' populations.
-
-  ``exps`` are the halves (config.pair_halves: modular, non-modular), their states a tuple
-  of EvoStates. Their robots are evaluated as one batch: every genome in the non-modular
-  genome space (a modular genome tiled over the cells is the same network,
-  networks.as_nonmodular), the modular seeds first, through the non-modular half's
-  simulator, which is the same robot, terrain and step. Each half then selects and mutates
-  its own populations with its own genome layout: two independent evolutions (§4.1), one
-  batch of 2 × seeds × population robots — at 2,000 robots a call the GPU is not full, so
-  twice the robots cost less than twice the time (benchmarks/RESULTS.md).
-  """
-  host = exps[[e.controller.kind for e in exps].index('nonmodular')]
-  advances = [jax.vmap(make_advance(e)) for e in exps]
-
   def generation(states):
-    pops = [networks.as_nonmodular(e.controller.layout, st.population)
-            for e, st in zip(exps, states)]
-    out = evaluate_population(host, jnp.concatenate(pops, axis=0))
-    cuts = np.cumsum([st.population.shape[0] for st in states])[:-1].tolist()
-    fits, divs = jnp.split(out.fitness, cuts), jnp.split(out.diverged, cuts)
-    new, metrics = zip(*(adv(st, f, d) for adv, st, f, d in zip(advances, states, fits, divs)))
+    pops = [to_host(e.controller.layout, host, st.population) for e, st in zip(exps, states)]
+    outs = evaluate_runs(host, cfgs, pops, devices)
+    new, metrics = [], []
+    for advance, st, out in zip(advances, states, outs):
+      fit, diverged = out.fitness, out.diverged
+      if gather:
+        fit, diverged = jax.lax.with_sharding_constraint((fit, diverged), whole)
+      st, m = advance(st, fit, diverged)
+      new.append(st)
+      metrics.append(m)
     return tuple(new), tuple(metrics)
 
   return _scanned(generation, generations)
@@ -310,35 +357,49 @@ class _HostStep:
 
 
 class CallResult(NamedTuple):
-  state: EvoState  # a pair run: a tuple of them, one per half
-  metrics: dict  # name → (seeds, generations) numpy arrays; a pair run: a tuple of dicts
+  state: Any  # EvoState; a batch's step: a tuple of them, one per run
+  metrics: Any  # name → (seeds, generations) numpy arrays; a batch's step: a tuple of dicts
   seconds: float
 
 
-def compile_step(exp: Experiment | tuple[Experiment, ...], state: EvoState, generations: int):
-  """AOT-compiles the step for this state's shapes; returns (compiled, seconds).
+def compile_step(exps, states, generations: int, host: Experiment | None = None):
+  """AOT-compiles the step for these states' shapes; returns (compiled, seconds).
 
-  A tuple of Experiments (a pair run's halves, with a tuple of states): make_pair_step.
+  ``exps`` a batch's Experiments (a tuple; a run alone: of one) with the tuple of their
+  states, and ``host`` its batch.host (default the first run's): the step maps the tuple of
+  states to (states, a tuple of GenMetrics). One Experiment with its state: the step maps
+  that state to (state, GenMetrics).
   """
+  if isinstance(exps, Experiment):
+    compiled, secs = compile_step((exps,), (states,), generations)
+
+    def one(state):
+      (st,), (m,) = compiled((state,))
+      return st, m
+
+    return one, secs
   t = time.perf_counter()
-  if isinstance(exp, tuple):
-    compiled = make_pair_step(exp, generations).lower(state).compile()
-  elif exp.on_host:
-    compiled = _HostStep(exp, state, generations)
+  host = exps[0] if host is None else host
+  if host.on_host:  # one run (batch.alone_because)
+    step = _HostStep(exps[0], states[0], generations)
+
+    def compiled(sts):
+      st, m = step(sts[0])
+      return (st,), (m,)
   else:
-    devices = _devices(state)
-    check_chunks(exp.cfg, devices)
-    mesh = getattr(state.population.sharding, 'mesh', None)
-    compiled = make_step(exp, generations, devices, mesh).lower(state).compile()
+    devices = _devices(states[0])
+    check_chunks(exps[0].cfg, devices)
+    mesh = getattr(states[0].population.sharding, 'mesh', None)
+    compiled = make_step(exps, host, generations, devices, mesh).lower(tuple(states)).compile()
   return compiled, time.perf_counter() - t
 
 
-def run_call(compiled, state: EvoState) -> CallResult:
+def run_call(compiled, state) -> CallResult:
   t = time.perf_counter()
   state, m = compiled(state)
   # Blocks until the call is done; over several processes, a collective (distributed.py).
   m = jax.tree.map(np.asarray, distributed.gather(m))
-  m = tuple(x._asdict() for x in m) if type(m) is tuple else m._asdict()  # a pair: 2
+  m = tuple(x._asdict() for x in m) if type(m) is tuple else m._asdict()
   return CallResult(state, m, time.perf_counter() - t)
 
 

@@ -77,7 +77,7 @@ def small_cfg() -> config.Config:
 def memoise_compiles(mp: pytest.MonkeyPatch) -> dict:
   """Patches (through ``mp``) train.make_experiment and train.compile_step to memoise: one
   experiment per program (its resume hash: not generations or logging), one compile per
-  experiment (a pair run's: per tuple of them) and generations per call. Returns the steps."""
+  batch of experiments (a run alone: of one) and generations per call. Returns the steps."""
   from mjxevo import train
   experiments, steps = {}, {}
   real_make, real_compile = train.make_experiment, train.compile_step
@@ -88,10 +88,10 @@ def memoise_compiles(mp: pytest.MonkeyPatch) -> dict:
       experiments[key] = real_make(cfg)
     return experiments[key]
 
-  def compile_step(exp, state, n):
-    key = (tuple(map(id, exp)) if isinstance(exp, tuple) else id(exp), n)
+  def compile_step(exps, states, n, host=None):
+    key = (tuple(map(id, exps)) if isinstance(exps, tuple) else id(exps), id(host), n)
     if key not in steps:
-      steps[key] = real_compile(exp, state, n)
+      steps[key] = real_compile(exps, states, n, host)
     return steps[key]
 
   mp.setattr(train, 'make_experiment', make_experiment)

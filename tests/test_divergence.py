@@ -68,7 +68,7 @@ def test_champion_is_never_a_diverged_robot(unstable_run):
   pop = UNSTABLE.evolution.population
   state = train.init_states(exp)._replace(
       population=jnp.asarray(np.repeat(champs['genomes'][:, None], pop, axis=1)))
-  m = train.run_call(step, state).metrics
+  m = train.run_call(step, (state,)).metrics[0]  # the loop's step: a batch of one
   assert np.all(m['diverged'][:, 0] == 0)
   np.testing.assert_allclose(m['best'][:, 0], champs['fitness'], rtol=1e-6)
   np.testing.assert_allclose(m['mean'][:, 0], champs['fitness'], rtol=1e-6)

@@ -84,7 +84,8 @@ def test_tiled_nonmodular_genome_is_the_modular_network():
 
 @pytest.mark.parametrize('joints', [1, 2])
 def test_as_nonmodular_gives_the_same_network_value_for_value(joints):
-  """controller=pair evaluates modular genomes in the non-modular space (train.make_pair_step)."""
+  """A batch of modular and non-modular runs evaluates the modular genomes in the non-modular
+  space (train.to_host)."""
   mod, non = layout(True, joints), layout(False, joints)
   genomes = jax.random.normal(jax.random.PRNGKey(5), (3, 2, mod.genome_size))
   wide = networks.as_nonmodular(mod, genomes)

@@ -1,16 +1,17 @@
-"""controller=pair: Figure 6's two evolved controllers in one compiled generation.
+"""controller=pair: Figure 6's two evolved controllers as one batch (batch.expand).
 
 Both populations are evaluated in one batch (the modular genomes tiled into the
 non-modular genome space, networks.as_nonmodular), each evolves on its own, and each half
 is an ordinary run folder. The pair is checked against the two controllers run apart (to
-the bit where the batch is cut as theirs is), and its halves' crash and resume.
+the bit where the batch is cut as theirs is), its halves' crash and resume, and pair
+folders written before batches (no batch record) against the same folders written now.
 """
 import dataclasses
 
 import numpy as np
 import pytest
 
-from mjxevo import checkpoint, config, evaluate, loop, runio, train
+from mjxevo import batch, checkpoint, config, evaluate, loop, runio, train
 from mjxevo.runio import RunError
 from conftest import memoise_compiles, small_config
 
@@ -64,11 +65,15 @@ def test_pair_writes_one_ordinary_run_folder_per_controller(reference):
   root, summary = reference
   assert [s['run_dir'] for s in summary['runs']] == [str(root / k) for k in config.PAIR]
   sizes = {'modular': 16, 'nonmodular': 64}  # the quadruped's module, and four of them
-  for half, s in zip(config.PAIR, summary['runs']):
+  runs, _ = batch.expand(PAIR, root)
+  for (want, _), half, s in zip(runs, config.PAIR, summary['runs']):
     d = root / half
-    cfg = runio.read_config(d)
-    assert cfg == config.pair_halves(PAIR)[config.PAIR.index(half)]
+    cfg, member = runio.read_run(d)
+    assert cfg == batch.mark([want, want])[0] and cfg.run.eval_chunks == 1  # half the pair's
     assert cfg.controller.kind == half and cfg.controller.paired
+    assert member.index == config.PAIR.index(half) and member.root == '..'
+    assert [(m.dir, m.controller, m.seeds, m.population, m.eval_chunks)
+            for m in member.members] == [(k, k, 2, 4, 1) for k in config.PAIR]
     got = runio.read_metrics(d)
     assert [(r['generation'], r['seed']) for r in got] == [(g, s) for g in range(4)
                                                           for s in (0, 1)]
@@ -80,7 +85,7 @@ def test_pair_writes_one_ordinary_run_folder_per_controller(reference):
   # one call steps both halves: the same wall-clock fields in both logs
   a, b = (runio.read_metrics(root / k) for k in config.PAIR)
   assert [r['seconds'] for r in a] == [r['seconds'] for r in b]
-  assert runio.read_pair_config(root) == PAIR  # what `mjxevo resume ROOT` reads back
+  assert runio.batches_at(root) == [[root / k for k in config.PAIR]]  # `mjxevo resume ROOT`
   assert runio.holds_run(root) == 'modular/config.json'
 
 
@@ -155,9 +160,13 @@ def test_a_refused_pair_resume_leaves_both_halves_as_they_were(reference, tmp_pa
 def test_a_half_resumes_only_with_its_pair(reference, tmp_path):
   root, _ = reference
   half = runio.read_config(root / 'modular')
-  with pytest.raises(RunError, match=r'modular half of a controller=pair run; resume the two '
-                                     r'halves together: mjxevo resume .*reference$'):
+  with pytest.raises(RunError, match=r'modular is run 1 of a batch of 2 trained together; '
+                                     r'resume the batch: mjxevo resume .*reference$'):
     run(half, root / 'modular', resume=True)
+  alone = half.replace(controller=dataclasses.replace(half.controller, paired=False))
+  with pytest.raises(RunError, match=r'modular is run 1 of a batch of 2 trained together'):
+    loop.run_batch([(alone.replace(run=dataclasses.replace(alone.run, resume=True)),
+                     root / 'modular')], log=quiet)
 
 
 def test_folders_of_the_other_kind_are_refused_untouched(reference, tmp_path):
@@ -169,8 +178,8 @@ def test_folders_of_the_other_kind_are_refused_untouched(reference, tmp_path):
   assert sorted(p for p in root.rglob('*')) == before
   (tmp_path / 'one').mkdir()
   (tmp_path / 'one' / 'config.json').write_text('{}')
-  with pytest.raises(RunError, match='holds a single-controller run \\(config.json\\); a '
-                                     'controller=pair run needs a folder of its own'):
+  with pytest.raises(RunError, match='holds a run of its own \\(config.json\\); a batch of '
+                                     'runs needs a folder of its own'):
     run(PAIR, tmp_path / 'one')
 
 
@@ -190,7 +199,7 @@ def test_paired_is_not_set_by_hand_and_a_pair_is_not_evaluated(tmp_path):
   with pytest.raises(config.ConfigError, match='controller.paired'):
     config.from_dict({'controller': {'kind': 'hand', 'paired': True}})
   by_hand = small_config(controller={'kind': 'modular', 'paired': True})
-  with pytest.raises(config.ConfigError, match='marks the halves of a controller=pair run'):
+  with pytest.raises(config.ConfigError, match='marks the runs of a batch'):
     run(by_hand, tmp_path / 'run')
   assert not (tmp_path / 'run').exists()
   with pytest.raises(config.ConfigError, match='evaluate or benchmark one of them'):
@@ -201,7 +210,8 @@ def test_analysis_takes_the_pair_folder_for_its_halves(reference):
   root, _ = reference
   assert runio.run_folders([root, root / 'modular']) == [root / 'modular', root / 'nonmodular',
                                                         root / 'modular']
-  with pytest.raises(RunError, match='holds a controller=pair run: name a half, .*modular or '):
+  with pytest.raises(RunError, match='holds a batch of 2 runs trained together: name one, '
+                                     '.*modular or .*nonmodular$'):
     runio.read_config(root)
 
 
@@ -209,9 +219,12 @@ def test_controller_pair_composes_from_configs():
   from mjxevo import cli
   cfg = cli.compose(['controller=pair', 'experiment=hexapod'])
   assert cfg.controller.kind == 'pair' and not cfg.controller.paired
-  halves = config.pair_halves(cfg)
-  assert [h.controller.kind for h in halves] == list(config.PAIR)
-  assert all(h.replace(controller=cfg.controller) == cfg for h in halves)
+  runs, root = batch.expand(cfg, 'r')
+  assert [h.controller.kind for h, _ in runs] == list(config.PAIR) and root.name == 'r'
+  assert [d.as_posix() for _, d in runs] == ['r/modular', 'r/nonmodular']
+  assert all(h.replace(controller=cfg.controller) == cfg for h, _ in runs)
+  with pytest.raises(config.ConfigError, match='run.eval_chunks=3: controller=pair cuts each'):
+    cli.compose_config(['controller=pair', 'run.eval_chunks=3', 'population=6'])
 
 
 def test_eval_of_a_half_reproduces_its_saved_fitness(reference):
@@ -227,32 +240,36 @@ def test_eval_of_a_half_reproduces_its_saved_fitness(reference):
 
 
 @pytest.mark.parametrize('chunks', [0, 2, 4])
-def test_a_halfs_recording_lane_is_where_the_pair_scored_it(monkeypatch, chunks):
-  """record.training_lane of a half: the pair's batch (modular seeds first) under the
-  non-modular half's config, at the lane where make_pair_step's evaluation put that robot;
-  against evaluate_population with its episodes replaced by one reporting each robot's
-  batch size and lane (no simulation)."""
+def test_a_halfs_recording_lane_is_where_the_pair_always_scored_it(monkeypatch, chunks):
+  """record.training_lane of a half of controller=pair with run.eval_chunks=K: the lane at
+  which the pair's evaluation before batches put that robot (both halves' seeds stacked,
+  modular first, cut into K chunks under the non-modular half's config), so that pair
+  folders of then record the episodes they scored; against evaluate_population with its
+  episodes replaced by one reporting each robot's batch size and lane (no simulation)."""
   import jax
   from mjxevo.analysis import record
   from mjxevo.sim import mjx_rollout
   pair = small_config(controller={'kind': 'pair'}, run={'eval_chunks': chunks},
                       evolution={'population': 4})
-  halves = config.pair_halves(pair)
-  host = halves[config.PAIR.index('nonmodular')]
+  runs, root = batch.expand(pair, 'pair')
+  cfgs = batch.mark([c for c, _ in runs])
+  members = batch.memberships(cfgs, [d for _, d in runs], root)
+  then = pair.replace(controller=dataclasses.replace(pair.controller, kind='nonmodular'))
 
   def report(sim, x):
     n = x.shape[0]
     return mjx_rollout.Outcome(x[:, 0], jax.numpy.full(n, n), jax.numpy.arange(n))
 
   monkeypatch.setattr(mjx_rollout, 'evaluate', report)
-  robots = np.zeros((4, 4, 1), np.float32)  # 2 halves × 2 seeds, as make_pair_step stacks them
+  robots = np.zeros((4, 4, 1), np.float32)  # 2 halves × 2 seeds, as the pair stacked them
   out = jax.tree.map(np.asarray, train.evaluate_population(
-      train.Experiment(host, None, None, None), robots))
-  for h, half in enumerate(halves):
+      train.Experiment(then, None, None, None), robots))
+  for h, (half, member) in enumerate(zip(cfgs, members)):
     for row in (0, 1):
       for robot in (0, 3):
-        cfg, b, lane = record.training_lane(half, row, 2, robot)
-        assert cfg == host and b == out.diverged[0, 0] == 16 // (chunks or 1)
+        cfg, b, lane = record.training_lane(half, member, row, robot)
+        assert cfg.controller.kind == 'nonmodular' and b == out.diverged[0, 0] == 16 // (
+            chunks or 1)
         assert lane == out.final_xy[2 * h + row, robot]
 
 
@@ -261,17 +278,18 @@ def test_a_single_controller_resume_in_a_pair_folder_is_refused_untouched(refere
   before = {p: p.read_bytes() for p in root.rglob('*') if p.is_file()}
   single = small_config(controller={'kind': 'modular'}, run=RUN, **SIZES)
   with pytest.raises(RunError, match='cannot resume .* as a modular run: it holds a '
-                                     'controller=pair run'):
+                                     r'batch of runs \(modular/config.json\); resume them '
+                                     'together: mjxevo resume .*reference$'):
     run(single, root, resume=True)
-  with pytest.raises(RunError, match=r'reference already holds a run \(modular/config.json\); '
+  with pytest.raises(RunError, match=r'reference/modular already holds a run \(config.json\); '
                                      r'continue it with resume=true \(mjxevo resume .*reference\)'):
     run(PAIR, root)
   assert {p: p.read_bytes() for p in root.rglob('*') if p.is_file()} == before
 
 
 def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
-  """Without Hydra's record the pair is read back from its halves (runio.read_pair_config);
-  a half alone is refused with the command that resumes it."""
+  """Without Hydra's record the pair is read back from its halves (runio.batches_at); a
+  half alone is refused with the command that resumes it."""
   import shutil
   from mjxevo import cli
   root, _ = reference
@@ -284,8 +302,8 @@ def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
     cli.main(['resume', str(copy / 'nonmodular'), 'generations=6'])
   assert e.value.code == 2
   err = capsys.readouterr().err.strip()
-  assert err.endswith(f'half of a controller=pair run; resume the two halves together: '
-                      f'mjxevo resume {copy.resolve()}') and '\n' not in err
+  assert err.endswith(f'nonmodular is run 2 of a batch of 2 trained together; resume the '
+                      f'batch: mjxevo resume {copy.absolute()}') and '\n' not in err
 
 
 def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp_path):
@@ -294,8 +312,8 @@ def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp
   lines = []
   cfg = PAIR.replace(run=dataclasses.replace(PAIR.run, tensorboard=True))
   summary = loop.run(cfg, tmp_path / 'run', log=lines.append)
-  assert 'modular: genome 16 floats + nonmodular: genome 64 floats, 2 seeds × 4 robots each' \
-      in lines[0]
+  assert ('flat / a batch of 2 runs (modular: genome 16 floats, nonmodular: genome 64 '
+          'floats), 16 robots in all, 100 steps') in lines[0]
   assert any(line.startswith('mjxevo: generation 4/4: champion modular ') and ', nonmodular '
              in line for line in lines)
   assert [line.split(':')[1] for line in lines if 'done:' in line] == [' done'] * 2
@@ -312,3 +330,72 @@ def test_report_names_keep_the_pair_folder(tmp_path):
   names = plots.run_names([a / 'modular', a / 'nonmodular', b / 'modular'])
   assert names == ['0-flat-pair/modular', '0-flat-pair/nonmodular', '1-bumps-pair/modular']
   assert plots.run_names([tmp_path / 'x' / 'r1', tmp_path / 'y' / 'r2']) == ['r1', 'r2']
+
+
+# ---------------------------------------------------------------------------- before batches
+
+
+def as_before_batches(run_dir, eval_chunks):
+  """Rewrites a half's config.json and checkpoints as mjxevo wrote them before batches: no
+  batch record, and run.eval_chunks counting both halves' chunks (the pair's own)."""
+  import hashlib
+  import json
+
+  def then(doc):
+    doc = {k: v for k, v in doc.items() if k != 'batch'}
+    doc['config']['run']['eval_chunks'] = eval_chunks
+    return doc
+
+  path = run_dir / 'config.json'
+  path.write_text(json.dumps(then(json.loads(path.read_text())), indent=2))
+  for ck in (run_dir / 'checkpoints').glob('gen_*'):
+    meta = json.loads((ck / 'meta.json').read_text())
+    meta['run'] = then(meta['run'])
+    data = json.dumps(meta, indent=1).encode()
+    (ck / 'meta.json').write_bytes(data)
+    (ck / 'COMMITTED').write_bytes(hashlib.sha256(data).hexdigest().encode())
+
+
+def test_a_pair_folder_from_before_batches_reads_and_resumes_as_its_batch(reference, tmp_path):
+  """What eval, the recordings and the reports read of an old half (runio.read_run: its
+  config, its place in the pair's batch) is what they read of the same half written now,
+  and the old pair resumes (here extended to generation 6) exactly as the new one does."""
+  import shutil
+  root, _ = reference
+  old, new = tmp_path / 'old', tmp_path / 'new'
+  shutil.copytree(root, old)
+  shutil.copytree(root, new)
+  for k in config.PAIR:
+    as_before_batches(old / k, PAIR.run.eval_chunks)
+    assert 'batch' not in runio.read_json(old / k / 'config.json')
+    assert runio.read_run(old / k) == runio.read_run(root / k)
+  assert runio.batches_at(old) == [[old / k for k in config.PAIR]]
+  longer = PAIR.replace(evolution=dataclasses.replace(PAIR.evolution, generations=6))
+  for d in (old, new):
+    run(longer, d, resume=True)
+  for k in config.PAIR:
+    assert_same_half(new / k, old / k)
+    assert runio.read_run(old / k) == runio.read_run(new / k)  # now with its batch record
+
+
+def test_a_pair_folder_a_batch_cannot_lay_out_is_refused_in_one_line(reference, tmp_path,
+                                                                     capsys):
+  """Before batches, controller=pair with run.eval_chunks=3 cut its batch across both halves
+  (no batch does): such a half is refused by eval, resume and report alike."""
+  import shutil
+  from mjxevo import cli
+  root, _ = reference
+  old = tmp_path / 'old'
+  shutil.copytree(root, old)
+  for k in config.PAIR:
+    as_before_batches(old / k, 3)
+  with pytest.raises(RunError, match=r'config.json: a controller=pair half this mjxevo cannot '
+                                     r'read \(its pair was evaluated in run.eval_chunks=3 chunks '
+                                     r'across both halves'):
+    runio.read_config(old / 'modular')
+  for argv in (['eval', str(old / 'modular')], ['resume', str(old)],
+               ['report', str(old), '--out', str(tmp_path / 'report')]):
+    with pytest.raises(SystemExit) as e:
+      cli.main(argv)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and '\n' not in err and 'cannot read' in err, (argv, err)

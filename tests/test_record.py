@@ -108,14 +108,14 @@ def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, 
   for s in rows:
     np.testing.assert_array_equal(recs[s].final_xy, out.final_xy[s, LANES[s]])
 
-  def scored(e, batch, seeds=0):  # evaluate_genomes, as compiled above
-    assert seeds == 2 and np.array_equal(batch, pop.reshape(-1, pop.shape[-1]))
+  def scored(cfg, membership, e, champions):  # in_training_batch, as compiled above
+    assert membership is None and np.array_equal(champions, genomes)  # a run alone
     return {'backend': 'mjx', 'seconds': 0.0, 'fitness': out.fitness.reshape(-1).tolist(),
             'diverged': out.diverged.reshape(-1).tolist(),
             'final_xy': out.final_xy.reshape(-1, 2).tolist()}
 
   monkeypatch.setattr(train, 'make_experiment', lambda cfg: exp)
-  monkeypatch.setattr(evaluate, 'evaluate_genomes', scored)
+  monkeypatch.setattr(evaluate, 'in_training_batch', scored)
   res = evaluate.evaluate_run(run_dir)
   assert res['champion_lane'] == list(LANES) and res['lanes'] == CFG.evolution.population
   assert res['fitness'] == [recs[s].fitness for s in rows]

@@ -22,8 +22,20 @@ def test_defaults_are_the_paper_s_workload():
   assert s.schedule() == [25, 50, 100, 250, 500]
   assert s.robust_generations(120) == [25, 50, 75, 100]
   assert s.robust_generations(500) == list(range(25, 501, 25))
-  job = study.job_overrides(s, 'bumps')
-  assert 'controller=pair' in job and 'experiment=bumps' in job and 'population=200' in job
+  job = study.job_overrides(s, 'bumps', 'nonmodular')
+  assert 'controller=nonmodular' in job and 'experiment=bumps' in job and 'population=200' in job
+
+
+def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path):
+  """benchmarks/reproduction/study (hand-designed baselines only, written before jobs were
+  batches) is a study of today's settings: the same command continues it."""
+  import shutil
+  src = Path(__file__).parents[1] / 'benchmarks' / 'reproduction' / 'study'
+  shutil.copytree(src, tmp_path / 'study')
+  s = study.from_dict({})
+  assert study.open_study(s, tmp_path / 'study') == json.loads((src / 'study.json').read_text())
+  assert [study.reached_generation(tmp_path / 'study', e) for e in s.experiments] == [0] * 4
+  assert all(study.hand_path(tmp_path / 'study', e).is_file() for e in s.experiments)
 
 
 @pytest.mark.parametrize('raw, key', [
@@ -79,8 +91,8 @@ def _study(args, env, cwd):
                         capture_output=True, text=True, timeout=900)
 
 
-# (experiments, the checkpoint.saved hit to kill at: each half's checkpoint is one hit, so
-# the kill lands between flat's two halves' checkpoints of generation 2)
+# (experiments, the checkpoint.saved hit to kill at: each run's checkpoint is one hit, so
+# the kill lands between flat's two runs' checkpoints of generation 2)
 TOYS = {'flat': (('flat',), 3),
         'flat+bumps': (('flat', 'bumps'), 5)}
 

@@ -72,9 +72,13 @@ def _run_dir(text: str) -> Path:
 
 
 def _run_dirs(texts: list[str]) -> list[Path]:
-  """RUN_DIR arguments; a controller=pair run's folder stands for its two halves."""
+  """RUN_DIR arguments; a batch's root folder (a sweep's, controller=pair's) stands for its
+  runs (batch.py)."""
   from mjxevo import runio
-  return runio.run_folders([_run_dir(t) for t in texts])
+  try:
+    return runio.run_folders([_run_dir(t) for t in texts])
+  except runio.RunError as e:  # a run of a batch that cannot be read
+    _fail(str(e))
 
 
 def check_every(run_dir: Path, every: int | None) -> int | None:

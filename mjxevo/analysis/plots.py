@@ -42,8 +42,8 @@ def save(fig, out: Path) -> Path:
 
 
 def run_names(run_dirs: Sequence[Path]) -> list[str]:
-  """Shortest path suffixes that tell the runs apart ('flat-modular/20261212-0528'); a
-  controller=pair run's halves keep their pair's folder ('20261212-0528/modular')."""
+  """Shortest path suffixes that tell the runs apart ('flat-modular/20261212-0528'); the
+  runs of a controller=pair batch keep their batch's folder ('20261212-0528/modular')."""
   from mjxevo.config import PAIR
   parts = [Path(p).resolve().parts for p in run_dirs]
   half = any(p[-1] in PAIR and len(p) > 1 for p in parts)

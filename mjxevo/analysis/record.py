@@ -13,8 +13,8 @@ size and lane, and a chaotic episode amplifies it (a champion that scored 1.19 m
 training walked 0.58 m recorded alone). So, as `mjxevo eval` does, a batch of the training
 chunk's size (train.champion_lanes) is filled with copies of the champion and the lane of
 the robot that scored its saved fitness (champions.npz `lanes`: its population index, not
-always the elite's 0) is recorded — a pair's half in the pair's joint batch — and the
-recorded episode is the one that earned the saved fitness of a run trained on one device.
+always the elite's 0) is recorded — a run of a batch (batch.py) in its batch's chunk — and
+the recorded episode is the one that earned the saved fitness of a run trained on one device.
 It costs a whole chunk's simulation per champion. On CPU MuJoCo, which steps each
 robot in a simulation of its own, the chosen champions are recorded together in one batch,
 as they always were.
@@ -33,8 +33,9 @@ from typing import NamedTuple, Sequence
 
 import numpy as np
 
-from mjxevo import config, runio
+from mjxevo import batch, runio
 from mjxevo.analysis import files
+from mjxevo.batch import Membership
 from mjxevo.config import Config, RunConfig
 
 RECORDINGS = 'recordings'
@@ -87,7 +88,7 @@ def check_every(every, steps: int) -> int:
 
 def _sim_config(cfg: Config) -> Config:
   """The part of a config the simulator depends on: `run` (seeds, chunks, progress) dropped,
-  and `controller.paired` (a half is simulated as its controller's own run is)."""
+  and `controller.paired` (a run of a batch is simulated as its controller's own run is)."""
   return cfg.replace(run=RunConfig(),
                      controller=dataclasses.replace(cfg.controller, paired=False))
 
@@ -133,47 +134,45 @@ def simulate(cfg: Config, genomes: np.ndarray, lanes: Sequence[int], every: int 
   return jax.tree.map(lambda *x: np.stack(x), *trajs)
 
 
-def training_lane(cfg: Config, row: int, seeds: int, robot: int) -> tuple[Config, int, int]:
-  """(config, batch size b, lane): where robot `robot` of row `row` among a run's `seeds`
-  seeds was scored (train.evaluate_population on one device). A pair's half: in the pair's
-  batch (both halves' seeds, the modular half's first) under the non-modular half's config
-  (train.make_pair_step)."""
+def training_lane(cfg: Config, membership: Membership | None, row: int,
+                  robot: int) -> tuple[Config, int, int]:
+  """(config, batch size b, lane): where robot `robot` of row `row` among the seeds of the
+  run `cfg` was scored (train.batch_lanes on one device): in the batch it trained in
+  (`membership`; None: the run alone), simulated under the batch's config (batch.host)."""
   from mjxevo import train
-  if cfg.controller.paired:
-    row += config.PAIR.index(cfg.controller.kind) * seeds
-    seeds *= len(config.PAIR)
-    cfg = config.pair_host(cfg)
-  robots = [0] * seeds
+  cfgs = batch.layouts(cfg, membership)
+  mine = membership.index if membership is not None else 0
+  robots = [0] * len(cfg.run.seeds)
   robots[row] = int(robot)
-  b, lanes = train.champion_lanes(cfg, robots)
-  return cfg, b, lanes[row]
+  b, lanes = train.batch_lanes(cfgs, mine, robots)
+  return batch.host(cfgs), b, lanes[row]
 
 
-def training_batch(cfg: Config, genome: np.ndarray, row: int, seeds: int,
+def training_batch(cfg: Config, membership: Membership | None, genome: np.ndarray, row: int,
                    robot: int) -> tuple[Config, np.ndarray, int]:
   """(config, genomes (b, G'), lane): the batch of :func:`training_lane`, filled with copies
-  of the champion `genome` (a pair's half: in the non-modular genome space)."""
-  from mjxevo import networks
-  host, b, lane = training_lane(cfg, row, seeds, robot)
+  of the champion `genome` (in the genome space of the batch's config)."""
+  from mjxevo import train
+  host, b, lane = training_lane(cfg, membership, row, robot)
   genome = np.asarray(genome, np.float32)
-  if cfg.controller.paired:
+  if host.controller.kind != cfg.controller.kind:
     import jax.numpy as jnp
     layout = _experiment(_sim_config(cfg)).controller.layout
-    genome = np.asarray(networks.as_nonmodular(layout, jnp.asarray(genome)))
+    genome = np.asarray(train.to_host(layout, _experiment(_sim_config(host)), jnp.asarray(genome)))
   return host, np.repeat(genome[None], b, axis=0), lane
 
 
-def _batches(cfg: Config, genomes: np.ndarray, rows: Sequence[int], robots: Sequence[int],
-             seeds: int):
+def _batches(cfg: Config, membership: Membership | None, genomes: np.ndarray,
+             rows: Sequence[int], robots: Sequence[int]):
   """[(config, batch, lanes)] to simulate for the champions `genomes` (rows `rows` among the
-  run's `seeds`, scored at population indices `robots`), in order. MJX: each in its
-  training batch. CPU MuJoCo: all in one batch, as they were always recorded there."""
+  run's seeds, scored at population indices `robots`), in order. MJX: each in its training
+  batch. CPU MuJoCo: all in one batch, as they were always recorded there."""
   if cfg.sim.backend == 'mujoco':
     return [(cfg, genomes, range(len(genomes)))]
   out = []
   for genome, row, robot in zip(genomes, rows, robots):
-    host, batch, lane = training_batch(cfg, genome, row, seeds, robot)
-    out.append((host, batch, [lane]))
+    host, genomes_b, lane = training_batch(cfg, membership, genome, row, robot)
+    out.append((host, genomes_b, [lane]))
   return out
 
 
@@ -244,7 +243,7 @@ def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None
   """Re-simulates the champions of `run_dir` (all seeds, or `seeds`), each in its training
   batch (:func:`training_batch`), and saves each one."""
   run_dir = Path(run_dir)
-  cfg = runio.read_config(run_dir)
+  cfg, membership = runio.read_run(run_dir)
   champs = runio.load_champions(run_dir)  # cheap checks first: no champions, bad seed
   chosen = select_seeds(champs['seeds'], seeds)
   every = check_every(every, cfg.sim.steps)
@@ -254,9 +253,9 @@ def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None
   genomes, robots = champs['genomes'][rows], champs['lanes'][rows]
   out, n = {}, 0  # n: champions recorded, in the order chosen
   with _progress(len(chosen), f'record {run_dir.name}', progress) as bar:
-    for host, batch, lanes in _batches(cfg, genomes, rows, robots, len(champs['seeds'])):
-      bar.set_postfix_str(f'{len(batch)} robots × {cfg.sim.episode_s:g} s')
-      traj = simulate(host, batch, lanes, every)
+    for host, genomes_b, lanes in _batches(cfg, membership, genomes, rows, robots):
+      bar.set_postfix_str(f'{len(genomes_b)} robots × {cfg.sim.episode_s:g} s')
+      traj = simulate(host, genomes_b, lanes, every)
       for i in range(len(lanes)):
         rec = _unbatch(cfg, traj, i, chosen[n], every, int(champs['generation']), genomes[n],
                        robots[n])

@@ -180,8 +180,8 @@ def census_table(study: sc.Study) -> list[dict]:
 
 
 def jobs_table(study: sc.Study) -> list[dict]:
-  """Section 6: how far each job got; its seconds summed over the pieces (both halves of a
-  controller=pair job train in one program, so they share the experiment's seconds)."""
+  """Section 6: how far each job got; its seconds summed over the pieces (both runs of a
+  job are one batch and train in one program, so they share the experiment's seconds)."""
   out = []
   for e in study.spec['experiments']:
     runs = [j for p in study.pieces for j in p.get('jobs', []) if j.get('experiment') == e]

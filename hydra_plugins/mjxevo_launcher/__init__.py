@@ -1,0 +1,1 @@
+"""mjxevo's Hydra launcher (hydra/launcher=batched: batched_launcher.py)."""
