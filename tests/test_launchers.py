@@ -96,3 +96,20 @@ def test_ray_sweep_on_a_local_ray_instance(basic_sweep, tmp_path):
   assert 'Started a local Ray instance' in r.stdout + r.stderr
   assert 'deprecated' not in r.stderr
   assert_same_jobs(tmp_path / 'sweep', basic_sweep)
+
+
+def test_resume_of_a_sweep_folder_replays_the_sweep(basic_sweep, tmp_path):
+  """`mjxevo resume SWEEP_DIR` (Hydra's multirun.yaml) runs the sweep again with resume=true
+  and the overrides given: here every job extended from 2 generations to 3."""
+  import shutil
+  copy = tmp_path / 'sweep'
+  shutil.copytree(basic_sweep, copy)
+  env = {k: v for k, v in os.environ.items() if not k.startswith(('MJXEVO_', 'SLURM_'))}
+  r = subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'resume', str(copy), 'generations=3'],
+                     env={**env, 'JAX_PLATFORMS': 'cpu'}, capture_output=True, text=True,
+                     timeout=600)
+  assert r.returncode == 0, r.stderr[-3000:]
+  assert r.stdout.count('resuming at generation 2') == 2
+  for job in JOBS:
+    got, want = runio.read_metrics(copy / job), runio.read_metrics(basic_sweep / job)
+    assert [x['generation'] for x in got] == [0, 1, 2] and got[:2] == want
