@@ -14,6 +14,7 @@ The library's surface (README, "Using mjxevo from Python"):
     evosax_strategy(name, layout, n)      OpenES, SNES, CMA-ES, PGPE of evosax on the same genomes
     Champion, init_champion, update_champion  the best non-diverged genome so far
     run(cfg, run_dir) -> dict             the run loop: a run folder, as `mjxevo train` writes
+    run_batch([(cfg, run_dir), ...])      many runs in one compiled generation (batch.py)
 
 Names are imported on first use, so that `import mjxevo` (and the command line) does not
 load JAX and MuJoCo.
@@ -38,6 +39,7 @@ _SURFACE = {
     'init_champion': ('mjxevo.strategies.champion', 'init'),
     'update_champion': ('mjxevo.strategies.champion', 'update'),
     'run': ('mjxevo.loop', 'run'),
+    'run_batch': ('mjxevo.loop', 'run_batch'),
 }
 __all__ = list(_SURFACE)
 
