@@ -414,8 +414,8 @@ def _pairs(key, raw, what: str) -> list[tuple[str, Any]]:
   if not isinstance(raw, (list, tuple)) or not all(
       isinstance(p, (list, tuple)) and len(p) == 2 for p in raw):
     raise ConfigError(f'{key}={short_repr(raw)}: expected a mapping {what}')
-  for name, _ in raw:
-    if not isinstance(name, str) or not name:
+  for name, _ in raw:  # a name is printed in keys and errors: one printable word
+    if not isinstance(name, str) or not name or not name.isprintable() or name != name.strip():
       raise ConfigError(f'{key}: {short_repr(name)} is not a name; expected a mapping {what}')
   return list(raw)
 
