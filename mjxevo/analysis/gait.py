@@ -25,20 +25,20 @@ from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-QUADRUPED_LEGS = ("LF", "RF", "LR", "RR")
-HEXAPOD_LEGS = ("LF", "RF", "LM", "RM", "LR", "RR")
-IRREGULAR = "irregular"
+QUADRUPED_LEGS = ('LF', 'RF', 'LR', 'RR')
+HEXAPOD_LEGS = ('LF', 'RF', 'LM', 'RM', 'LR', 'RR')
+IRREGULAR = 'irregular'
 
 # §2.2, Table 1 (ρ swaps left and right legs, τ swaps front and rear pairs) and §1, Fig. 1.
 QUADRUPED_PATTERNS = {
-    "pronk": (0.0, 0.0, 0.0, 0.0),  # θ_ρ = 0,   θ_τ = 0
-    "pace": (0.0, 0.5, 0.0, 0.5),  # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
-    "bound": (0.0, 0.0, 0.5, 0.5),  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
-    "trot": (0.0, 0.5, 0.5, 0.0),  # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
+    'pronk': (0.0, 0.0, 0.0, 0.0),  # θ_ρ = 0,   θ_τ = 0
+    'pace': (0.0, 0.5, 0.0, 0.5),  # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
+    'bound': (0.0, 0.0, 0.5, 0.5),  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
+    'trot': (0.0, 0.5, 0.5, 0.0),  # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
     # Not in Table 1 (legs a quarter period apart need a symmetry of order 4): the four-beat
     # walk, legs LR, RF, RR, LF in turn with three feet always down, which crosses the bumps
     # of §4.3 (configs/terrain/bumps.yaml). Same phases as configs/cell_system/quadruped.yaml.
-    "walk": (0.0, 0.5, 0.75, 0.25),
+    'walk': (0.0, 0.5, 0.75, 0.25),
 }
 # §4.4: symmetries of the hexapod are left-right swap and cycling the three rows (LF RF / LM RM /
 # LR RR). 'tripod' is the hand-designed gait; 'wave' is the longitudinal wave of evolved modular
@@ -47,14 +47,14 @@ QUADRUPED_PATTERNS = {
 # front to rear, '-antiphase' puts same-row legs half a period apart. 'pace' and 'bound' are the
 # quadruped gaits with three rows: sides half a period apart, or adjacent rows half a period apart.
 HEXAPOD_PATTERNS = {
-    "pronk": (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-    "pace": (0.0, 0.5, 0.0, 0.5, 0.0, 0.5),
-    "bound": (0.0, 0.0, 0.5, 0.5, 0.0, 0.0),
-    "tripod": (0.0, 0.5, 0.5, 0.0, 0.0, 0.5),
-    "wave": (0.0, 0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3),
-    "wave-antiphase": (0.0, 0.5, 1 / 3, 5 / 6, 2 / 3, 1 / 6),
-    "wave-reverse": (0.0, 0.0, 2 / 3, 2 / 3, 1 / 3, 1 / 3),
-    "wave-antiphase-reverse": (0.0, 0.5, 2 / 3, 1 / 6, 1 / 3, 5 / 6),
+    'pronk': (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    'pace': (0.0, 0.5, 0.0, 0.5, 0.0, 0.5),
+    'bound': (0.0, 0.0, 0.5, 0.5, 0.0, 0.0),
+    'tripod': (0.0, 0.5, 0.5, 0.0, 0.0, 0.5),
+    'wave': (0.0, 0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3),
+    'wave-antiphase': (0.0, 0.5, 1 / 3, 5 / 6, 2 / 3, 1 / 6),
+    'wave-reverse': (0.0, 0.0, 2 / 3, 2 / 3, 1 / 3, 1 / 3),
+    'wave-antiphase-reverse': (0.0, 0.5, 2 / 3, 1 / 6, 1 / 3, 5 / 6),
 }
 
 PHASE_TOL = 0.1  # max circular phase error (fraction of a period) to carry a pattern's name
@@ -68,394 +68,394 @@ _TINY = 1e-12
 
 
 class GaitWindow(NamedTuple):
-    """The gait of one sliding window [start, end) in seconds."""
+  """The gait of one sliding window [start, end) in seconds."""
 
-    start: float
-    end: float
-    label: str
-    period: float
-    regularity: float
+  start: float
+  end: float
+  label: str
+  period: float
+  regularity: float
 
 
 class GaitChange(NamedTuple):
-    """A switch of gait label at `time` seconds (§4.3, Fig. 8: bound to trot)."""
+  """A switch of gait label at `time` seconds (§4.3, Fig. 8: bound to trot)."""
 
-    time: float
-    from_label: str
-    to_label: str
+  time: float
+  from_label: str
+  to_label: str
 
 
 def _num(value):
-    """A JSON number, or None where undefined (NaN)."""
-    value = float(value)
-    return value if math.isfinite(value) else None
+  """A JSON number, or None where undefined (NaN)."""
+  value = float(value)
+  return value if math.isfinite(value) else None
 
 
 @dataclasses.dataclass(frozen=True)
 class GaitReport:
-    """What `analyze` found; per-leg tuples follow `leg_names` (NaN where a leg is locked).
+  """What `analyze` found; per-leg tuples follow `leg_names` (NaN where a leg is locked).
 
-    `amplitudes` are peak-to-peak ranges of motion over one cycle in rad (2π for a leg that
-    turns full circles); `regularity` in [0, 1] is the mean over legs of the variance explained
-    by a Fourier series at the common frequency (0 for locked legs); `nearest` and `mismatch`
-    are the closest named pattern and its max circular phase error, even when too far to name.
-    """
+  `amplitudes` are peak-to-peak ranges of motion over one cycle in rad (2π for a leg that
+  turns full circles); `regularity` in [0, 1] is the mean over legs of the variance explained
+  by a Fourier series at the common frequency (0 for locked legs); `nearest` and `mismatch`
+  are the closest named pattern and its max circular phase error, even when too far to name.
+  """
 
-    label: str
-    period: float
-    phases: tuple[float, ...]
-    amplitudes: tuple[float, ...]
-    locked: tuple[str, ...]
-    regularity: float
-    leg_names: tuple[str, ...]
-    windows: tuple[GaitWindow, ...] = ()
-    changes: tuple[GaitChange, ...] = ()
-    periods: tuple[float, ...] = ()
-    rotating: tuple[bool, ...] = ()
-    nearest: str = IRREGULAR
-    mismatch: float = math.nan
+  label: str
+  period: float
+  phases: tuple[float, ...]
+  amplitudes: tuple[float, ...]
+  locked: tuple[str, ...]
+  regularity: float
+  leg_names: tuple[str, ...]
+  windows: tuple[GaitWindow, ...] = ()
+  changes: tuple[GaitChange, ...] = ()
+  periods: tuple[float, ...] = ()
+  rotating: tuple[bool, ...] = ()
+  nearest: str = IRREGULAR
+  mismatch: float = math.nan
 
-    def to_dict(self) -> dict:
-        """Plain floats, lists and strings (NaN as None), ready for json.dumps."""
-        nums = lambda xs: [_num(x) for x in xs]  # noqa: E731
-        return {
-            "label": self.label, "period": _num(self.period), "phases": nums(self.phases),
-            "amplitudes": nums(self.amplitudes), "locked": list(self.locked),
-            "regularity": _num(self.regularity), "leg_names": list(self.leg_names),
-            "periods": nums(self.periods), "rotating": [bool(r) for r in self.rotating],
-            "nearest": self.nearest, "mismatch": _num(self.mismatch),
-            "windows": [{k: v if isinstance(v, str) else _num(v) for k, v in w._asdict().items()}
-                        for w in self.windows],
-            "changes": [{**c._asdict(), "time": _num(c.time)} for c in self.changes],
-        }
+  def to_dict(self) -> dict:
+    """Plain floats, lists and strings (NaN as None), ready for json.dumps."""
+    nums = lambda xs: [_num(x) for x in xs]  # noqa: E731
+    return {
+        'label': self.label, 'period': _num(self.period), 'phases': nums(self.phases),
+        'amplitudes': nums(self.amplitudes), 'locked': list(self.locked),
+        'regularity': _num(self.regularity), 'leg_names': list(self.leg_names),
+        'periods': nums(self.periods), 'rotating': [bool(r) for r in self.rotating],
+        'nearest': self.nearest, 'mismatch': _num(self.mismatch),
+        'windows': [{k: v if isinstance(v, str) else _num(v) for k, v in w._asdict().items()}
+                    for w in self.windows],
+        'changes': [{**c._asdict(), 'time': _num(c.time)} for c in self.changes],
+    }
 
-    def summary(self) -> str:
-        """One line, e.g. 'trot (period 0.82 s, regularity 0.97)'."""
-        period = f"period {self.period:.2f} s" if math.isfinite(self.period) else "no period"
-        text = f"{self.label} ({period}, regularity {self.regularity:.2f})"
-        if self.locked:
-            text += f"; locked: {', '.join(self.locked)}"
-        for c in self.changes:
-            text += f"; {c.from_label}->{c.to_label} at {c.time:.1f} s"
-        return text
+  def summary(self) -> str:
+    """One line, e.g. 'trot (period 0.82 s, regularity 0.97)'."""
+    period = f'period {self.period:.2f} s' if math.isfinite(self.period) else 'no period'
+    text = f'{self.label} ({period}, regularity {self.regularity:.2f})'
+    if self.locked:
+      text += f'; locked: {", ".join(self.locked)}'
+    for c in self.changes:
+      text += f'; {c.from_label}->{c.to_label} at {c.time:.1f} s'
+    return text
 
 
 class _Segment(NamedTuple):
-    label: str
-    period: float
-    phases: np.ndarray
-    amplitudes: np.ndarray
-    periods: np.ndarray
-    rotating: np.ndarray
-    active: np.ndarray
-    regularity: float
-    nearest: str
-    mismatch: float
-    only_slow: bool  # nothing oscillates, but some leg moves more slowly than MIN_CYCLES allows
+  label: str
+  period: float
+  phases: np.ndarray
+  amplitudes: np.ndarray
+  periods: np.ndarray
+  rotating: np.ndarray
+  active: np.ndarray
+  regularity: float
+  nearest: str
+  mismatch: float
+  only_slow: bool  # nothing oscillates, but some leg moves more slowly than MIN_CYCLES allows
 
 
 def patterns_for(n_legs: int) -> dict[str, tuple[float, ...]]:
-    """The named patterns for a robot with `n_legs` legs (only 'pronk' beyond 4 and 6)."""
-    table = {4: QUADRUPED_PATTERNS, 6: HEXAPOD_PATTERNS}.get(n_legs)
-    return dict(table) if table else {"pronk": (0.0,) * n_legs}
+  """The named patterns for a robot with `n_legs` legs (only 'pronk' beyond 4 and 6)."""
+  table = {4: QUADRUPED_PATTERNS, 6: HEXAPOD_PATTERNS}.get(n_legs)
+  return dict(table) if table else {'pronk': (0.0,) * n_legs}
 
 
 def _circ(d):
-    """Signed circular difference of phases in fractions of a period, in [-0.5, 0.5)."""
-    return (np.asarray(d) + 0.5) % 1.0 - 0.5
+  """Signed circular difference of phases in fractions of a period, in [-0.5, 0.5)."""
+  return (np.asarray(d) + 0.5) % 1.0 - 0.5
 
 
 def _match(phases, patterns):
-    """Nearest pattern and its max circular error after the best (circular-mean) global shift."""
-    best, best_err = IRREGULAR, math.inf
-    for name, pattern in patterns.items():
-        d = phases - np.asarray(pattern)
-        shift = np.angle(np.mean(np.exp(2j * np.pi * d))) / (2 * np.pi)
-        err = float(np.max(np.abs(_circ(d - shift))))
-        if err < best_err:
-            best, best_err = name, err
-    return best, best_err
+  """Nearest pattern and its max circular error after the best (circular-mean) global shift."""
+  best, best_err = IRREGULAR, math.inf
+  for name, pattern in patterns.items():
+    d = phases - np.asarray(pattern)
+    shift = np.angle(np.mean(np.exp(2j * np.pi * d))) / (2 * np.pi)
+    err = float(np.max(np.abs(_circ(d - shift))))
+    if err < best_err:
+      best, best_err = name, err
+  return best, best_err
 
 
 def _leg_signal(theta):
-    """(signal, rotating): exp(i·angle) of a leg turning full circles, else the detrended angle."""
-    theta = np.unwrap(theta)  # wrapped angles (mod 2π) of a rotating leg become a ramp again
-    t = np.arange(theta.size, dtype=float) - 0.5 * (theta.size - 1)
-    slope, intercept = np.dot(t, theta) / np.dot(t, t), theta.mean()  # least-squares line
-    if abs(slope) * theta.size >= math.pi:  # at least half a turn of net rotation
-        z = np.exp(1j * math.copysign(1.0, slope) * theta)
-        return z - z.mean(), True
-    return theta - (slope * t + intercept), False
+  """(signal, rotating): exp(i·angle) of a leg turning full circles, else the detrended angle."""
+  theta = np.unwrap(theta)  # wrapped angles (mod 2π) of a rotating leg become a ramp again
+  t = np.arange(theta.size, dtype=float) - 0.5 * (theta.size - 1)
+  slope, intercept = np.dot(t, theta) / np.dot(t, t), theta.mean()  # least-squares line
+  if abs(slope) * theta.size >= math.pi:  # at least half a turn of net rotation
+    z = np.exp(1j * math.copysign(1.0, slope) * theta)
+    return z - z.mean(), True
+  return theta - (slope * t + intercept), False
 
 
 def _power(signal, m):
-    """Hann-windowed power spectrum, zero-padded to m, non-negative frequencies."""
-    spec = np.fft.fft(signal * np.hanning(signal.size), m)[: m // 2 + 1]
-    return np.abs(spec) ** 2
+  """Hann-windowed power spectrum, zero-padded to m, non-negative frequencies."""
+  spec = np.fft.fft(signal * np.hanning(signal.size), m)[: m // 2 + 1]
+  return np.abs(spec) ** 2
 
 
 def _peak(power, df, lo, hi):
-    """Frequency of the highest spectral peak in [lo, hi], refined by a log-parabola."""
-    k0 = max(1, int(math.ceil(lo / df)))
-    k1 = min(power.size - 2, int(hi / df))
-    k = k0 + int(np.argmax(power[k0:k1 + 1]))
-    a, b, c = np.log(power[k - 1:k + 2] + _TINY)
-    denom = a - 2 * b + c
-    delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
-    return (k + float(np.clip(delta, -0.5, 0.5))) * df
+  """Frequency of the highest spectral peak in [lo, hi], refined by a log-parabola."""
+  k0 = max(1, int(math.ceil(lo / df)))
+  k1 = min(power.size - 2, int(hi / df))
+  k = k0 + int(np.argmax(power[k0:k1 + 1]))
+  a, b, c = np.log(power[k - 1:k + 2] + _TINY)
+  denom = a - 2 * b + c
+  delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
+  return (k + float(np.clip(delta, -0.5, 0.5))) * df
 
 
 def _harmonic_fit(signals, f, dt):
-    """Least-squares Fourier series at f: (coefficients for k = -K..K, explained variance R²).
+  """Least-squares Fourier series at f: (coefficients for k = -K..K, explained variance R²).
 
-    `signals` is (n, L) complex; the harmonics make sawtooth-like swings count as periodic.
-    """
-    n = signals.shape[0]
-    k_max = max(1, min(N_HARMONICS, int(0.5 / (f * dt) - 1e-9), (n // 4 - 1) // 2))
-    ks = np.arange(-k_max, k_max + 1)
-    step = 2 * np.pi * f * dt
-    cols = [np.ones(n, complex), np.exp(1j * step * np.arange(n))]
-    for _ in range(k_max - 1):  # powers of the carrier are cheaper than exp of every column
-        cols.append(cols[-1] * cols[1])
-    pos = np.stack(cols, axis=1)
-    basis = np.concatenate([pos[:, :0:-1].conj(), pos], axis=1)
-    # Normal equations; the Gram matrix is a geometric sum in closed form (k f dt < 1/2 keeps
-    # its denominators away from 0), and einsum avoids threaded BLAS on these small products.
-    d = ks[None, :] - ks[:, None]
-    z = np.exp(1j * step * d)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        gram = np.where(d == 0, n, (1 - z ** n) / (1 - z))
-    rhs = np.einsum("nk,nl->kl", basis.conj(), signals)
-    coef = np.linalg.solve(gram, rhs)
-    resid = np.sum(np.abs(signals) ** 2, axis=0) - np.einsum("kl,kl->l", rhs.conj(), coef).real
-    var = np.sum(np.abs(signals - signals.mean(axis=0)) ** 2, axis=0)
-    r2 = np.where(var > _TINY, 1.0 - resid / np.maximum(var, _TINY), 0.0)
-    return ks, coef, np.clip(r2, 0.0, 1.0)
+  `signals` is (n, L) complex; the harmonics make sawtooth-like swings count as periodic.
+  """
+  n = signals.shape[0]
+  k_max = max(1, min(N_HARMONICS, int(0.5 / (f * dt) - 1e-9), (n // 4 - 1) // 2))
+  ks = np.arange(-k_max, k_max + 1)
+  step = 2 * np.pi * f * dt
+  cols = [np.ones(n, complex), np.exp(1j * step * np.arange(n))]
+  for _ in range(k_max - 1):  # powers of the carrier are cheaper than exp of every column
+    cols.append(cols[-1] * cols[1])
+  pos = np.stack(cols, axis=1)
+  basis = np.concatenate([pos[:, :0:-1].conj(), pos], axis=1)
+  # Normal equations; the Gram matrix is a geometric sum in closed form (k f dt < 1/2 keeps
+  # its denominators away from 0), and einsum avoids threaded BLAS on these small products.
+  d = ks[None, :] - ks[:, None]
+  z = np.exp(1j * step * d)
+  with np.errstate(invalid='ignore', divide='ignore'):
+    gram = np.where(d == 0, n, (1 - z ** n) / (1 - z))
+  rhs = np.einsum('nk,nl->kl', basis.conj(), signals)
+  coef = np.linalg.solve(gram, rhs)
+  resid = np.sum(np.abs(signals) ** 2, axis=0) - np.einsum('kl,kl->l', rhs.conj(), coef).real
+  var = np.sum(np.abs(signals - signals.mean(axis=0)) ** 2, axis=0)
+  r2 = np.where(var > _TINY, 1.0 - resid / np.maximum(var, _TINY), 0.0)
+  return ks, coef, np.clip(r2, 0.0, 1.0)
 
 
 def _ptp(ks, coef):
-    """Peak-to-peak of the fitted periodic waveform over one cycle."""
-    grid = np.linspace(0.0, 1.0, 64, endpoint=False)
-    return float(np.ptp((np.exp(2j * np.pi * np.outer(grid, ks)) @ coef).real))
+  """Peak-to-peak of the fitted periodic waveform over one cycle."""
+  grid = np.linspace(0.0, 1.0, 64, endpoint=False)
+  return float(np.ptp((np.exp(2j * np.pi * np.outer(grid, ks)) @ coef).real))
 
 
 def _segment(x, dt, patterns, tol):
-    """Period, phases, regularity and label of one stretch x (n, L) of leg angles."""
-    n, n_legs = x.shape
-    dur = n * dt
-    sigs, rotating = zip(*(_leg_signal(x[:, j]) for j in range(n_legs)))
-    sigs, rotating = np.stack(sigs, axis=1).astype(complex), np.array(rotating)
-    m = 1 << int(math.ceil(math.log2(8 * n)))  # zero-padding: peak to 1/8 of a bin, then refined
-    df, hi = 1.0 / (m * dt), 0.25 / dt
-    powers = [_power(sigs[:, j], m) for j in range(n_legs)]
-    own_f = np.array([_peak(p, df, 0.5 / dur, hi) for p in powers])
-    amps, own_r2 = np.zeros(n_legs), np.zeros(n_legs)
-    for j in range(n_legs):
-        ks, coef, r2 = _harmonic_fit(sigs[:, j:j + 1], own_f[j], dt)
-        amps[j] = 2 * math.pi if rotating[j] else _ptp(ks, coef[:, 0])
-        own_r2[j] = r2[0]
-    moving = amps >= MIN_AMPLITUDE
-    slow = moving & (own_f < MIN_CYCLES / dur)
-    active = moving & ~slow & (own_r2 >= MIN_CONCENTRATION)
-    nan = np.full(n_legs, np.nan)
-    if not active.any():
-        return _Segment(IRREGULAR, math.nan, nan, amps, nan, rotating, active, 0.0,
-                        IRREGULAR, math.nan, bool(slow.any()))
-    # Common frequency: peak of the legs' spectra, each normalised so every leg counts alike.
-    total = sum(powers[j] / powers[j].sum() for j in np.flatnonzero(active))
-    f_c = _peak(total, df, MIN_CYCLES / dur, hi)
-    ks, coef, r2_c = _harmonic_fit(sigs, f_c, dt)
-    c1 = coef[list(ks).index(1)]
-    ref = int(np.flatnonzero(active)[0])
-    phases = np.mod(np.angle(c1 / c1[ref]) / (2 * np.pi), 1.0)
-    phases = np.where(active, np.where(phases >= 1.0, 0.0, phases), np.nan)
-    shared = (np.abs(own_f - f_c) <= FREQ_TOL * f_c) & (r2_c >= MIN_CONCENTRATION)
-    regularity = float(np.mean(np.where(active, r2_c, 0.0)))
-    nearest, mismatch = IRREGULAR, math.nan
-    if active.all():
-        nearest, mismatch = _match(phases, patterns)
-    named = active.all() and shared.all() and mismatch <= tol
-    return _Segment(nearest if named else IRREGULAR, 1.0 / f_c, phases, amps,
-                    np.where(active, 1.0 / own_f, np.nan), rotating, active, regularity,
-                    nearest, mismatch, False)
+  """Period, phases, regularity and label of one stretch x (n, L) of leg angles."""
+  n, n_legs = x.shape
+  dur = n * dt
+  sigs, rotating = zip(*(_leg_signal(x[:, j]) for j in range(n_legs)))
+  sigs, rotating = np.stack(sigs, axis=1).astype(complex), np.array(rotating)
+  m = 1 << int(math.ceil(math.log2(8 * n)))  # zero-padding: peak to 1/8 of a bin, then refined
+  df, hi = 1.0 / (m * dt), 0.25 / dt
+  powers = [_power(sigs[:, j], m) for j in range(n_legs)]
+  own_f = np.array([_peak(p, df, 0.5 / dur, hi) for p in powers])
+  amps, own_r2 = np.zeros(n_legs), np.zeros(n_legs)
+  for j in range(n_legs):
+    ks, coef, r2 = _harmonic_fit(sigs[:, j:j + 1], own_f[j], dt)
+    amps[j] = 2 * math.pi if rotating[j] else _ptp(ks, coef[:, 0])
+    own_r2[j] = r2[0]
+  moving = amps >= MIN_AMPLITUDE
+  slow = moving & (own_f < MIN_CYCLES / dur)
+  active = moving & ~slow & (own_r2 >= MIN_CONCENTRATION)
+  nan = np.full(n_legs, np.nan)
+  if not active.any():
+    return _Segment(IRREGULAR, math.nan, nan, amps, nan, rotating, active, 0.0,
+                    IRREGULAR, math.nan, bool(slow.any()))
+  # Common frequency: peak of the legs' spectra, each normalised so every leg counts alike.
+  total = sum(powers[j] / powers[j].sum() for j in np.flatnonzero(active))
+  f_c = _peak(total, df, MIN_CYCLES / dur, hi)
+  ks, coef, r2_c = _harmonic_fit(sigs, f_c, dt)
+  c1 = coef[list(ks).index(1)]
+  ref = int(np.flatnonzero(active)[0])
+  phases = np.mod(np.angle(c1 / c1[ref]) / (2 * np.pi), 1.0)
+  phases = np.where(active, np.where(phases >= 1.0, 0.0, phases), np.nan)
+  shared = (np.abs(own_f - f_c) <= FREQ_TOL * f_c) & (r2_c >= MIN_CONCENTRATION)
+  regularity = float(np.mean(np.where(active, r2_c, 0.0)))
+  nearest, mismatch = IRREGULAR, math.nan
+  if active.all():
+    nearest, mismatch = _match(phases, patterns)
+  named = active.all() and shared.all() and mismatch <= tol
+  return _Segment(nearest if named else IRREGULAR, 1.0 / f_c, phases, amps,
+                  np.where(active, 1.0 / own_f, np.nan), rotating, active, regularity,
+                  nearest, mismatch, False)
 
 
 def _windows(x, dt, window_s, step_s, patterns, tol, whole):
-    """Labels over sliding windows (one window of the whole series if it is shorter), and
-    which legs oscillate in at least one window."""
-    n = x.shape[0]
-    n_win, n_step = int(round(window_s / dt)), max(1, int(round(step_s / dt)))
-    if n_win >= n:
-        whole_window = GaitWindow(0.0, n * dt, whole.label, whole.period, whole.regularity)
-        return [whole_window], whole.active
-    out, active = [], np.zeros_like(whole.active)
-    for i0 in range(0, n - n_win + 1, n_step):
-        seg = _segment(x[i0:i0 + n_win], dt, patterns, tol)
-        out.append(GaitWindow(i0 * dt, (i0 + n_win) * dt, seg.label, seg.period,
-                              seg.regularity))
-        active |= seg.active
-    return out, active
+  """Labels over sliding windows (one window of the whole series if it is shorter), and
+  which legs oscillate in at least one window."""
+  n = x.shape[0]
+  n_win, n_step = int(round(window_s / dt)), max(1, int(round(step_s / dt)))
+  if n_win >= n:
+    whole_window = GaitWindow(0.0, n * dt, whole.label, whole.period, whole.regularity)
+    return [whole_window], whole.active
+  out, active = [], np.zeros_like(whole.active)
+  for i0 in range(0, n - n_win + 1, n_step):
+    seg = _segment(x[i0:i0 + n_win], dt, patterns, tol)
+    out.append(GaitWindow(i0 * dt, (i0 + n_win) * dt, seg.label, seg.period,
+                          seg.regularity))
+    active |= seg.active
+  return out, active
 
 
 def _runs(labels, max_transition):
-    """Runs [label, first, last] of equal labels, dropping short 'irregular' runs between two
-    others: windows that straddle a switch mix two gaits and read as irregular (§4.3, Fig. 8)."""
-    runs = []
-    for i, label in enumerate(labels):
-        if runs and runs[-1][0] == label:
-            runs[-1][2] = i
-        else:
-            runs.append([label, i, i])
-    kept = []
-    for r, (label, first, last) in enumerate(runs):
-        inner = 0 < r < len(runs) - 1
-        if label == IRREGULAR and inner and last - first + 1 <= max_transition:
-            continue
-        if kept and kept[-1][0] == label:
-            kept[-1][2] = last
-        else:
-            kept.append([label, first, last])
-    return kept
+  """Runs [label, first, last] of equal labels, dropping short 'irregular' runs between two
+  others: windows that straddle a switch mix two gaits and read as irregular (§4.3, Fig. 8)."""
+  runs = []
+  for i, label in enumerate(labels):
+    if runs and runs[-1][0] == label:
+      runs[-1][2] = i
+    else:
+      runs.append([label, i, i])
+  kept = []
+  for r, (label, first, last) in enumerate(runs):
+    inner = 0 < r < len(runs) - 1
+    if label == IRREGULAR and inner and last - first + 1 <= max_transition:
+      continue
+    if kept and kept[-1][0] == label:
+      kept[-1][2] = last
+    else:
+      kept.append([label, first, last])
+  return kept
 
 
 def _refine_switch(x, dt, before, after, pattern_a, pattern_b):
-    """Switch time inside the span of windows `before` and `after`, by a change-point fit.
+  """Switch time inside the span of windows `before` and `after`, by a change-point fit.
 
-    Each leg's phasor at the gait frequency is averaged over a sliding period (complex
-    demodulation); a pattern's cost at each instant is 1 - |mean_j u_j exp(-2πi p_j)|, which
-    ignores a common phase drift. The curve cost_A - cost_B (a missing pattern, 'irregular',
-    counts 0) is fitted by two constants; the best split is the switch.
-    """
-    i0, i1 = int(round(before.start / dt)), int(round(after.end / dt))
-    period = float(np.nanmean([before.period, after.period]))
-    p = max(2, int(round(period / dt)))  # boxcar of exactly one period cancels the 2f image
-    seg = x[i0:i1]
-    carrier = np.exp(-2j * np.pi * np.arange(seg.shape[0]) / p)
-    units = []
-    for j in range(seg.shape[1]):
-        c = np.concatenate([[0.0], np.cumsum(_leg_signal(seg[:, j])[0] * carrier)])
-        box = (c[p:] - c[:-p]) / p
-        # Unit phasors, but a leg that stops (|box| far below its usual size) fades to 0.
-        scale = max(float(np.percentile(np.abs(box), 90)), _TINY)
-        units.append(box / np.maximum(np.abs(box), scale))
-    units = np.stack(units, axis=1)
-    curve = np.zeros(units.shape[0])
-    for pattern, sign in ((pattern_a, 1.0), (pattern_b, -1.0)):
-        if pattern is not None:
-            phasor = np.exp(-2j * np.pi * np.asarray(pattern))
-            curve += sign * (1.0 - np.abs(np.mean(units * phasor, axis=1)))
-    cum, k = np.cumsum(curve), np.arange(1, curve.size)
-    score = cum[:-1] ** 2 / k + (cum[-1] - cum[:-1]) ** 2 / (curve.size - k)
-    return (i0 + 1 + int(np.argmax(score)) + (p - 1) / 2) * dt  # centre of first new boxcar
+  Each leg's phasor at the gait frequency is averaged over a sliding period (complex
+  demodulation); a pattern's cost at each instant is 1 - |mean_j u_j exp(-2πi p_j)|, which
+  ignores a common phase drift. The curve cost_A - cost_B (a missing pattern, 'irregular',
+  counts 0) is fitted by two constants; the best split is the switch.
+  """
+  i0, i1 = int(round(before.start / dt)), int(round(after.end / dt))
+  period = float(np.nanmean([before.period, after.period]))
+  p = max(2, int(round(period / dt)))  # boxcar of exactly one period cancels the 2f image
+  seg = x[i0:i1]
+  carrier = np.exp(-2j * np.pi * np.arange(seg.shape[0]) / p)
+  units = []
+  for j in range(seg.shape[1]):
+    c = np.concatenate([[0.0], np.cumsum(_leg_signal(seg[:, j])[0] * carrier)])
+    box = (c[p:] - c[:-p]) / p
+    # Unit phasors, but a leg that stops (|box| far below its usual size) fades to 0.
+    scale = max(float(np.percentile(np.abs(box), 90)), _TINY)
+    units.append(box / np.maximum(np.abs(box), scale))
+  units = np.stack(units, axis=1)
+  curve = np.zeros(units.shape[0])
+  for pattern, sign in ((pattern_a, 1.0), (pattern_b, -1.0)):
+    if pattern is not None:
+      phasor = np.exp(-2j * np.pi * np.asarray(pattern))
+      curve += sign * (1.0 - np.abs(np.mean(units * phasor, axis=1)))
+  cum, k = np.cumsum(curve), np.arange(1, curve.size)
+  score = cum[:-1] ** 2 / k + (cum[-1] - cum[:-1]) ** 2 / (curve.size - k)
+  return (i0 + 1 + int(np.argmax(score)) + (p - 1) / 2) * dt  # centre of first new boxcar
 
 
 def _changes(x, dt, windows, window_s, step_s, patterns):
-    """(time, from, to) for each label change, refined by `_refine_switch`."""
-    runs = _runs([w.label for w in windows], int(math.ceil(window_s / step_s)))
-    out = []
-    for (label_a, _, last_a), (label_b, first_b, _) in zip(runs, runs[1:]):
-        wa, wb = windows[last_a], windows[first_b]
-        time = _refine_switch(x, dt, wa, wb, patterns.get(label_a), patterns.get(label_b))
-        out.append(GaitChange(float(time), label_a, label_b))
-    return out
+  """(time, from, to) for each label change, refined by `_refine_switch`."""
+  runs = _runs([w.label for w in windows], int(math.ceil(window_s / step_s)))
+  out = []
+  for (label_a, _, last_a), (label_b, first_b, _) in zip(runs, runs[1:]):
+    wa, wb = windows[last_a], windows[first_b]
+    time = _refine_switch(x, dt, wa, wb, patterns.get(label_a), patterns.get(label_b))
+    out.append(GaitChange(float(time), label_a, label_b))
+  return out
 
 
 def _validate(angles, dt, leg_names, joint):
-    """Leg angles as (T, L) float array and the leg names; one-line ValueError otherwise."""
-    a = np.asarray(angles, dtype=float)
-    if a.ndim not in (2, 3):
-        raise ValueError(f"angles must have shape (T, L) or (T, L, J); got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        t, leg = np.argwhere(~np.isfinite(a))[0][:2]
-        raise ValueError(f"angles must be finite; found NaN or inf at time step {t}, leg {leg}")
-    if a.ndim == 3:
-        if not -a.shape[2] <= joint < a.shape[2]:
-            raise ValueError(f"joint={joint} is out of range for {a.shape[2]} joints per leg")
-        a = a[:, :, joint]
-    n, n_legs = a.shape
-    if n_legs < 2:
-        raise ValueError(f"angles must hold at least 2 legs (axis 1); got {n_legs}")
-    if n < MIN_SAMPLES:
-        raise ValueError(f"angles has {n} time steps; at least {MIN_SAMPLES} are needed")
-    try:
-        dt = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"dt must be a positive number of seconds; got {dt!r}") from None
-    if not (math.isfinite(dt) and dt > 0):
-        raise ValueError(f"dt must be a positive number of seconds; got {dt!r}")
-    if leg_names is None:
-        leg_names = {4: QUADRUPED_LEGS, 6: HEXAPOD_LEGS}.get(n_legs)
-        leg_names = leg_names or tuple(f"leg{i}" for i in range(n_legs))
-    leg_names = tuple(str(name) for name in leg_names)
-    if len(leg_names) != n_legs or len(set(leg_names)) != n_legs:
-        raise ValueError(f"leg_names must be {n_legs} distinct names; got {leg_names}")
-    return a, dt, leg_names
+  """Leg angles as (T, L) float array and the leg names; one-line ValueError otherwise."""
+  a = np.asarray(angles, dtype=float)
+  if a.ndim not in (2, 3):
+    raise ValueError(f'angles must have shape (T, L) or (T, L, J); got shape {a.shape}')
+  if not np.all(np.isfinite(a)):
+    t, leg = np.argwhere(~np.isfinite(a))[0][:2]
+    raise ValueError(f'angles must be finite; found NaN or inf at time step {t}, leg {leg}')
+  if a.ndim == 3:
+    if not -a.shape[2] <= joint < a.shape[2]:
+      raise ValueError(f'joint={joint} is out of range for {a.shape[2]} joints per leg')
+    a = a[:, :, joint]
+  n, n_legs = a.shape
+  if n_legs < 2:
+    raise ValueError(f'angles must hold at least 2 legs (axis 1); got {n_legs}')
+  if n < MIN_SAMPLES:
+    raise ValueError(f'angles has {n} time steps; at least {MIN_SAMPLES} are needed')
+  try:
+    dt = float(dt)
+  except (TypeError, ValueError):
+    raise ValueError(f'dt must be a positive number of seconds; got {dt!r}') from None
+  if not (math.isfinite(dt) and dt > 0):
+    raise ValueError(f'dt must be a positive number of seconds; got {dt!r}')
+  if leg_names is None:
+    leg_names = {4: QUADRUPED_LEGS, 6: HEXAPOD_LEGS}.get(n_legs)
+    leg_names = leg_names or tuple(f'leg{i}' for i in range(n_legs))
+  leg_names = tuple(str(name) for name in leg_names)
+  if len(leg_names) != n_legs or len(set(leg_names)) != n_legs:
+    raise ValueError(f'leg_names must be {n_legs} distinct names; got {leg_names}')
+  return a, dt, leg_names
 
 
 def _check_patterns(patterns, n_legs):
-    out = {}
-    for name, pattern in patterns.items():
-        pattern = tuple(float(p) for p in pattern)
-        if name == IRREGULAR or len(pattern) != n_legs or not all(map(math.isfinite, pattern)):
-            raise ValueError(f"pattern {name!r} must be {n_legs} finite phases; got {pattern}")
-        out[str(name)] = pattern
-    return out
+  out = {}
+  for name, pattern in patterns.items():
+    pattern = tuple(float(p) for p in pattern)
+    if name == IRREGULAR or len(pattern) != n_legs or not all(map(math.isfinite, pattern)):
+      raise ValueError(f'pattern {name!r} must be {n_legs} finite phases; got {pattern}')
+    out[str(name)] = pattern
+  return out
 
 
 def _positive(name, value):
-    if not (isinstance(value, (int, float, np.number)) and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive number of seconds; got {value!r}")
-    return float(value)
+  if not (isinstance(value, (int, float, np.number)) and math.isfinite(value) and value > 0):
+    raise ValueError(f'{name} must be a positive number of seconds; got {value!r}')
+  return float(value)
 
 
 def analyze(angles, dt, leg_names: Sequence[str] | None = None, window_s: float | None = None,
             step_s: float | None = None, *, joint: int = 0,
             patterns: Mapping[str, Sequence[float]] | None = None,
             tolerance: float = PHASE_TOL) -> GaitReport:
-    """Gait of leg joint angles `angles` (T, L) or (T, L, J) in rad, sampled every `dt` s.
+  """Gait of leg joint angles `angles` (T, L) or (T, L, J) in rad, sampled every `dt` s.
 
-    Legs in the robot's order (LF, RF, LR, RR; six legs LF, RF, LM, RM, LR, RR). For (T, L, J)
-    phases come from joint `joint`, by default 0, the longitudinal (forward-backward) angle.
-    A leg does not oscillate in a stretch if its fitted range of motion is below MIN_AMPLITUDE,
-    it completes fewer than MIN_CYCLES cycles, or a Fourier series at its own dominant frequency
-    explains less than MIN_CONCENTRATION of its variance; its phase and period are then NaN.
-    It is `locked` if it oscillates neither over the whole series nor in any window (a leg
-    whose phase jumps at a gait switch, Fig. 8, fails the first test but not the second).
-    The common period comes from the summed normalised spectra of the legs that oscillate.
-    The label is the pattern of `patterns` (default `patterns_for(L)`) whose phases, after
-    the best global shift, all lie within `tolerance` of the measured ones (circular
-    distance); it is 'irregular' if a leg does not oscillate over the whole series, a leg's
-    own frequency differs from the common one by more than FREQ_TOL, or no pattern is that
-    close.
-    Windows of `window_s` (default max(4 periods, 5 s)) every `step_s` (default 1 s) are
-    labelled alike. `changes` are their label switches, short 'irregular' runs between two
-    labels being the windows that straddle a switch; each is placed by `_refine_switch`.
-    """
-    x, dt, names = _validate(angles, dt, leg_names, joint)
-    if not 0 < tolerance < 0.5:
-        raise ValueError(f"tolerance must lie in (0, 0.5) of a period; got {tolerance!r}")
-    table = _check_patterns(patterns_for(len(names)) if patterns is None else patterns,
-                            len(names))
-    whole = _segment(x, dt, table, tolerance)
-    if whole.only_slow:
-        raise ValueError(f"series of {x.shape[0] * dt:.2f} s is too short: no leg completes "
-                         f"{MIN_CYCLES:g} cycles; give at least two periods of motion")
-    has_period = math.isfinite(whole.period)
-    if window_s is None:
-        window_s = max(4 * whole.period, 5.0) if has_period else 5.0
-    window_s = _positive("window_s", window_s)
-    if has_period and window_s < MIN_CYCLES * whole.period:
-        raise ValueError(f"window_s={window_s:g} holds fewer than {MIN_CYCLES:g} periods of the "
-                         f"gait (period {whole.period:.3g} s); use a longer window")
-    step_s = _positive("step_s", 1.0 if step_s is None else step_s)
-    windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
-    changes = _changes(x, dt, windows, window_s, step_s, table)
-    floats = lambda xs: tuple(float(v) for v in xs)  # noqa: E731
-    return GaitReport(
-        label=whole.label, period=float(whole.period), phases=floats(whole.phases),
-        amplitudes=floats(whole.amplitudes), regularity=float(whole.regularity),
-        locked=tuple(name for name, on in zip(names, whole.active | active_somewhere)
-                     if not on),
-        leg_names=names, windows=tuple(windows), changes=tuple(changes),
-        periods=floats(whole.periods), rotating=tuple(bool(r) for r in whole.rotating),
-        nearest=whole.nearest, mismatch=float(whole.mismatch))
+  Legs in the robot's order (LF, RF, LR, RR; six legs LF, RF, LM, RM, LR, RR). For (T, L, J)
+  phases come from joint `joint`, by default 0, the longitudinal (forward-backward) angle.
+  A leg does not oscillate in a stretch if its fitted range of motion is below MIN_AMPLITUDE,
+  it completes fewer than MIN_CYCLES cycles, or a Fourier series at its own dominant frequency
+  explains less than MIN_CONCENTRATION of its variance; its phase and period are then NaN.
+  It is `locked` if it oscillates neither over the whole series nor in any window (a leg
+  whose phase jumps at a gait switch, Fig. 8, fails the first test but not the second).
+  The common period comes from the summed normalised spectra of the legs that oscillate.
+  The label is the pattern of `patterns` (default `patterns_for(L)`) whose phases, after
+  the best global shift, all lie within `tolerance` of the measured ones (circular
+  distance); it is 'irregular' if a leg does not oscillate over the whole series, a leg's
+  own frequency differs from the common one by more than FREQ_TOL, or no pattern is that
+  close.
+  Windows of `window_s` (default max(4 periods, 5 s)) every `step_s` (default 1 s) are
+  labelled alike. `changes` are their label switches, short 'irregular' runs between two
+  labels being the windows that straddle a switch; each is placed by `_refine_switch`.
+  """
+  x, dt, names = _validate(angles, dt, leg_names, joint)
+  if not 0 < tolerance < 0.5:
+    raise ValueError(f'tolerance must lie in (0, 0.5) of a period; got {tolerance!r}')
+  table = _check_patterns(patterns_for(len(names)) if patterns is None else patterns,
+                          len(names))
+  whole = _segment(x, dt, table, tolerance)
+  if whole.only_slow:
+    raise ValueError(f'series of {x.shape[0] * dt:.2f} s is too short: no leg completes '
+                     f'{MIN_CYCLES:g} cycles; give at least two periods of motion')
+  has_period = math.isfinite(whole.period)
+  if window_s is None:
+    window_s = max(4 * whole.period, 5.0) if has_period else 5.0
+  window_s = _positive('window_s', window_s)
+  if has_period and window_s < MIN_CYCLES * whole.period:
+    raise ValueError(f'window_s={window_s:g} holds fewer than {MIN_CYCLES:g} periods of the '
+                     f'gait (period {whole.period:.3g} s); use a longer window')
+  step_s = _positive('step_s', 1.0 if step_s is None else step_s)
+  windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
+  changes = _changes(x, dt, windows, window_s, step_s, table)
+  floats = lambda xs: tuple(float(v) for v in xs)  # noqa: E731
+  return GaitReport(
+      label=whole.label, period=float(whole.period), phases=floats(whole.phases),
+      amplitudes=floats(whole.amplitudes), regularity=float(whole.regularity),
+      locked=tuple(name for name, on in zip(names, whole.active | active_somewhere)
+                   if not on),
+      leg_names=names, windows=tuple(windows), changes=tuple(changes),
+      periods=floats(whole.periods), rotating=tuple(bool(r) for r in whole.rotating),
+      nearest=whole.nearest, mismatch=float(whole.mismatch))
