@@ -345,33 +345,36 @@ def _approx(study, experiment, generation, a='nonmodular', b='hand') -> Cell:
               f'{NAME[a]} {fmt(ma)} vs {NAME[b]} {fmt(mb)} m ({rel:.0%} apart), p={pfmt(p)}')
 
 
+def _verdict(met: bool, p: float, direction: int) -> str:
+  """'reproduced' where the claim's rule is ``met``; else 'reversed' where the paper's
+  winner is significantly below (p < ALPHA, ``direction`` < 0), else 'not reproduced'."""
+  if met:
+    return 'reproduced'
+  return 'reversed' if p < ALPHA and direction < 0 else 'not reproduced'
+
+
 def _four_times(study, experiment, generation) -> Cell:
+  """§4.5, 'nearly four times' (RULES['four times'])."""
   got = _compare(study, experiment, generation, 'modular', 'nonmodular')
   if isinstance(got, Cell):
     return got
   p, direction, mm, mn = got
   r = ratio(mm, mn)
-  verdict = 'not reproduced'
-  if RATIO_4X[0] <= r <= RATIO_4X[1]:
-    verdict = 'reproduced'
-  elif p < ALPHA and direction < 0:
-    verdict = 'reversed'
-  return Cell(verdict, p, {'modular': mm, 'nonmodular': mn, 'ratio': r},
+  return Cell(_verdict(RATIO_4X[0] <= r <= RATIO_4X[1], p, direction), p,
+              {'modular': mm, 'nonmodular': mn, 'ratio': r},
               f'ratio {fmt(r)} (modular {fmt(mm)} / non-modular {fmt(mn)} m), p={pfmt(p)}')
 
 
 def _slightly_above(study, experiment, generation) -> Cell:
+  """§4.5, 'slightly better than the hand-designed controller' (RULES['slightly above'])."""
   got = _compare(study, experiment, generation, 'modular', 'hand')
   if isinstance(got, Cell):
     return got
   p, direction, mm, mh = got
   rel = (mm - mh) / abs(mh) if mh else math.inf
-  verdict = 'not reproduced'
-  if (p < ALPHA and direction > 0) or 0 <= rel <= NEAR:
-    verdict = 'reproduced'
-  elif p < ALPHA and direction < 0:
-    verdict = 'reversed'
-  return Cell(verdict, p, {'modular': mm, 'hand': mh, 'relative_difference': rel},
+  met = (p < ALPHA and direction > 0) or 0 <= rel <= NEAR
+  return Cell(_verdict(met, p, direction), p,
+              {'modular': mm, 'hand': mh, 'relative_difference': rel},
               f'modular {fmt(mm)} vs hand {fmt(mh)} m ({rel:+.0%}), p={pfmt(p)}')
 
 
