@@ -17,6 +17,7 @@ import pytest  # noqa: E402
 from mjxevo import cli, config, runio  # noqa: E402
 from mjxevo.analysis import record, render, viewer  # noqa: E402
 from mjxevo.robots import table  # noqa: E402
+import render_checks  # noqa: E402
 from test_report import fake_config, fake_recording, fake_run  # noqa: E402
 
 XML = table.build(config.RobotConfig()).xml
@@ -34,7 +35,7 @@ def _robot_mask(with_robot, without):
 @pytest.mark.usefixtures('gl')
 def test_frame_shows_the_robot():
   """Pixels differ measurably where the robot's geoms are drawn (group hidden vs shown)."""
-  shown, hidden = render.robot_pixels(XML)
+  shown, hidden = render_checks.robot_pixels(XML)
   assert shown.shape == hidden.shape == (240, 320, 3) and shown.dtype == np.uint8
   mask = _robot_mask(shown, hidden)
   assert 0.02 < mask.mean() < 0.5, mask.mean()  # the robot, not the whole scene
@@ -51,8 +52,8 @@ def test_tracking_camera_follows_the_robot():
   q0 = mujoco_qpos0()
   far = q0.copy()
   far[:2] += (6.0, -3.0)  # the robot moved away; trackcom keeps it in view
-  near_mask = _robot_mask(*render.robot_pixels(XML, q0))
-  far_mask = _robot_mask(*render.robot_pixels(XML, far))
+  near_mask = _robot_mask(*render_checks.robot_pixels(XML, q0))
+  far_mask = _robot_mask(*render_checks.robot_pixels(XML, far))
   assert far_mask.mean() == pytest.approx(near_mask.mean(), rel=0.1)
 
 
@@ -95,8 +96,9 @@ def test_headless_default_works_even_after_mujoco_was_imported(tmp_path):
   code = ('import mujoco\n'
           'from mjxevo import config\n'
           'from mjxevo.robots import table\n'
-          'from mjxevo.analysis import render\n'
-          'shown, hidden = render.robot_pixels(table.build(config.RobotConfig()).xml)\n'
+          f'import sys; sys.path.insert(0, {os.path.dirname(__file__)!r})\n'
+          'import render_checks\n'
+          'shown, hidden = render_checks.robot_pixels(table.build(config.RobotConfig()).xml)\n'
           'import os; print(os.environ["MUJOCO_GL"], int((shown != hidden).any(-1).sum()))\n')
   out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
                        timeout=120, cwd=tmp_path)
@@ -147,7 +149,7 @@ def test_viewer_page_is_well_formed_and_holds_the_rollout(rec, tmp_path):
   parser.close()
   assert parser.stack == [] and {'html', 'head', 'body', 'script'} <= set(parser.tags)
   assert '<title>fake &lt;run&gt; seed 0 — mjxevo (brax viewer)</title>' in text
-  system = viewer.embedded_system(text)
+  system = render_checks.embedded_system(text)
   assert system['opt']['timestep'] == pytest.approx(0.1)  # real-time playback at 10 fps
   assert set(system['geoms']) == {'world', 'torso', 'LF', 'RF', 'LR', 'RR'}
   states = system['states']['x']
@@ -187,7 +189,7 @@ def test_cli_render_writes_mp4_and_page_of_the_best_champion(run, capsys):
   out = capsys.readouterr().out.split()
   assert out == [str(run / 'videos' / 'seed1.mp4'), str(run / 'videos' / 'seed1.html')]
   assert len(render.read_mp4(out[0])) == 5
-  assert len(viewer.embedded_system(open(out[1]).read())['states']['x']) == 5
+  assert len(render_checks.embedded_system(open(out[1]).read())['states']['x']) == 5
 
 
 @pytest.mark.usefixtures('gl')

@@ -214,14 +214,6 @@ def _chain(first, rest: Iterator) -> Iterator:
   yield from rest
 
 
-def robot_pixels(xml: str, qpos: np.ndarray | None = None, width: int = 320,
-                 height: int = 240) -> tuple[np.ndarray, np.ndarray]:
-  """(with robot, without robot) images of one pose: what the robot adds to the scene."""
-  with FrameRenderer(xml, width, height) as r:
-    q = r.model.qpos0 if qpos is None else qpos
-    return r.frame(q, show_robot=True), r.frame(q, show_robot=False)
-
-
 def read_mp4(path: Path) -> Sequence[np.ndarray]:
   """Decoded frames of an mp4 (for tests and checks)."""
   import imageio_ffmpeg

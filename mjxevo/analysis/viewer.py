@@ -18,7 +18,6 @@ page writes before any module loads.
 from __future__ import annotations
 
 import base64
-import json
 import re
 import zlib
 from importlib import resources
@@ -183,11 +182,3 @@ def save_page(path: Path, xml: str, rec, fps: float = FPS, seconds: float | None
               title: str | None = None) -> Path:
   """The page of Recording `rec`, written atomically to `path`."""
   return files.write_text(path, page(xml, rec.qpos, rec.dt, fps, seconds, title))
-
-
-def embedded_system(text: str) -> dict:
-  """The system JSON a page carries (decoded as the page's script does); for checks."""
-  m = re.search(r'var system = "([A-Za-z0-9+/=]*)"', text)
-  if m is None:
-    raise ValueError('no embedded brax system in the page')
-  return json.loads(zlib.decompress(base64.b64decode(m.group(1))).decode())
