@@ -122,9 +122,3 @@ def get(name: str) -> Fitness:
 def scored(value, diverged):
   """§3.5: the score of a robot whose fitness is ``value``: 0 if it diverged."""
   return namespace(value, diverged).where(diverged, 0.0, value)
-
-
-def score(final, best, diverged, mode: str):
-  """The Chebyshev fitnesses' scores from their two distances: the final one (``mode``
-  'final') or the episode's largest ('max'); 0 for a diverged robot."""
-  return scored(final if mode == 'final' else best, diverged)

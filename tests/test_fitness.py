@@ -28,13 +28,6 @@ def test_chebyshev_over_a_trajectory():
   assert abs(d.max() - 2.0) < 1e-6 and abs(d[-1]) < 1e-6
 
 
-def test_score_final_max_and_diverged():
-  final, best = jnp.array([1.0, 2.0]), jnp.array([3.0, 2.5])
-  bad = jnp.array([False, True])
-  assert fitness.score(final, best, bad, 'final').tolist() == [1.0, 0.0]
-  assert fitness.score(final, best, bad, 'max').tolist() == [3.0, 0.0]
-
-
 # ------------------------------------------------------------- the protocol, both arrays
 
 

@@ -129,7 +129,6 @@ def test_four_candidates_per_geom_for_the_shipped_robots(robot, foot):
   p = walls.plan(m)
   for key, g in p.groups.items():
     assert [o.count for o in g.orientations] == [2, 2]
-    assert p.candidates()[key] == 4 * len(g.robot)
     n_pairs = len(collision_driver._geom_groups(m)[key])
     assert n_pairs == len(g.robot) * len(walls.wall_geoms(m))
   robot_geoms = {int(g) for g in np.flatnonzero(m.geom_bodyid > 0)}

@@ -67,15 +67,12 @@ class _WallGroup(NamedTuple):
 
 
 class Plan(NamedTuple):
-  """What :func:`make_collide` derived from the model (also for reports and tests)."""
+  """What :func:`make_collide` derives from the model: per contact group with walls, its
+  robot geoms and their candidate tables; each robot geom of a group is collided with
+  ``sum(o.count for o in orientations)`` segments per step."""
 
   groups: dict  # FunctionKey → _WallGroup, for the groups with walls
   dims: np.ndarray  # make_condim's contact dims: the layout to produce
-
-  def candidates(self) -> dict:
-    """FunctionKey → candidate pairs collided per step (MJX: max_geom_pairs, or all)."""
-    return {k: len(g.robot) * sum(o.count for o in g.orientations)
-            for k, g in self.groups.items()}
 
 
 def wall_geoms(mj_model) -> np.ndarray:
@@ -210,11 +207,14 @@ def _rows(g: _WallGroup, xpos: jax.Array) -> jax.Array:
   return jnp.concatenate(out, axis=1).reshape(-1)
 
 
-def make_collide(mj_model, keep_all: bool = False) -> Callable | None:
+def make_collide(mj_model) -> Callable | None:
   """collision_driver.collision for a model with walls, (m, d) -> d; None without walls.
 
-  ``keep_all``: every candidate contact, none dropped for max_contact_points (for
-  statistics: not make_data's layout, so not for stepping).
+  Its contacts are MJX's for every pair within margin (the candidates hold every segment a
+  geom can touch, below), in make_data's layout: per contact dimension as many as make_data
+  allocates, the deepest where there are more (as MJX's max_contact_points), padded with
+  inactive ones where fewer. A wall layout the argument below does not cover is refused
+  (ValueError, one line).
 
   Why the candidates hold every segment a geom can touch. A pair's contact is active when
   dist < margin, which needs the segment's box within margin of the geom, so within the
@@ -240,7 +240,6 @@ def make_collide(mj_model, keep_all: bool = False) -> Callable | None:
     return None
   want = {c: int(np.sum(p.dims == c)) for c in np.unique(p.dims)}
   max_geom_pairs = _cd._numeric(mj_model, 'max_geom_pairs')
-  max_contact_points = _cd._numeric(mj_model, 'max_contact_points')
 
   def collide(m, d):
     if d._impl.ncon == 0:
@@ -273,11 +272,10 @@ def make_collide(mj_model, keep_all: bool = False) -> Callable | None:
     out = []
     for dim in sorted(by_dim):
       contact = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *by_dim[dim])
-      out.append(contact if keep_all else _fit(contact, want[dim]))
+      out.append(_fit(contact, want[dim]))
     contact = jax.tree_util.tree_map(lambda *x: jnp.concatenate(x), *out)
     return d.tree_replace({'_impl.contact': contact})
 
-  collide.plan = p
   return collide
 
 
