@@ -11,7 +11,7 @@ state on a ``NamedSharding`` over a device ``Mesh`` is all it takes: jit follows
   selection's gathers become collectives that XLA inserts. For populations too large for
   one device, or a single seed on many devices.
 
-Across hosts (issue 6), JAX's multi-controller runtime: every process runs this same
+Across hosts, JAX's multi-controller runtime: every process runs this same
 program, ``initialize()`` joins them (``jax.distributed.initialize``), after which
 ``jax.devices()`` spans every host and the same mesh code applies. Each process computes
 the shards on its own devices; values that span processes are gathered with ``gather``

@@ -14,7 +14,12 @@ import jax.numpy as jnp
 
 
 class EvolutionParams(NamedTuple):
-  """Numeric knobs: traced, so they may be vmapped or swept without recompiling."""
+  """The mutation's numeric knobs (§4.1): the Gaussian noise's std ``sigma`` and the
+  probability ``prob`` that the chosen operator perturbs a parameter of its type.
+
+  Floats or arrays alike: passed to a jitted function they are traced; the paper's GA
+  (strategies/paper_ga.py) closes over them, so there they are constants of the compiled
+  generation, and another value compiles another one."""
 
   sigma: float = 0.2
   prob: float = 0.5
@@ -32,7 +37,9 @@ def tournament(key: jax.Array, fitness: jax.Array, n: int, size: int) -> jax.Arr
 
 def mutate(key: jax.Array, genomes: jax.Array, types: jax.Array,
            params: EvolutionParams) -> jax.Array:
-  """Applies one randomly chosen typed Gaussian mutation to each genome (rows)."""
+  """§4.1: each genome (row of (n, G)) with one of the three operators, chosen uniformly:
+  every entry whose ``types`` code (networks.WEIGHT/BIAS/SLOPE) is the operator's gets
+  N(0, sigma²) noise with probability ``prob``; the rest are unchanged."""
   k_op, k_mask, k_noise = jax.random.split(key, 3)
   n, g = genomes.shape
   op = jax.random.randint(k_op, (n, 1), 0, 3)  # weights, biases or slopes, equally likely
@@ -44,7 +51,9 @@ def mutate(key: jax.Array, genomes: jax.Array, types: jax.Array,
 def next_population(key: jax.Array, population: jax.Array, fitness: jax.Array,
                     types: jax.Array, params: EvolutionParams, *, tournament_size: int = 2,
                     elitism: int = 1) -> jax.Array:
-  """The next generation: the ``elitism`` best unchanged first, then mutated offspring."""
+  """§4.1: the next generation (n, G): the ``elitism`` fittest genomes unchanged first (ties
+  to the lower index), then n − elitism offspring, each a :func:`tournament` winner
+  :func:`mutate`-d. A pure function of ``key`` and its arrays."""
   k_sel, k_mut = jax.random.split(key)
   n = population.shape[0]
   elite = jnp.argsort(-fitness, stable=True)[:elitism]

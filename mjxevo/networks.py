@@ -74,7 +74,10 @@ class Layout:
 
 def make_layout(system, robot_legs: tuple[str, ...], n_joints: int, hidden: int,
                 modular: bool, joint_ranges=None) -> Layout:
-  """``joint_ranges``: (J,) (lo, hi) in radians of each limited joint, mapped onto the
+  """The Layout of a cell system's network (§3.4) for a robot's legs (``robot_legs``, in
+  the robot's order), ``n_joints`` joints per leg and ``hidden`` hidden units per output.
+
+  ``joint_ranges``: (J,) (lo, hi) in radians of each limited joint, mapped onto the
   hinge's input chart (−π, π]; None (or a None entry: an unlimited joint) leaves it raw."""
   perm = system.input_permutation()
   offset, scale = (), ()
@@ -135,6 +138,7 @@ def as_nonmodular(layout: Layout, genomes: jax.Array) -> jax.Array:
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:
+  """Angles in (−π, π], the network's input chart (this module's docstring)."""
   return jnp.arctan2(jnp.sin(a), jnp.cos(a))
 
 

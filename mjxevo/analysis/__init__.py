@@ -1,6 +1,12 @@
-"""Seeing and measuring evolved behaviour.
+"""Seeing and measuring evolved behaviour (§4): from run and study folders, after training.
 
-`gait` (pure numpy, imports nothing of mjxevo) labels gaits from joint angles; `plots`
-reads only run folders; `record`, `render`, `viewer` and `report` sit on top of the
-package (they simulate through `train` and `sim`), and `commands` holds their CLI verbs.
+- `gait`: gaits from leg joint angles (pure numpy, imports nothing of mjxevo).
+- `record`: champions' trajectories, re-simulated (through `train` and `sim`) and saved in
+  the run folder; everything else here reads them and simulates nothing.
+- `plots`, `report`: the paper's figures and one report folder for a set of runs.
+- `render` (mp4, MuJoCo's renderer) and `viewer` (brax's interactive HTML page): drawn
+  from recorded poses.
+- `study_gaits`, `study_claims`, `study_report`: the reproduction study's gaits, the
+  paper's claims tested on it, its report.
+- `files`: atomic writes of the outputs; `commands`: the analysis verbs of the CLI.
 """

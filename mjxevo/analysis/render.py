@@ -72,8 +72,9 @@ def render_model(xml: str):
   * Lights of the world follow the robot (mode trackcom: the world's subtree is the robot,
     the only thing with mass): a directional light's shadow map covers a few metres around
     the light, so a fixed one leaves a robot that walked 10 m without a shadow.
-  * Software GL (OSMesa) spends most of a frame on the 4096² shadow map and multisampling;
-    a 1024² map without multisampling is ~6× faster and looks nearly the same.
+  * Under software GL (OSMesa) the shadow map is 1024² (MuJoCo's default: 4096²) and
+    multisampling is off: most of a software frame is spent on those two, and the picture
+    looks nearly the same (benchmarks/NOTES.md §7).
   """
   import mujoco
   spec = mujoco.MjSpec.from_string(xml)
@@ -137,7 +138,9 @@ class FrameRenderer:
 
 
 def frame_indices(n: int, dt: float, fps: float, seconds: float | None = None) -> np.ndarray:
-  """Samples of a series (n samples every dt s) nearest to video frames at `fps`."""
+  """Indices, increasing and distinct, of the samples of a series (n samples every dt s)
+  nearest to video frames at `fps` over its first `seconds` (default all); ValueError
+  unless fps > 0."""
   if not (fps > 0):
     raise ValueError(f'fps={fps!r}: must be > 0')
   duration = n * dt if seconds is None else min(float(seconds), n * dt)
@@ -215,7 +218,7 @@ def _chain(first, rest: Iterator) -> Iterator:
 
 
 def read_mp4(path: Path) -> Sequence[np.ndarray]:
-  """Decoded frames of an mp4 (for tests and checks)."""
+  """Decoded (H, W, 3) uint8 frames of an mp4 (the tests read videos back with it)."""
   import imageio_ffmpeg
   reader = imageio_ffmpeg.read_frames(str(path))
   with _forking_ffmpeg():

@@ -106,10 +106,8 @@ def _leg_body(cfg: RobotConfig, name: str, x: float, y: float, z: float) -> str:
 # bounding sphere: MJX has no broad phase of its own and evaluates every candidate pair
 # every step, so the terrain also tells it (custom numerics, MJX-only; CPU MuJoCo has its
 # own broad phase) to collide only the closest pairs by bounding sphere and to keep only
-# the deepest contacts. On CPU MJX (64 robots, loaded machine) whole walls, one box per
-# side (100 candidate pairs, 252 contact slots), stepped 16× slower than flat ground;
-# segmented and culled (20 pairs, 32 contacts for the quadruped), 6×. The hand trot's
-# 60 s ends at 10.24–10.27 m with whole or segmented walls, on MJX or CPU MuJoCo.
+# the deepest contacts (_mjx_culling). The segments abut, so the walls are the same solid
+# (what that gains, and that the hand trot crosses both alike: benchmarks/NOTES.md §7).
 BUMP_SEGMENT = 2.0
 
 
@@ -155,10 +153,9 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
   most ⌊2(r+R)/seg⌋ + 1 times; a corner joins two walls, and rings ``bump_spacing`` apart
   add ⌊2(r+R)/spacing⌋ more. For the shipped robots that is 4 per geom (r = 0.27 m for a
   leg, 0.59 m for the body; R ≈ 1 m). Contacts kept (the deepest):
-  ``terrain.contacts_per_leg`` per leg and 8 for the body. At the old 6 per leg that was
-  every floor contact (two per leg, four for the body) and four per geom on walls, but a
-  robot never has that many within margin at once, and every slot is four constraint rows
-  the solver carries each step (TerrainConfig.contacts_per_leg).
+  ``terrain.contacts_per_leg`` per leg and 8 for the body: fewer slots than every contact a
+  robot could have, since it never has that many within margin at once and every slot is
+  four constraint rows the solver carries each step (TerrainConfig.contacts_per_leg).
   """
   if t.kind != 'bumps':
     return ''
@@ -179,7 +176,9 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
 def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float = 0.01,
           solver: str = 'newton', iterations: int = 4, ls_iterations: int = 4,
           integrator: str = 'implicitfast', cone: str = 'pyramidal') -> RobotSpec:
-  """Generates the MJCF of the robot on its terrain."""
+  """The robot of ``cfg`` (§3.1; more legs §4.4, universal hips §4.5) on ``terrain`` (flat
+  by default; bumps §4.3) as MJCF, with the solver options given (``dt``: the timestep, one
+  physics step per control step, §4.1) and the qpos/qvel indices of its leg joints."""
   terrain = terrain or TerrainConfig()
   names = leg_names(cfg.legs)
   rows = cfg.legs // 2

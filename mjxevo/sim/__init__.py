@@ -1,12 +1,12 @@
 """Evaluators: MJX (mjx_rollout) and, as its peer, CPU MuJoCo.
 
 mjx_rollout, solver and walls use MJX's private ``mujoco.mjx._src`` modules and inline its
-forward pass, re-checked line for line against one release (benchmarks/NOTES.md §3), and
-the tests compare their step with ``mj_step`` of the C engine of the same release. So the
-supported versions are one minor release of each, :data:`SUPPORTED` (pyproject.toml's
-bounds); importing this package with another raises :class:`UnsupportedVersion` rather than
-let a changed private module give a wrong number. Re-checking an upgrade (NOTES.md §3 says
-what to compare): set ``MJXEVO_ANY_MUJOCO=1`` to import anyway, then run the tests.
+forward pass as one release writes them, and the tests compare their step with ``mj_step``
+of the C engine of the same release. So the supported versions are one minor release of
+each, :data:`SUPPORTED` (pyproject.toml's bounds); importing this package with another
+raises :class:`UnsupportedVersion` rather than let a changed private module give a wrong
+number. To check an upgrade (benchmarks/NOTES.md §3 says what to compare), set
+``MJXEVO_ANY_MUJOCO=1`` to import anyway, then run the tests.
 """
 import contextlib as _contextlib
 import importlib.metadata as _md

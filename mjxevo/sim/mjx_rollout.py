@@ -15,10 +15,10 @@ servos saturate most of the time under random controllers, so MJX would damp the
 C engine does not. (2) MJX orients the tangents of a capsule–plane contact by a fixed frame
 when the capsule is within 30° of vertical, the C engine along the capsule axis' projection;
 pyramidal friction cones would point differently on every standing foot. Corrected, a float64
-step is the C engine's ``mj_step`` up to round-off (tests/test_backends.py; the measured
-agreement: benchmarks/NOTES.md §1, §3b). The private MJX modules below and the stages
-:func:`forward` inlines are mujoco-mjx 4.1's (NOTES.md §3a compares them line for line with
-3.17; mjxevo.sim refuses another minor release at import).
+step is the C engine's ``mj_step`` up to round-off (tests/test_backends.py checks it; how far
+the two engines agree, before and after: benchmarks/NOTES.md §1). The private MJX modules
+below and the stages :func:`forward` inlines are mujoco-mjx 4.1's; mjxevo.sim refuses
+another minor release at import.
 """
 from __future__ import annotations
 
@@ -99,7 +99,7 @@ def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Cont
   model = mjx.put_model(mj_model, device=device)
   solve, _, mass = solvers(episode.linesearch, episode.linsolve)
   collide = collider(mj_model, episode.broadphase)
-  # Jitted: eager mjx.forward dispatches op by op, minutes on a CPU (NOTES.md §6).
+  # Jitted: run eagerly, mjx.forward dispatches its ops one by one, far slower than a compile.
   data0 = jax.jit(functools.partial(forward, solve=solve, collide=collide, mass=mass))(
       model, mjx.make_data(model, device=device))
   step = make_step(mj_model, episode.linesearch, episode.linsolve, episode.broadphase)
@@ -116,12 +116,14 @@ def solvers(linesearch: str = 'exact', linsolve: str = 'auto'):
   """(constraint solve (m, d) -> d, spd_solve method of the implicit integrator, spd_solve
   method of the unconstrained acceleration M⁻¹·qfrc_smooth or None for MJX's factor_m and
   solve_m) of ``linesearch``/``linsolve`` (EpisodeSpec's): sim/solver.py's, or MJX's own
-  with its Cholesky. The block eliminations take the last library Cholesky of the step
-  (MJX's, in fwd_position/fwd_acceleration) too; 'elimination' and 'cholesky' leave it to
-  MJX, so that runs made with them before the blocks existed resume bitwise. 'auto': block4
-  on a GPU, where it is the fastest step for the paper's 2,000 robots, elimination
-  elsewhere, where the blocks compile and run slower (benchmarks/NOTES.md §2e). The two
-  differ by round-off only, as any two backends do."""
+  with its Cholesky; ValueError (one line) for an unknown ``linesearch``.
+
+  The block eliminations also replace the step's last library Cholesky (MJX's, in
+  fwd_position/fwd_acceleration); 'elimination' and 'cholesky' leave it to MJX, so their
+  results stay bitwise those of the runs saved with them, which resume. 'auto': block4 on a
+  GPU, the fastest step there for the paper's 2,000 robots, elimination elsewhere, where the
+  blocks compile and run slower (benchmarks/NOTES.md §2e). The methods differ by round-off
+  only, as any two backends do."""
   if linsolve == 'auto':
     linsolve = 'block4' if jax.default_backend() == 'gpu' else 'elimination'
   if linesearch == 'exact':
@@ -133,8 +135,9 @@ def solvers(linesearch: str = 'exact', linsolve: str = 'auto'):
 
 
 def collider(mj_model, broadphase: str = 'mjx'):
-  """The collision of ``sim.broadphase``: None (MJX's) for 'mjx' and on ground without
-  walls, where 'walls' changes nothing; sim/walls.py's for a model with walls."""
+  """The collision of ``broadphase`` (EpisodeSpec's), (m, d) -> d: None (MJX's own) for
+  'mjx', and for 'walls' on ground without walls, where it changes nothing; sim/walls.py's
+  for a model with walls. ValueError (one line) for another value."""
   if broadphase == 'walls':
     return _walls.make_collide(mj_model)
   if broadphase == 'mjx':
@@ -144,12 +147,15 @@ def collider(mj_model, broadphase: str = 'mjx'):
 
 def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto',
               broadphase: str = 'mjx'):
-  """physics_step where it corrects mjx.step: capsule–plane contact frames, and
-  implicitfast with force-limited actuators; mjx.step where neither applies.
+  """The step (m, d) -> d of ``mj_model``: physics_step where it corrects mjx.step
+  (capsule–plane contact frames; implicitfast with force-limited actuators) or where
+  sim/solver.py or sim/walls.py replace MJX's pieces, else mjx.step itself.
 
   ``linesearch='exact'``: the constraint solve of sim/solver.py (exact line search, the
   Newton loop unrolled) instead of MJX's; the model must allow it (solver.supports).
-  ``broadphase='walls'``: the wall collision of sim/walls.py (:func:`collider`).
+  ``broadphase='walls'``: the wall collision of sim/walls.py (:func:`collider`). Raises
+  ValueError (one line) for a model the corrected step does not support (an integrator other
+  than implicitfast or Euler, or solver.supports' reasons).
   """
   frames = has_plane_capsule(mj_model)
   integrator = int(mj_model.opt.integrator)
@@ -190,9 +196,8 @@ def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   plane_capsule (mjx/_src/collision_primitive.py) falls back to the fixed frame of the
   normal when the projection is shorter than 0.5, i.e. for a capsule within 30° of
   vertical, which a standing leg always is. The pyramidal cone's edges lie along the
-  tangents, so uncorrected the two engines give every standing foot different friction
-  (benchmarks/NOTES.md §1). Only the tangents change; the normal, points and depths of
-  both engines are the same.
+  tangents, so uncorrected the two engines give every standing foot different friction.
+  Only the tangents change; the normal, points and depths of both engines are the same.
   """
   c = d._impl.contact
   if c.geom.shape[0] == 0:
@@ -330,8 +335,8 @@ def _episode_step(sim: Simulator, params, freeze: str = 'state'):
   ``freeze='state'``: a diverged robot keeps its last good state in the carry, but is
   stepped from the initial state instead (a benign, converging solve, while re-stepping the
   failing state would keep the batch's solver loops at their iteration limit), and its
-  result is discarded. ``'all'``: the whole Data is selected every step, the plain form
-  of the same rule (tests/test_rollout.py holds 'state' to it).
+  result is discarded. ``'all'``: the whole Data is selected every step, the plain form of
+  the same rule, which tests/test_rollout.py holds 'state' to and benchmarks/lean.py times.
   """
   ep = sim.episode
 
@@ -364,7 +369,8 @@ def _scan(sim: Simulator, body, init):
 
 
 def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome:
-  """The Outcome of one genome's episode; vmap it over a population."""
+  """The Outcome of one genome's episode (§4.1: ``sim.episode.steps`` control steps from
+  ``sim.data0``); vmap it over a population. ``freeze``: as in :func:`_episode_step`."""
   params = sim.controller.prepare(genome)
   step = _episode_step(sim, params, freeze)
 
@@ -377,7 +383,7 @@ def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome
 
 
 def evaluate(sim: Simulator, genomes: jax.Array, freeze: str = 'state') -> Outcome:
-  """(N, G) genomes → Outcome of N robots stepped in lockstep."""
+  """(N, G) genomes → Outcome of N robots stepped in lockstep (vmapped :func:`episode`)."""
   return jax.vmap(lambda g: episode(sim, g, freeze))(genomes)
 
 

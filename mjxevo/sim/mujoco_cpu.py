@@ -13,7 +13,7 @@ fitness.scored). The fitness is updated with every robot's last good state, in f
 
 This is the reference the tests hold MJX to (tests/test_backends.py), usually built at
 MuJoCo's converged solver settings, and a training backend in its own right
-(``sim.backend=mujoco``; its speed against MJX's: benchmarks/RESULTS.md).
+(``sim.backend=mujoco``).
 """
 from __future__ import annotations
 
@@ -52,6 +52,7 @@ class CpuSimulator(NamedTuple):
 
 
 def cpu_device():
+  """The JAX CPU device the controllers' JAX code runs on (also beside a GPU)."""
   return jax.devices('cpu')[0]
 
 
@@ -118,9 +119,10 @@ def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
 
 
 def record(sim: CpuSimulator, genomes, every: int = 1) -> Trajectory:
-  """The episodes of `genomes`, sampled after every ``every``-th step as on MJX
-  (mjx_rollout.record): a run trained on CPU MuJoCo is recorded on CPU MuJoCo, since the
-  two engines' float32 round-off sends chaotic episodes apart (benchmarks/NOTES.md §1)."""
+  """The episodes of ``genomes`` (N, G), sampled after every ``every``-th step as on MJX
+  (mjx_rollout.record), with their outcome (as :func:`evaluate`'s). A run trained on CPU
+  MuJoCo is recorded on CPU MuJoCo: the two engines' float32 round-off sends chaotic
+  episodes apart."""
   out, (qpos, ctrl) = _episodes(sim, genomes, sim.episode.steps, every)
   time = np.arange(1, qpos.shape[1] + 1) * every * sim.episode.dt
   time = np.broadcast_to(time, qpos.shape[:2])

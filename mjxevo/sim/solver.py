@@ -1,10 +1,11 @@
 """MJX's Newton constraint solver as straight-line code (``linesearch='exact'``).
 
 Why: on the GPU the MJX step is a long chain of small kernels, most of them the line
-search (benchmarks/NOTES.md §2b): MJX's zoom search (mjx/_src/solver.py
-``_linesearch``) is a scan of ``ls_iterations`` trips, each a ``lax.cond`` that under vmap
-computes every trip for every robot, and the Newton loop around it is a ``while_loop``
-whose every trip is a host round trip. Here both become straight-line code:
+search (measured, with what each change below gained: benchmarks/NOTES.md §2b–§2e). MJX's
+zoom search (mjx/_src/solver.py ``_linesearch``) is a scan of ``ls_iterations`` trips, each
+a ``lax.cond`` that under vmap computes every trip for every robot, and the Newton loop
+around it is a ``while_loop`` whose every trip is a host round trip. Here both become
+straight-line code:
 
 - **Exact line search.** With pyramidal cones and no friction loss, the solver's cost
   along the search direction p is a convex piecewise quadratic in the step α
@@ -25,11 +26,11 @@ whose every trip is a host round trip. Here both become straight-line code:
   cuSOLVER/cuBLAS calls and their pointer set-up; with the block eliminations (the GPU
   default 'block4') also MJX's own factorisation of M.
 
-What each of these gained on an H100: NOTES.md §2c, §2e. Everything else — warm start, constraint update, the Hessian's terms, the convergence tests —
-is MJX's own code (``mujoco.mjx._src.solver``), so the solution differs from MJX's only by
-where the line search stops and by round-off: in float64 at 100 iterations both are
-``mj_step``'s to 1e-13 (tests/test_solver.py). Re-check on a mujoco-mjx upgrade: this uses
-MJX's private solver pieces (last checked against 4.1: benchmarks/NOTES.md §3).
+Everything else — warm start, constraint update, the Hessian's terms, the convergence
+tests — is MJX's own code (``mujoco.mjx._src.solver``, mujoco-mjx 4.1's: mjxevo.sim refuses
+another release), so the solution differs from MJX's only by where the line search stops
+and by round-off: in float64 at 100 iterations both are ``mj_step``'s to 1e-13
+(tests/test_solver.py).
 """
 from __future__ import annotations
 
@@ -107,7 +108,8 @@ def spd_solve(a, b, method: str = 'elimination'):
   [a | b] without pivoting (stable for SPD matrices), one fused rank-one update per column:
   nv kernels. 'blockK': the same elimination K columns at a time (:func:`_eliminate`),
   ⌈nv/K⌉ kernels, each heavier. All give x up to round-off; which is fastest depends on the
-  device and the batch (benchmarks/NOTES.md §2c, §2e; mjx_rollout.solvers picks for 'auto').
+  device and the batch (mjx_rollout.solvers picks for 'auto'). ValueError (one line) for
+  another ``method``.
   """
   n = a.shape[-1]
   if method == 'cholesky':
@@ -139,7 +141,7 @@ def _eliminate(aug, k: int, size: int):
   matrix products, so that XLA fuses the whole step into one kernel: one launch per block
   instead of one per column. The kernel recomputes P⁻¹ and the pivot rows for every entry
   it writes, so it is heavier than a column's: larger blocks pay where launches dominate
-  less, i.e. at larger batches (NOTES.md §2e).
+  less, i.e. at larger batches.
   """
   cols = range(k, k + size)
   pinv = _small_inverse([[aug[i, j] for j in cols] for i in cols])
