@@ -15,6 +15,7 @@
 Prints the screenshots' paths and 'ok', or one line per problem and exits 1. Used by
 tests/test_study_report.py (skipped where no Chromium is installed) and by hand.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,7 +34,8 @@ CHROMIUMS = ('chromium', 'chromium-browser', 'google-chrome', 'chrome')
 MAX_HEIGHT = 30000  # px; a taller page is cut (and says so)
 TIMEOUT_S = 120
 PROBE_ID = 'mjxevo-probe'
-PROBE = '''<script>
+PROBE = (
+  """<script>
 window.addEventListener('load', () => {
   const box = e => { const b = e.getBoundingClientRect();
     return [b.left + scrollX, b.top + scrollY, b.width, b.height].map(Math.round); };
@@ -46,7 +48,9 @@ window.addEventListener('load', () => {
   pre.textContent = JSON.stringify(out);
   document.body.appendChild(pre);
 });
-</script>''' % PROBE_ID
+</script>"""
+  % PROBE_ID
+)
 
 
 class PageCheck(NamedTuple):
@@ -66,10 +70,20 @@ def find_chromium() -> str | None:
 
 
 def _chromium(exe: str, args: list[str], profile: Path) -> subprocess.CompletedProcess:
-  cmd = [exe, '--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
-         '--disable-component-update', '--no-first-run', '--disable-dev-shm-usage',
-         '--hide-scrollbars', '--force-device-scale-factor=1', f'--user-data-dir={profile}',
-         *args]
+  cmd = [
+    exe,
+    '--headless',
+    '--no-sandbox',
+    '--disable-gpu',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--no-first-run',
+    '--disable-dev-shm-usage',
+    '--hide-scrollbars',
+    '--force-device-scale-factor=1',
+    f'--user-data-dir={profile}',
+    *args,
+  ]
   return subprocess.run(cmd, capture_output=True, text=True, timeout=TIMEOUT_S)
 
 
@@ -81,18 +95,29 @@ def probe(exe: str, page: Path, width: int, tmp: Path) -> dict:
   text = re.sub(r'</body>', lambda m: PROBE + m.group(0), text, count=1, flags=re.I)
   probe_page = tmp / 'probe.html'
   probe_page.write_text(text, encoding='utf-8')
-  res = _chromium(exe, [f'--window-size={width},900', '--virtual-time-budget=10000',
-                        '--dump-dom', probe_page.as_uri()], tmp / 'profile-probe')
+  res = _chromium(
+    exe,
+    [
+      f'--window-size={width},900',
+      '--virtual-time-budget=10000',
+      '--dump-dom',
+      probe_page.as_uri(),
+    ],
+    tmp / 'profile-probe',
+  )
   m = re.search(rf'<pre id="{PROBE_ID}">(.*?)</pre>', res.stdout, re.S)
   if not m:
-    raise RuntimeError(f'chromium did not run the probe (exit {res.returncode}): '
-                       + ' '.join(res.stderr.split())[-300:])
+    raise RuntimeError(
+      f'chromium did not run the probe (exit {res.returncode}): '
+      + ' '.join(res.stderr.split())[-300:]
+    )
   return json.loads(html.unescape(m.group(1)))
 
 
 def _blank(img) -> bool:
   """Nearly one colour: a region where nothing rendered."""
   import numpy as np
+
   a = np.asarray(img.convert('L'), float)
   return a.size == 0 or float(a.std()) < 2.0
 
@@ -107,6 +132,7 @@ def _local(src: str, folder: Path) -> Path | None:
 def check_page(page: Path, out: Path, width: int = 1200) -> PageCheck:
   """Screenshots of `page` into `out`, and the problems found (the checks above, 1-3)."""
   from PIL import Image
+
   page, out = Path(page).resolve(), Path(out)
   exe = find_chromium()
   if exe is None:
@@ -122,11 +148,21 @@ def check_page(page: Path, out: Path, width: int = 1200) -> PageCheck:
       height = MAX_HEIGHT
     shot = out / 'page.png'
     shot.unlink(missing_ok=True)
-    res = _chromium(exe, [f'--window-size={width},{height}', '--virtual-time-budget=10000',
-                          f'--screenshot={shot}', page.as_uri()], tmp / 'profile-shot')
+    res = _chromium(
+      exe,
+      [
+        f'--window-size={width},{height}',
+        '--virtual-time-budget=10000',
+        f'--screenshot={shot}',
+        page.as_uri(),
+      ],
+      tmp / 'profile-shot',
+    )
     if not shot.is_file():
-      raise RuntimeError(f'chromium wrote no screenshot (exit {res.returncode}): '
-                         + ' '.join(res.stderr.split())[-300:])
+      raise RuntimeError(
+        f'chromium wrote no screenshot (exit {res.returncode}): '
+        + ' '.join(res.stderr.split())[-300:]
+      )
   image = Image.open(shot).convert('RGB')
   if _blank(image):
     problems.append(f'{shot}: the screenshot is blank')
@@ -159,7 +195,7 @@ def check_page(page: Path, out: Path, width: int = 1200) -> PageCheck:
 def main(argv=None) -> int:
   p = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
   p.add_argument('page', type=Path)
-  p.add_argument('--out', type=Path, default=None, help='default: PAGE\'s folder/screenshots')
+  p.add_argument('--out', type=Path, default=None, help="default: PAGE's folder/screenshots")
   p.add_argument('--width', type=int, default=1200)
   args = p.parse_args(argv)
   if not args.page.is_file():
@@ -175,8 +211,10 @@ def main(argv=None) -> int:
     print(path)
   for line in result.problems:
     print(f'check_page: {line}', file=sys.stderr)
-  print(f'{result.images} images, {len(result.sections)} sections: '
-        + ('ok' if result.ok else f'{len(result.problems)} problems'))
+  print(
+    f'{result.images} images, {len(result.sections)} sections: '
+    + ('ok' if result.ok else f'{len(result.problems)} problems')
+  )
   return 0 if result.ok else 1
 
 

@@ -6,6 +6,7 @@ Each variant evaluates the same random genomes (quadruped, modular controller) a
 compile seconds and robot-steps/s; `benchmarks/NOTES.md` holds the measured tables. A
 variant is a function (cfg, robots, steps, gens) → (jitted fn, its argument, robot-steps).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -16,8 +17,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
-
 from mujoco import mjx
 
 from mjxevo import config, train
@@ -36,21 +35,26 @@ def _genomes(exp, n):
 
 def plain(freeze='state', mjx_step=False, **sim):
   """jit(vmap(episode)) of n genomes: the evaluation alone (mjx_step: uncorrected step)."""
+
   def make(n, steps, gens):
     exp = _exp(steps, **sim)
     s = exp.sim._replace(step=mjx.step) if mjx_step else exp.sim
     f = jax.jit(lambda g: mjx_rollout.evaluate(s, g, freeze))
     return f, _genomes(exp, n), n * steps
+
   return make
 
 
 def trainstep(gens_per_call=None, donate=True, freeze='state', **sim):
   """train.make_step: vmap over 1 seed of scan over generations of (evaluate, advance)."""
+
   def make(n, steps, gens):
     g = gens_per_call or gens
     cfg = config.Config()
-    cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, episode_s=steps * cfg.sim.dt, **sim),
-                      evolution=dataclasses.replace(cfg.evolution, population=n))
+    cfg = cfg.replace(
+      sim=dataclasses.replace(cfg.sim, episode_s=steps * cfg.sim.dt, **sim),
+      evolution=dataclasses.replace(cfg.evolution, population=n),
+    )
     exp = train.make_experiment(cfg)
     gen_fn = train.make_advance(exp)
 
@@ -64,41 +68,50 @@ def trainstep(gens_per_call=None, donate=True, freeze='state', **sim):
     f = jax.jit(jax.vmap(many), donate_argnums=0 if donate else ())
     state = train.init_states(exp)
     return f, state, n * steps * g
+
   return make
 
 
 def makestep(gens_per_call):
   """train.make_step as it is now (one seed)."""
+
   def make(n, steps, gens):
     cfg = config.Config()
-    cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, episode_s=steps * cfg.sim.dt),
-                      evolution=dataclasses.replace(cfg.evolution, population=n))
+    cfg = cfg.replace(
+      sim=dataclasses.replace(cfg.sim, episode_s=steps * cfg.sim.dt),
+      evolution=dataclasses.replace(cfg.evolution, population=n),
+    )
     exp = train.make_experiment(cfg)
-    return (train.make_step([exp], exp, gens_per_call), (train.init_states(exp),),
-            n * steps * gens_per_call)  # a batch of one run
+    return (
+      train.make_step([exp], exp, gens_per_call),
+      (train.init_states(exp),),
+      n * steps * gens_per_call,
+    )  # a batch of one run
+
   return make
 
 
 VARIANTS = {
-    'make_step_1gen': makestep(1),
-    'make_step_5gen': makestep(5),
-    'plain_freeze_all': plain('all'),
-    'plain_freeze_state': plain('state'),
-    'plain_unroll2': plain('state', unroll=2),
-    'plain_unroll4': plain('state', unroll=4),
-    'train_1gen_all': trainstep(1, freeze='all'),
-    'train_5gen_all': trainstep(5, freeze='all'),
-    'train_5gen_all_nodonate': trainstep(5, donate=False, freeze='all'),
-    'train_1gen_state': trainstep(1),
-    'train_5gen_state': trainstep(5),
-    'plain_iter2_ls4': plain('state', iterations=2, ls_iterations=4),
-    'plain_iter1': plain('state', iterations=1),
-    'plain_cg': plain('state', solver='cg', linesearch='mjx'),
-    'plain_mjx_step': plain('state', mjx_step=True),
-    'plain_elliptic': plain('state', cone='elliptic', linesearch='mjx'),
-    'plain_elliptic_16': plain('state', cone='elliptic', iterations=16, ls_iterations=16,
-                               linesearch='mjx'),
-    'plain_unroll8': plain('state', unroll=8),
+  'make_step_1gen': makestep(1),
+  'make_step_5gen': makestep(5),
+  'plain_freeze_all': plain('all'),
+  'plain_freeze_state': plain('state'),
+  'plain_unroll2': plain('state', unroll=2),
+  'plain_unroll4': plain('state', unroll=4),
+  'train_1gen_all': trainstep(1, freeze='all'),
+  'train_5gen_all': trainstep(5, freeze='all'),
+  'train_5gen_all_nodonate': trainstep(5, donate=False, freeze='all'),
+  'train_1gen_state': trainstep(1),
+  'train_5gen_state': trainstep(5),
+  'plain_iter2_ls4': plain('state', iterations=2, ls_iterations=4),
+  'plain_iter1': plain('state', iterations=1),
+  'plain_cg': plain('state', solver='cg', linesearch='mjx'),
+  'plain_mjx_step': plain('state', mjx_step=True),
+  'plain_elliptic': plain('state', cone='elliptic', linesearch='mjx'),
+  'plain_elliptic_16': plain(
+    'state', cone='elliptic', iterations=16, ls_iterations=16, linesearch='mjx'
+  ),
+  'plain_unroll8': plain('state', unroll=8),
 }
 
 
@@ -114,9 +127,16 @@ def measure(name, n, steps, gens, repeats=2):
     t = time.perf_counter()
     jax.block_until_ready(c(a))
     times.append(time.perf_counter() - t)
-  return {'variant': name, 'robots': n, 'steps': steps, 'robot_steps': work,
-          'compile_s': compile_s, 'run_s': min(times), 'robot_steps_per_s': work / min(times),
-          'device': jax.devices()[0].device_kind}
+  return {
+    'variant': name,
+    'robots': n,
+    'steps': steps,
+    'robot_steps': work,
+    'compile_s': compile_s,
+    'run_s': min(times),
+    'robot_steps_per_s': work / min(times),
+    'device': jax.devices()[0].device_kind,
+  }
 
 
 def main(argv=None):
@@ -133,8 +153,10 @@ def main(argv=None):
   for name in names:
     r = measure(name, a.robots, a.steps, a.gens, a.repeats)
     rows.append(r)
-    print(f'{name:28} compile {r["compile_s"]:6.1f} s  {r["robot_steps_per_s"]:10.4g} robot-steps/s',
-          flush=True)
+    print(
+      f'{name:28} compile {r["compile_s"]:6.1f} s  {r["robot_steps_per_s"]:10.4g} robot-steps/s',
+      flush=True,
+    )
     if a.json:
       with open(a.json, 'w') as f:
         json.dump(rows, f, indent=1)

@@ -17,6 +17,7 @@ work. Prints a table and the 15 costliest kernels, each with the source lines it
 was made of (read from the compiled program's HLO: :func:`hlo_sources`), so that a costly
 kernel names the MJX or mjxevo code to change; ``--json`` writes it all.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -33,7 +34,6 @@ import time
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 
 def _device_events(trace_dir: str):
@@ -87,8 +87,11 @@ def hlo_sources(text: str, depth: int = 3) -> dict[str, list[str]]:
   locs = {}
   for k, v in t.get('FileLocations', {}).items():
     f = fields(v)
-    locs[k] = (files.get(f.get('file_name_id'), '?'), f'{files.get(f.get("file_name_id"), "?")}:'
-               f'{f.get("line", "?")} {funcs.get(f.get("function_name_id"), "?")}')
+    locs[k] = (
+      files.get(f.get('file_name_id'), '?'),
+      f'{files.get(f.get("file_name_id"), "?")}:'
+      f'{f.get("line", "?")} {funcs.get(f.get("function_name_id"), "?")}',
+    )
   raw = {k: fields(v) for k, v in t.get('StackFrames', {}).items()}
 
   @functools.lru_cache(maxsize=None)
@@ -132,16 +135,20 @@ def _stage(sources) -> str:
   if not sources:
     return '(no fusion: library call or copy)'
   first = sources[0]
-  return first[first.index('[') + 1:-1] if '[' in first else first.split(' ', 1)[-1]
+  return first[first.index('[') + 1 : -1] if '[' in first else first.split(' ', 1)[-1]
 
 
 def profile(cfg, robots: int, steps: int, hlo: str | None = None) -> dict:
   from mjxevo import train
   from mjxevo.sim import mjx_rollout
+
   cfg = cfg.replace(sim=dataclasses.replace(cfg.sim, backend='mjx', episode_s=steps * cfg.sim.dt))
   exp = train.make_experiment(cfg)
-  g = exp.controller.init(jax.random.PRNGKey(0), robots) if exp.controller.genome_size else \
-      jnp.zeros((robots, 0))
+  g = (
+    exp.controller.init(jax.random.PRNGKey(0), robots)
+    if exp.controller.genome_size
+    else jnp.zeros((robots, 0))
+  )
   f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g)).lower(g).compile()
   text = f.as_text()
   sources = hlo_sources(text)
@@ -168,37 +175,57 @@ def profile(cfg, robots: int, steps: int, hlo: str | None = None) -> dict:
     stage[0] += c
     stage[1] += ns
   return {
-      'robots': robots, 'steps': steps, 'device': jax.devices()[0].device_kind,
-      'kernels_per_step': len(events) / steps, 'busy_ms_per_step': busy / steps * 1e3,
-      'wall_ms_per_step': wall / steps * 1e3, 'distinct_kernels': len(by_name),
-      'planes': planes[:8],
-      # Every kernel, costliest first (the table prints 15): where the launches go.
-      # Kernels and time per step by the stage their fusion came from (hlo_sources).
-      'stages': [{'stage': k, 'count_per_step': c / steps, 'ms_per_step': ns * 1e-6 / steps}
-                 for k, (c, ns) in sorted(stages.items(), key=lambda kv: -kv[1][1])],
-      'top': [{'name': n[:90], 'count_per_step': c / steps, 'ms_per_step': ns * 1e-6 / steps,
-               'source': sources.get(n, [])} for n, (c, ns) in ranked],
+    'robots': robots,
+    'steps': steps,
+    'device': jax.devices()[0].device_kind,
+    'kernels_per_step': len(events) / steps,
+    'busy_ms_per_step': busy / steps * 1e3,
+    'wall_ms_per_step': wall / steps * 1e3,
+    'distinct_kernels': len(by_name),
+    'planes': planes[:8],
+    # Every kernel, costliest first (the table prints 15): where the launches go.
+    # Kernels and time per step by the stage their fusion came from (hlo_sources).
+    'stages': [
+      {'stage': k, 'count_per_step': c / steps, 'ms_per_step': ns * 1e-6 / steps}
+      for k, (c, ns) in sorted(stages.items(), key=lambda kv: -kv[1][1])
+    ],
+    'top': [
+      {
+        'name': n[:90],
+        'count_per_step': c / steps,
+        'ms_per_step': ns * 1e-6 / steps,
+        'source': sources.get(n, []),
+      }
+      for n, (c, ns) in ranked
+    ],
   }
 
 
 def main(argv=None):
   from mjxevo import cli
+
   p = argparse.ArgumentParser(description=__doc__.split('\n')[0])
   p.add_argument('overrides', nargs='*')
   p.add_argument('--robots', default='200,2000')
   p.add_argument('--steps', type=int, default=200)
   p.add_argument('--json', metavar='PATH')
-  p.add_argument('--hlo', metavar='DIR', help='write each size\'s optimised HLO text, gzipped')
+  p.add_argument('--hlo', metavar='DIR', help="write each size's optimised HLO text, gzipped")
   a = p.parse_args(argv)
   cfg = cli.compose(a.overrides)
   if a.hlo:
     os.makedirs(a.hlo, exist_ok=True)
-  rows = [profile(cfg, int(n), a.steps, a.hlo and os.path.join(a.hlo, f'step-{n}.hlo.txt.gz'))
-          for n in a.robots.split(',')]
-  print(f'{"robots":>6} {"kernels/step":>12} {"busy ms/step":>12} {"wall ms/step":>12} {"distinct":>8}')
+  rows = [
+    profile(cfg, int(n), a.steps, a.hlo and os.path.join(a.hlo, f'step-{n}.hlo.txt.gz'))
+    for n in a.robots.split(',')
+  ]
+  print(
+    f'{"robots":>6} {"kernels/step":>12} {"busy ms/step":>12} {"wall ms/step":>12} {"distinct":>8}'
+  )
   for r in rows:
-    print(f'{r["robots"]:6d} {r["kernels_per_step"]:12.1f} {r["busy_ms_per_step"]:12.3f} '
-          f'{r["wall_ms_per_step"]:12.3f} {r["distinct_kernels"]:8d}')
+    print(
+      f'{r["robots"]:6d} {r["kernels_per_step"]:12.1f} {r["busy_ms_per_step"]:12.3f} '
+      f'{r["wall_ms_per_step"]:12.3f} {r["distinct_kernels"]:8d}'
+    )
   for r in rows:
     if not r['kernels_per_step']:
       print('no device stream events; planes seen:', *r['planes'], sep='\n  ')
@@ -207,8 +234,10 @@ def main(argv=None):
       print(f'  {t["ms_per_step"]:8.4f} ms  ×{t["count_per_step"]:6.1f}  {t["stage"]}')
     print(f'\ncostliest kernels at {r["robots"]} robots (per step):')
     for t in r['top'][:15]:
-      print(f'  {t["ms_per_step"]:8.4f} ms  ×{t["count_per_step"]:6.1f}  {t["name"]}  '
-            f'{"; ".join(t["source"])}')
+      print(
+        f'  {t["ms_per_step"]:8.4f} ms  ×{t["count_per_step"]:6.1f}  {t["name"]}  '
+        f'{"; ".join(t["source"])}'
+      )
   if a.json:
     with open(a.json, 'w') as f:
       json.dump(rows, f, indent=1)

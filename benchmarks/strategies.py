@@ -26,6 +26,7 @@ Written to DIR after every piece (``--table-only``: only that, from the folders 
   interquartile band, one panel per (experiment, controller), one line per strategy.
 A benchmark, not a test: nothing here asserts a number.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,10 +42,20 @@ STRATEGIES = ('paper', 'openes', 'snes', 'cma_es')
 EXPERIMENTS = ('flat', 'universal')
 CONTROLLERS = ('modular', 'nonmodular')
 MILESTONES = (25, 50, 100, 250)
-COLORS = {'paper': '#1f77b4', 'openes': '#ff7f0e', 'snes': '#2ca02c', 'cma_es': '#d62728',
-          'pgpe': '#9467bd'}
-LABELS = {'paper': 'GA (§4.1)', 'openes': 'OpenES', 'snes': 'SNES', 'cma_es': 'CMA-ES',
-          'pgpe': 'PGPE'}
+COLORS = {
+  'paper': '#1f77b4',
+  'openes': '#ff7f0e',
+  'snes': '#2ca02c',
+  'cma_es': '#d62728',
+  'pgpe': '#9467bd',
+}
+LABELS = {
+  'paper': 'GA (§4.1)',
+  'openes': 'OpenES',
+  'snes': 'SNES',
+  'cma_es': 'CMA-ES',
+  'pgpe': 'PGPE',
+}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,21 +70,29 @@ class Job:
 
 
 def jobs_of(args) -> list[Job]:
-  return [Job(e, c, s) for e in args.experiments for c in args.controllers
-          for s in args.strategies]
+  return [Job(e, c, s) for e in args.experiments for c in args.controllers for s in args.strategies]
 
 
 def job_config(job: Job, seeds: int, overrides: list[str]):
   """The Config of ``mjxevo train`` for ``job``; a bad override raises ConfigError."""
   from mjxevo import cli
+
   seed_list = ','.join(map(str, range(seeds)))
-  return cli.compose_config([f'experiment={job.experiment}', f'controller={job.controller}',
-                             f'evolution={job.strategy}', f'seeds=[{seed_list}]',
-                             'run.progress=false', *overrides])
+  return cli.compose_config(
+    [
+      f'experiment={job.experiment}',
+      f'controller={job.controller}',
+      f'evolution={job.strategy}',
+      f'seeds=[{seed_list}]',
+      'run.progress=false',
+      *overrides,
+    ]
+  )
 
 
 def reached(run_dir: Path) -> int:
   from mjxevo import checkpoint
+
   return checkpoint.generations(run_dir)[-1] if checkpoint.generations(run_dir) else 0
 
 
@@ -85,6 +104,7 @@ def advance(jobs: list[Job], cfgs: dict, out: Path, budget_s: float | None, log=
   """Runs every job to each milestone in turn, within ``budget_s`` (None: no limit);
   returns whether every job reached its last generation."""
   from mjxevo import loop
+
   t0 = time.monotonic()
 
   def left() -> float:
@@ -101,8 +121,9 @@ def advance(jobs: list[Job], cfgs: dict, out: Path, budget_s: float | None, log=
         log(f'strategies: budget spent before {job.name} reached {ts[target_of]}')
         return False
       goal = cfg.replace(
-          evolution=dataclasses.replace(cfg.evolution, generations=ts[target_of]),
-          run=dataclasses.replace(cfg.run, resume=True))
+        evolution=dataclasses.replace(cfg.evolution, generations=ts[target_of]),
+        run=dataclasses.replace(cfg.run, resume=True),
+      )
       log(f'strategies: {job.name} → generation {ts[target_of]} ({left():.0f} s left)')
       summary = loop.run(goal, run_dir, log=log, stop=lambda done, call_s: left() < call_s)
       if summary['reached'] < ts[target_of]:
@@ -118,16 +139,23 @@ def robust_fitness(cfg, genomes: np.ndarray, starts: int, eps: float = 1e-6) -> 
   joint velocity (start 0 unperturbed), as study.py judges champions; one MJX batch."""
   import jax
   import jax.numpy as jnp
+
   from mjxevo import train
   from mjxevo.sim import mjx_rollout
+
   exp = train.make_experiment(cfg)
   nv = int(exp.sim.data0.qvel.shape[0])
   noise = np.random.default_rng(20081).standard_normal((starts, nv)).astype(np.float32) * eps
   noise[0] = 0.0
   n = len(genomes)
   batch = jnp.asarray(np.repeat(genomes.astype(np.float32), starts, axis=0))
-  run = jax.jit(lambda g, dq: mjx_rollout.from_starts(exp.sim, g, dq, jnp.zeros(1, jnp.int32),
-                                                       cfg.sim.steps).outcome.fitness)
+  run = jax.jit(
+    lambda g, dq: (
+      mjx_rollout.from_starts(
+        exp.sim, g, dq, jnp.zeros(1, jnp.int32), cfg.sim.steps
+      ).outcome.fitness
+    )
+  )
   fit = np.asarray(run(batch, jnp.asarray(np.tile(noise, (n, 1)))))
   return np.median(fit.reshape(n, starts), axis=1)
 
@@ -135,6 +163,7 @@ def robust_fitness(cfg, genomes: np.ndarray, starts: int, eps: float = 1e-6) -> 
 def summarise(jobs: list[Job], cfgs: dict, out: Path, robust_starts: int) -> list[dict]:
   """A row per run folder that holds champions; ``cfgs``: each job's planned Config."""
   from mjxevo import runio
+
   rows = []
   for job in jobs:
     run_dir = out / 'runs' / job.name
@@ -143,18 +172,22 @@ def summarise(jobs: list[Job], cfgs: dict, out: Path, robust_starts: int) -> lis
     cfg = runio.read_config(run_dir)
     champs = runio.load_champions(run_dir)
     metrics = runio.read_metrics(run_dir)
-    row = {'experiment': job.experiment, 'controller': job.controller,
-           'strategy': job.strategy, 'run_dir': str(run_dir),
-           'generation': int(champs['generation']),
-           'generations': cfgs[job].evolution.generations,
-           'population': cfg.evolution.population, 'episode_s': cfg.sim.episode_s,
-           'backend': cfg.sim.backend, 'seeds': champs['seeds'].tolist(),
-           'saved': champs['fitness'].tolist(),
-           's_per_generation': (float(np.mean([r['seconds'] for r in metrics]))
-                                if metrics else None)}
+    row = {
+      'experiment': job.experiment,
+      'controller': job.controller,
+      'strategy': job.strategy,
+      'run_dir': str(run_dir),
+      'generation': int(champs['generation']),
+      'generations': cfgs[job].evolution.generations,
+      'population': cfg.evolution.population,
+      'episode_s': cfg.sim.episode_s,
+      'backend': cfg.sim.backend,
+      'seeds': champs['seeds'].tolist(),
+      'saved': champs['fitness'].tolist(),
+      's_per_generation': (float(np.mean([r['seconds'] for r in metrics])) if metrics else None),
+    }
     if robust_starts > 0 and cfg.sim.backend == 'mjx' and row['generation'] == row['generations']:
-      row['robust'] = _robust_once(out / 'robust' / f'{job.name}.json', cfg, champs,
-                                   robust_starts)
+      row['robust'] = _robust_once(out / 'robust' / f'{job.name}.json', cfg, champs, robust_starts)
       row['robust_starts'] = robust_starts
     rows.append(row)
   return rows
@@ -163,8 +196,12 @@ def summarise(jobs: list[Job], cfgs: dict, out: Path, robust_starts: int) -> lis
 def _robust_once(path: Path, cfg, champs: dict, starts: int) -> list[float]:
   """robust_fitness of a finished run's champions, computed once and kept at ``path``."""
   from mjxevo import runio
-  key = {'generation': int(champs['generation']), 'starts': starts,
-         'results_hash': cfg.results_hash()}
+
+  key = {
+    'generation': int(champs['generation']),
+    'starts': starts,
+    'results_hash': cfg.results_hash(),
+  }
   if path.exists():
     doc = runio.read_json(path)
     if {k: doc.get(k) for k in key} == key:
@@ -183,21 +220,28 @@ def _cell(values) -> str:
 
 
 def markdown(rows: list[dict], env: dict) -> str:
-  lines = ['# Strategy comparison (benchmarks/strategies.py)', '',
-           f'Device {env["device"]} ({env["backend"]}), jax {env["jax"]}, mujoco '
-           f'{env["mujoco"]}, revision {env["revision"]}, written {env["written"]}.', '',
-           'Champion fitness (m) at the generation reached: median over seeds [min, max]; '
-           '"robust": each champion\'s median over perturbed starts (study.py).', '',
-           '| experiment | controller | strategy | generation | population × episode | seeds '
-           '| saved champion | robust champion | s / generation |',
-           '| --- | --- | --- | --- | --- | --- | --- | --- | --- |']
+  lines = [
+    '# Strategy comparison (benchmarks/strategies.py)',
+    '',
+    f'Device {env["device"]} ({env["backend"]}), jax {env["jax"]}, mujoco '
+    f'{env["mujoco"]}, revision {env["revision"]}, written {env["written"]}.',
+    '',
+    'Champion fitness (m) at the generation reached: median over seeds [min, max]; '
+    '"robust": each champion\'s median over perturbed starts (study.py).',
+    '',
+    '| experiment | controller | strategy | generation | population × episode | seeds '
+    '| saved champion | robust champion | s / generation |',
+    '| --- | --- | --- | --- | --- | --- | --- | --- | --- |',
+  ]
   for r in rows:
     spg = '–' if r['s_per_generation'] is None else f'{r["s_per_generation"]:.3g}'
     label = LABELS.get(r['strategy'], r['strategy'])
-    lines.append(f'| {r["experiment"]} | {r["controller"]} | {label} '
-                 f'| {r["generation"]}/{r["generations"]} '
-                 f'| {r["population"]} × {r["episode_s"]:g} s | {len(r["seeds"])} '
-                 f'| {_cell(r["saved"])} | {_cell(r.get("robust", []))} | {spg} |')
+    lines.append(
+      f'| {r["experiment"]} | {r["controller"]} | {label} '
+      f'| {r["generation"]}/{r["generations"]} '
+      f'| {r["population"]} × {r["episode_s"]:g} s | {len(r["seeds"])} '
+      f'| {_cell(r["saved"])} | {_cell(r.get("robust", []))} | {spg} |'
+    )
   return '\n'.join(lines) + '\n'
 
 
@@ -206,7 +250,9 @@ def figure(jobs: list[Job], out: Path, title: str) -> Path | None:
   and controller, a line per strategy."""
   from matplotlib.backends.backend_agg import FigureCanvasAgg
   from matplotlib.figure import Figure
+
   from mjxevo.analysis import plots
+
   panels = list(dict.fromkeys((j.experiment, j.controller) for j in jobs))
   cols = min(2, len(panels))
   rows_n = -(-len(panels) // cols)
@@ -218,7 +264,8 @@ def figure(jobs: list[Job], out: Path, title: str) -> Path | None:
     for job in jobs:
       run_dir = out / 'runs' / job.name
       if (job.experiment, job.controller) != (experiment, controller) or not (
-          run_dir / 'metrics.jsonl').exists():
+        run_dir / 'metrics.jsonl'
+      ).exists():
         continue
       table = plots.champion_table(run_dir)  # (seeds, generations)
       g = np.arange(table.shape[1])
@@ -236,22 +283,27 @@ def figure(jobs: list[Job], out: Path, title: str) -> Path | None:
 
 def write_outputs(jobs: list[Job], cfgs: dict, out: Path, robust_starts: int) -> dict:
   import datetime
+
   from mjxevo import runio, study
+
   now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
   env = {**study.environment(), 'written': now}
   rows = summarise(jobs, cfgs, out, robust_starts)
   doc = {'environment': env, 'runs': rows}
   runio.atomic_write_bytes(out / 'strategies.json', json.dumps(doc, indent=1).encode())
   runio.atomic_write_bytes(out / 'strategies.md', markdown(rows, env).encode())
-  head = (f'Champion fitness, median over seeds (IQR band): GA against evosax strategies '
-          f'({env["device"]})')
+  head = (
+    f'Champion fitness, median over seeds (IQR band): GA against evosax strategies '
+    f'({env["device"]})'
+  )
   png = figure(jobs, out, head)
   return {'rows': rows, 'figure': None if png is None else str(png)}
 
 
 def parse(argv: list[str]):
-  p = argparse.ArgumentParser(prog='python -m benchmarks.strategies',
-                              description=__doc__.split('\n\n')[0])
+  p = argparse.ArgumentParser(
+    prog='python -m benchmarks.strategies', description=__doc__.split('\n\n')[0]
+  )
   names = lambda s: [x for x in s.split(',') if x]  # noqa: E731
   p.add_argument('--out', type=Path, required=True)
   p.add_argument('--strategies', type=names, default=list(STRATEGIES))
@@ -268,6 +320,7 @@ def parse(argv: list[str]):
 def main(argv: list[str] | None = None) -> int:
   from mjxevo.config import ConfigError
   from mjxevo.runio import RunError
+
   args = parse(sys.argv[1:] if argv is None else argv)
   jobs = jobs_of(args)
   try:
@@ -277,10 +330,17 @@ def main(argv: list[str] | None = None) -> int:
   except (ConfigError, RunError) as e:
     print(f'strategies: error: {e}', file=sys.stderr)
     return 2
-  state = ('table only' if args.table_only else 'all runs complete' if done else
-           'stopped (the same command continues)')
-  print(f'strategies: {state}; {len(res["rows"])} runs tabled in {args.out}/strategies.md, '
-        f'figure {res["figure"]}')
+  state = (
+    'table only'
+    if args.table_only
+    else 'all runs complete'
+    if done
+    else 'stopped (the same command continues)'
+  )
+  print(
+    f'strategies: {state}; {len(res["rows"])} runs tabled in {args.out}/strategies.md, '
+    f'figure {res["figure"]}'
+  )
   return 0
 
 

@@ -19,27 +19,28 @@ The library's surface (README, "Using mjxevo from Python"):
 Names are imported on first use, so that `import mjxevo` (and the command line) does not
 load JAX and MuJoCo.
 """
+
 import importlib
 
 __version__ = '0.1.0'
 
 _SURFACE = {
-    'compose': ('mjxevo.cli', 'compose_config'),
-    'Config': ('mjxevo.config', 'Config'),
-    'ConfigError': ('mjxevo.config', 'ConfigError'),
-    'make_experiment': ('mjxevo.train', 'make_experiment'),
-    'Experiment': ('mjxevo.train', 'Experiment'),
-    'evaluate_batch': ('mjxevo.train', 'evaluate_batch'),
-    'Outcome': ('mjxevo.sim.mjx_rollout', 'Outcome'),
-    'Strategy': ('mjxevo.strategies.base', 'Strategy'),
-    'paper_ga': ('mjxevo.strategies.paper_ga', 'paper_ga'),
-    'GAState': ('mjxevo.strategies.paper_ga', 'GAState'),
-    'evosax_strategy': ('mjxevo.strategies.evosax', 'evosax_strategy'),
-    'Champion': ('mjxevo.strategies.champion', 'Champion'),
-    'init_champion': ('mjxevo.strategies.champion', 'init'),
-    'update_champion': ('mjxevo.strategies.champion', 'update'),
-    'run': ('mjxevo.loop', 'run'),
-    'run_batch': ('mjxevo.loop', 'run_batch'),
+  'compose': ('mjxevo.cli', 'compose_config'),
+  'Config': ('mjxevo.config', 'Config'),
+  'ConfigError': ('mjxevo.config', 'ConfigError'),
+  'make_experiment': ('mjxevo.train', 'make_experiment'),
+  'Experiment': ('mjxevo.train', 'Experiment'),
+  'evaluate_batch': ('mjxevo.train', 'evaluate_batch'),
+  'Outcome': ('mjxevo.sim.mjx_rollout', 'Outcome'),
+  'Strategy': ('mjxevo.strategies.base', 'Strategy'),
+  'paper_ga': ('mjxevo.strategies.paper_ga', 'paper_ga'),
+  'GAState': ('mjxevo.strategies.paper_ga', 'GAState'),
+  'evosax_strategy': ('mjxevo.strategies.evosax', 'evosax_strategy'),
+  'Champion': ('mjxevo.strategies.champion', 'Champion'),
+  'init_champion': ('mjxevo.strategies.champion', 'init'),
+  'update_champion': ('mjxevo.strategies.champion', 'update'),
+  'run': ('mjxevo.loop', 'run'),
+  'run_batch': ('mjxevo.loop', 'run_batch'),
 }
 __all__ = list(_SURFACE)
 

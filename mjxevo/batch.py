@@ -28,6 +28,7 @@ batch (it keeps the results hashes of runs made before batches, and of the pair'
 non-modular controller, in RUN_DIR/modular and RUN_DIR/nonmodular. Folders it wrote before
 batches existed (no batch record) are read as such a batch (:func:`legacy_pair`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -47,8 +48,14 @@ TRAINABLE = ('modular', 'nonmodular')
 # Dotted keys whose values the runs of one batch may differ in (a prefix ending in '.'
 # covers a section; evolution.generations is not free: the runs advance in lockstep).
 # controller.paired is set on every run of a batch alike (mark).
-MEMBER_KEYS = ('controller.kind', 'controller.paired', 'evolution.', 'run.seeds',
-               'run.eval_chunks', 'run.shard')
+MEMBER_KEYS = (
+  'controller.kind',
+  'controller.paired',
+  'evolution.',
+  'run.seeds',
+  'run.eval_chunks',
+  'run.shard',
+)
 LOCKSTEP = ('evolution.generations',)
 
 
@@ -90,13 +97,15 @@ def difference(a: Config, b: Config) -> str:
   x, y = shared(a), shared(b)
   for k in sorted(x.keys() | y.keys()):
     if x.get(k) != y.get(k):
-      return (f'{k}: {config_lib.short_repr(y.get(k), 24)}, not '
-              f'{config_lib.short_repr(x.get(k), 24)}')
+      return (
+        f'{k}: {config_lib.short_repr(y.get(k), 24)}, not {config_lib.short_repr(x.get(k), 24)}'
+      )
   return ''
 
 
-def group(cfgs: Sequence[Config], alone: Sequence[str | None] | None = None
-          ) -> tuple[list[list[int]], list[str]]:
+def group(
+  cfgs: Sequence[Config], alone: Sequence[str | None] | None = None
+) -> tuple[list[list[int]], list[str]]:
   """The runs ``cfgs`` (in order) as batches: lists of their indices, each batch in the
   order given and the batches by their first run; and a one-line note for each run that
   falls back to a batch of its own or to another batch than the first. ``alone``: for each
@@ -114,8 +123,10 @@ def group(cfgs: Sequence[Config], alone: Sequence[str | None] | None = None
       notes.append(f'job {i} runs alone ({why})')
     elif batches:
       first = cfgs[batches[0][0]]
-      notes.append(f'job {i} cannot share a batch with job {batches[0][0]} '
-                   f'({difference(first, cfg)}): batch {len(batches) + 1}')
+      notes.append(
+        f'job {i} cannot share a batch with job {batches[0][0]} '
+        f'({difference(first, cfg)}): batch {len(batches) + 1}'
+      )
     batches.append([i])
     keys.append(key)
   return batches, notes
@@ -130,8 +141,10 @@ def check(cfgs: Sequence[Config]):
     if why:
       raise ConfigError(f'run {i} of the batch cannot share one ({why}); train it alone')
     if i and shared(cfg) != shared(cfgs[0]):
-      raise ConfigError(f'runs 0 and {i} cannot share a batch ({difference(cfgs[0], cfg)}); '
-                        'they differ in more than the controller, evolution settings and seeds')
+      raise ConfigError(
+        f'runs 0 and {i} cannot share a batch ({difference(cfgs[0], cfg)}); '
+        'they differ in more than the controller, evolution settings and seeds'
+      )
 
 
 def mark(cfgs: Sequence[Config]) -> list[Config]:
@@ -168,8 +181,14 @@ class Member:
 
   @staticmethod
   def of(cfg: Config, folder: str) -> 'Member':
-    return Member(folder, cfg.controller.kind, len(cfg.run.seeds), cfg.evolution.population,
-                  cfg.run.eval_chunks, cfg.run.shard)
+    return Member(
+      folder,
+      cfg.controller.kind,
+      len(cfg.run.seeds),
+      cfg.evolution.population,
+      cfg.run.eval_chunks,
+      cfg.run.shard,
+    )
 
 
 @dataclass(frozen=True)
@@ -181,8 +200,11 @@ class Membership:
   members: tuple[Member, ...]
 
   def to_doc(self) -> dict:
-    return {'root': self.root, 'index': self.index,
-            'members': [dataclasses.asdict(m) for m in self.members]}
+    return {
+      'root': self.root,
+      'index': self.index,
+      'members': [dataclasses.asdict(m) for m in self.members],
+    }
 
   @staticmethod
   def from_doc(doc: Any) -> 'Membership':
@@ -218,10 +240,12 @@ def memberships(cfgs: Sequence[Config], dirs: Sequence[Path], root: Path) -> lis
   """Each run's record of the batch (runs ``cfgs`` in folders ``dirs`` under ``root``)."""
   root = Path(os.path.abspath(root))
   dirs = [Path(os.path.abspath(d)) for d in dirs]
-  members = tuple(Member.of(c, Path(os.path.relpath(d, root)).as_posix())
-                  for c, d in zip(cfgs, dirs))
-  return [Membership(Path(os.path.relpath(root, d)).as_posix(), i, members)
-          for i, d in enumerate(dirs)]
+  members = tuple(
+    Member.of(c, Path(os.path.relpath(d, root)).as_posix()) for c, d in zip(cfgs, dirs)
+  )
+  return [
+    Membership(Path(os.path.relpath(root, d)).as_posix(), i, members) for i, d in enumerate(dirs)
+  ]
 
 
 def layouts(cfg: Config, membership: Membership | None) -> list[Config]:
@@ -232,11 +256,15 @@ def layouts(cfg: Config, membership: Membership | None) -> list[Config]:
     return [cfg]
   out = []
   for m in membership.members:
-    out.append(cfg.replace(
+    out.append(
+      cfg.replace(
         controller=dataclasses.replace(cfg.controller, kind=m.controller),
         evolution=dataclasses.replace(cfg.evolution, population=m.population),
-        run=dataclasses.replace(cfg.run, seeds=tuple(range(m.seeds)),
-                                eval_chunks=m.eval_chunks, shard=m.shard)))
+        run=dataclasses.replace(
+          cfg.run, seeds=tuple(range(m.seeds)), eval_chunks=m.eval_chunks, shard=m.shard
+        ),
+      )
+    )
   return out
 
 
@@ -249,8 +277,10 @@ def pair_chunks(eval_chunks: int) -> int:
   if eval_chunks in (0, 1):
     return 0
   if eval_chunks % 2:
-    raise ConfigError(f'run.eval_chunks={eval_chunks}: controller=pair cuts each of its two '
-                      'runs into half of the chunks; use 0, 1 or an even number')
+    raise ConfigError(
+      f'run.eval_chunks={eval_chunks}: controller=pair cuts each of its two '
+      'runs into half of the chunks; use 0, 1 or an even number'
+    )
   return eval_chunks // 2
 
 
@@ -261,8 +291,9 @@ def expand(cfg: Config, run_dir: Path) -> tuple[list[tuple[Config, Path]], Path 
   if cfg.controller.kind != 'pair':
     return [(cfg, run_dir)], None
   run = dataclasses.replace(cfg.run, eval_chunks=pair_chunks(cfg.run.eval_chunks))
-  runs = [cfg.replace(controller=dataclasses.replace(cfg.controller, kind=k), run=run)
-          for k in PAIR]
+  runs = [
+    cfg.replace(controller=dataclasses.replace(cfg.controller, kind=k), run=run) for k in PAIR
+  ]
   return [(c, run_dir / c.controller.kind) for c in runs], run_dir
 
 
@@ -279,11 +310,21 @@ def legacy_pair(raw: dict) -> tuple[dict, Membership]:
     raise ValueError(f'controller.kind={kind!r} is not a half of a pair')
   shard = run.get('shard', 'seeds')
   if k not in (0, 1) and (k % 2 or shard != 'seeds'):
-    raise ValueError(f'its pair was evaluated in run.eval_chunks={k} chunks across both '
-                     f'halves (run.shard={shard}), a layout a batch does not make')
+    raise ValueError(
+      f'its pair was evaluated in run.eval_chunks={k} chunks across both '
+      f'halves (run.shard={shard}), a layout a batch does not make'
+    )
   run = {**run, 'eval_chunks': pair_chunks(k)}
   seeds = run.get('seeds', [0])
-  members = tuple(Member(h, h, len(seeds) if isinstance(seeds, list) else 1,
-                         evo.get('population', config_lib.EvolutionConfig.population),
-                         run['eval_chunks'], shard) for h in PAIR)
+  members = tuple(
+    Member(
+      h,
+      h,
+      len(seeds) if isinstance(seeds, list) else 1,
+      evo.get('population', config_lib.EvolutionConfig.population),
+      run['eval_chunks'],
+      shard,
+    )
+    for h in PAIR
+  )
   return {**raw, 'run': run}, Membership('..', PAIR.index(kind), members)

@@ -22,6 +22,7 @@ them to ``.trash-…`` first, so an interrupted prune never leaves a half-delete
 Not orbax: the state is a few small arrays, and a synchronous numpy write with one rename
 has no background thread for SIGKILL to cut and no on-disk format that changes under us.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -77,8 +78,9 @@ def _digest(a: np.ndarray) -> str:
 # ---------------------------------------------------------------------------- save
 
 
-def save(run_dir: Path, state, *, generation: int, config_doc: dict, metrics: dict,
-         keep: int) -> Path:
+def save(
+  run_dir: Path, state, *, generation: int, config_doc: dict, metrics: dict, keep: int
+) -> Path:
   """Writes the checkpoint of ``generation`` and keeps the newest ``keep``; returns its path.
 
   ``config_doc`` is runio.config_doc(cfg); ``metrics`` is MetricsLog.position().
@@ -90,10 +92,19 @@ def save(run_dir: Path, state, *, generation: int, config_doc: dict, metrics: di
   for name, leaf in _leaves(state):
     a, impl = _to_numpy(leaf)
     arrays[name] = a
-    spec[name] = {'shape': list(a.shape), 'dtype': str(a.dtype), 'sha256': _digest(a),
-                  'key_impl': impl}
-  meta = {'checkpoint_format': FORMAT, 'generation': int(generation), 'run': config_doc,
-          'metrics': metrics, 'arrays': spec}
+    spec[name] = {
+      'shape': list(a.shape),
+      'dtype': str(a.dtype),
+      'sha256': _digest(a),
+      'key_impl': impl,
+    }
+  meta = {
+    'checkpoint_format': FORMAT,
+    'generation': int(generation),
+    'run': config_doc,
+    'metrics': metrics,
+    'arrays': spec,
+  }
   meta_bytes = json.dumps(meta, indent=1).encode()
   buf = io.BytesIO()
   np.savez(buf, **arrays)
@@ -113,8 +124,10 @@ def save(run_dir: Path, state, *, generation: int, config_doc: dict, metrics: di
     fsync_dir(root)
   except OSError as e:
     shutil.rmtree(tmp, ignore_errors=True)
-    raise WriteError(f'cannot write checkpoint {final}: {e.strerror or e} (errno {e.errno}); '
-                     'earlier checkpoints are intact') from None
+    raise WriteError(
+      f'cannot write checkpoint {final}: {e.strerror or e} (errno {e.errno}); '
+      'earlier checkpoints are intact'
+    ) from None
   _prune(root, keep)
   crash_point('checkpoint.saved')
   return final
@@ -171,15 +184,18 @@ def _read(path: Path, name: str) -> bytes:
   try:
     return (path / name).read_bytes()
   except FileNotFoundError:
-    raise RunError(f'checkpoint {path} is incomplete (no {name}); delete that folder to '
-                   'resume from the one before it') from None
+    raise RunError(
+      f'checkpoint {path} is incomplete (no {name}); delete that folder to '
+      'resume from the one before it'
+    ) from None
   except OSError as e:
     raise RunError(f'checkpoint {path}: cannot read {name} ({e.strerror or e})') from None
 
 
 def _corrupt(path: Path, why: str) -> RunError:
-  return RunError(f'checkpoint {path} is corrupt ({why}); delete that folder to resume from '
-                  'the one before it')
+  return RunError(
+    f'checkpoint {path} is corrupt ({why}); delete that folder to resume from the one before it'
+  )
 
 
 def generations(run_dir: Path) -> list[int]:
@@ -197,8 +213,9 @@ def discard_after(run_dir: Path, generation: int):
         _discard(root, path)
     fsync_dir(root)
   except OSError as e:
-    raise WriteError(f'cannot remove checkpoints of {run_dir} after generation {generation}: '
-                     f'{e.strerror or e}') from None
+    raise WriteError(
+      f'cannot remove checkpoints of {run_dir} after generation {generation}: {e.strerror or e}'
+    ) from None
 
 
 def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
@@ -223,8 +240,10 @@ def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
     raise _corrupt(path, 'meta.json is not JSON') from None
   if not isinstance(meta, dict) or meta.get('checkpoint_format') != FORMAT:
     fmt = meta.get('checkpoint_format') if isinstance(meta, dict) else None
-    raise RunError(f'checkpoint {path}: written by an incompatible mjxevo (checkpoint format '
-                   f'{fmt!r}, this version reads {FORMAT})')
+    raise RunError(
+      f'checkpoint {path}: written by an incompatible mjxevo (checkpoint format '
+      f'{fmt!r}, this version reads {FORMAT})'
+    )
   if meta.get('generation') != generation:
     raise _corrupt(path, f'it says generation {meta.get("generation")!r}')
   for key in ('metrics', 'arrays', 'run'):
@@ -268,8 +287,10 @@ def restore(ckpt: Checkpoint, template):
   absent = [n for n in names if n in ADDED + UNREAD and n not in saved and n not in spec]
   held = sorted(set(names) - set(absent))
   if sorted(saved) != held or sorted(spec) != held:
-    raise RunError(f'checkpoint {path}: holds {", ".join(sorted(saved))}; this mjxevo needs '
-                   f'{", ".join(names)} (another version?)')
+    raise RunError(
+      f'checkpoint {path}: holds {", ".join(sorted(saved))}; this mjxevo needs '
+      f'{", ".join(names)} (another version?)'
+    )
   flat, treedef = jax.tree_util.tree_flatten(template)
   out = []
   for (name, ref), leaf in zip(_leaves(template), flat):
@@ -281,9 +302,11 @@ def restore(ckpt: Checkpoint, template):
       raise _corrupt(path, f'{name} does not match its digest')
     want, impl = _to_numpy(ref)
     if a.shape != want.shape or a.dtype != want.dtype:
-      raise RunError(f'checkpoint {path}: {name} is {a.dtype}{list(a.shape)}, this config needs '
-                     f'{want.dtype}{list(want.shape)} (a genome of another size, or another '
-                     'population or seeds?)')
+      raise RunError(
+        f'checkpoint {path}: {name} is {a.dtype}{list(a.shape)}, this config needs '
+        f'{want.dtype}{list(want.shape)} (a genome of another size, or another '
+        'population or seeds?)'
+      )
     if impl is not None:
       a = jax.random.wrap_key_data(a, impl=impl)
     sharding = getattr(leaf, 'sharding', None)

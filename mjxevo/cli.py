@@ -18,6 +18,7 @@
 Every command answers -h/--help with its usage (exit 0); `mjxevo help COMMAND` too. A
 user's mistake ends with one line on stderr and exit status 2, never a traceback.
 """
+
 from __future__ import annotations
 
 import json
@@ -46,13 +47,16 @@ def fail(msg: str) -> 'NoReturn':  # noqa: F821
 def _user_errors():
   from mjxevo.config import ConfigError
   from mjxevo.runio import RunError
+
   return (ConfigError, RunError)
 
 
 def to_config(cfg_node):
   """OmegaConf (from Hydra) → validated frozen Config; nothing of OmegaConf goes further."""
   from omegaconf import OmegaConf
+
   from mjxevo import config
+
   return config.from_dict(OmegaConf.to_container(cfg_node, resolve=True))
 
 
@@ -62,10 +66,13 @@ def compose_config(overrides: list[str]):
 
   A bad override raises config.ConfigError with the one line the command would print.
   """
-  from hydra import compose as hydra_compose, initialize_config_dir
+  from hydra import compose as hydra_compose
+  from hydra import initialize_config_dir
   from hydra.errors import HydraException
   from omegaconf.errors import OmegaConfBaseException
+
   from mjxevo.config import ConfigError
+
   try:
     with initialize_config_dir(config_dir=configs_dir(), version_base=None):
       return to_config(hydra_compose('config', overrides=list(overrides)))
@@ -95,8 +102,10 @@ def prevalidate(argv: list[str]) -> list:
   are left to Hydra: they choose where and how jobs run, never what they compute.
   """
   import itertools
+
   from hydra.core.override_parser.overrides_parser import OverridesParser
   from hydra.errors import HydraException
+
   flags = [a for a in argv if a.startswith('-')]
   overrides = [a for a in argv if not a.startswith('-')]
   keep = [o for o in overrides if not o.startswith('hydra.') and not o.startswith('hydra/')]
@@ -111,8 +120,10 @@ def prevalidate(argv: list[str]) -> list:
       choices.append([f'{key}={v}' for v in o.sweep_string_iterator()])
     else:
       choices.append([text])
-  return [compose(list(combo))
-          for combo in itertools.islice(itertools.product(*choices), _PREVALIDATE_JOBS)]
+  return [
+    compose(list(combo))
+    for combo in itertools.islice(itertools.product(*choices), _PREVALIDATE_JOBS)
+  ]
 
 
 def _join_processes(cfg, argv: list[str]) -> list[str]:
@@ -125,22 +136,29 @@ def _join_processes(cfg, argv: list[str]) -> list[str]:
   """
   from mjxevo import distributed
   from mjxevo.config import ConfigError
+
   try:
     launch = distributed.plan(cfg.run)
     if launch is None:
       return argv
     given = [a.partition('=')[2] for a in argv if a.startswith('hydra.run.dir=')]
     if not given or not given[-1] or '${now' in given[-1]:
-      fail('a run over several processes needs one run folder that all of them name: add '
-           'hydra.run.dir=PATH (without ${now:...}), e.g. hydra.run.dir=runs/flat/$SLURM_JOB_ID')
+      fail(
+        'a run over several processes needs one run folder that all of them name: add '
+        'hydra.run.dir=PATH (without ${now:...}), e.g. hydra.run.dir=runs/flat/$SLURM_JOB_ID'
+      )
     distributed.initialize(launch)
   except ConfigError as e:
     fail(str(e))
   if distributed.is_writer():
     return argv
   import jax
-  print(f'mjxevo: process {jax.process_index()} of {jax.process_count()} joined; only process 0 '
-        'writes the run folder', file=sys.stderr)
+
+  print(
+    f'mjxevo: process {jax.process_index()} of {jax.process_count()} joined; only process 0 '
+    'writes the run folder',
+    file=sys.stderr,
+  )
   return [*argv, 'hydra.output_subdir=null', 'hydra/job_logging=stdout']
 
 
@@ -155,29 +173,45 @@ The run folder is runs/EXPERIMENT-CONTROLLER/TIME unless hydra.run.dir=PATH name
 def _train_parser():
   """argparse for `train --help` only: Hydra parses train's arguments."""
   import argparse
+
   import yaml
+
   from mjxevo.analysis.commands import Parser
+
   root = Path(configs_dir())
-  groups = [k for d in yaml.safe_load((root / 'config.yaml').read_text())['defaults']
-            if isinstance(d, dict) for k in d]
-  lines = [f'  {g}: {", ".join(sorted(f.stem for f in (root / g).glob("*.yaml")))}'
-           for g in groups]
-  p = Parser(prog='mjxevo train', usage='mjxevo train [OVERRIDES ...] [--multirun] [HYDRA FLAGS]',
-             description=TRAIN_DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter,
-             epilog='config groups (GROUP=OPTION):\n' + '\n'.join(lines) +
-             "\n\nHydra's own flags pass through, e.g. --cfg job (print the composed config "
-             "instead\nof running) and --hydra-help (all of them).")
+  groups = [
+    k
+    for d in yaml.safe_load((root / 'config.yaml').read_text())['defaults']
+    if isinstance(d, dict)
+    for k in d
+  ]
+  lines = [f'  {g}: {", ".join(sorted(f.stem for f in (root / g).glob("*.yaml")))}' for g in groups]
+  p = Parser(
+    prog='mjxevo train',
+    usage='mjxevo train [OVERRIDES ...] [--multirun] [HYDRA FLAGS]',
+    description=TRAIN_DESCRIPTION,
+    formatter_class=argparse.RawDescriptionHelpFormatter,
+    epilog='config groups (GROUP=OPTION):\n'
+    + '\n'.join(lines)
+    + "\n\nHydra's own flags pass through, e.g. --cfg job (print the composed config "
+    'instead\nof running) and --hydra-help (all of them).',
+  )
   p.add_argument('overrides', nargs='*', metavar='OVERRIDES', help='GROUP=OPTION or KEY=VALUE')
-  p.add_argument('-m', '--multirun', action='store_true',
-                 help='a sweep: one job per combination of comma-separated values, e.g. '
-                      'experiment=flat,bumps controller=modular,nonmodular '
-                      '(hydra/launcher=batched trains the jobs that can share a batch in one '
-                      'compiled call; submitit_slurm|ray spread them over a cluster)')
+  p.add_argument(
+    '-m',
+    '--multirun',
+    action='store_true',
+    help='a sweep: one job per combination of comma-separated values, e.g. '
+    'experiment=flat,bumps controller=modular,nonmodular '
+    '(hydra/launcher=batched trains the jobs that can share a batch in one '
+    'compiled call; submitit_slurm|ray spread them over a cluster)',
+  )
   return p
 
 
 def cmd_train(argv: list[str]):
   import logging
+
   if any(a in ('-h', '--help') for a in argv):  # mjxevo's usage; Hydra's is --hydra-help
     _train_parser().print_help()
     sys.exit(0)
@@ -190,6 +224,7 @@ def cmd_train(argv: list[str]):
   # Hydra reports a run folder it cannot create with a traceback; an explicit one is made
   # (or refused in one line) here first. Its `${now:…}` tail is Hydra's to resolve.
   from mjxevo import runio
+
   run_dir = sweep_dir = None
   for a in argv:
     key, _, value = a.partition('=')
@@ -202,8 +237,9 @@ def cmd_train(argv: list[str]):
         except runio.RunError as e:
           fail(str(e))
       if '${' not in value:
-        run_dir, sweep_dir = (Path(static), sweep_dir) if key == 'hydra.run.dir' else \
-            (run_dir, Path(static))
+        run_dir, sweep_dir = (
+          (Path(static), sweep_dir) if key == 'hydra.run.dir' else (run_dir, Path(static))
+        )
   # Hydra rewrites RUN_DIR/.hydra/ (a sweep: SWEEP_DIR/multirun.yaml) before the run can
   # refuse (a resume with a changed config, a fresh run in a used folder); a refused run puts
   # back the record it replaced, which `mjxevo resume` replays.
@@ -220,15 +256,21 @@ def cmd_train(argv: list[str]):
   # each file against the plugin's schema (a misspelt key is refused), which is what we
   # want, and prints a deprecation note about that matching, which is not for our users.
   import warnings
-  warnings.filterwarnings('ignore', message=r"\s*'hydra/launcher/\w+' is validated against "
-                                            'ConfigStore schema')
+
+  warnings.filterwarnings(
+    'ignore',
+    message=r"\s*'hydra/launcher/\w+' is validated against "
+    'ConfigStore schema',
+  )
 
   @hydra.main(config_path=configs_dir(), config_name='config', version_base=None)
   def app(node):
     from mjxevo import loop
+
     # A log file on a full disk must not print a traceback per record.
     logging.raiseExceptions = False
     from mjxevo import distributed
+
     try:
       cfg = to_config(node)
       run_dir = Path(HydraConfig.get().runtime.output_dir)
@@ -253,6 +295,7 @@ def cmd_train(argv: list[str]):
 
 def _replayed(old: list[str], extra: list[str], drop: set[str]) -> list[str]:
   """``old`` overrides less those ``extra`` sets and ``drop``, then ``extra``."""
+
   def key(o):
     return o.split('=', 1)[0].lstrip('+~')
 
@@ -269,6 +312,7 @@ def _quoted(path: Path) -> str:
 
 def _overrides(path: Path) -> list[str]:
   import yaml
+
   try:
     old = yaml.safe_load(path.read_text())
   except (yaml.YAMLError, UnicodeDecodeError, OSError):
@@ -281,14 +325,14 @@ def _overrides(path: Path) -> list[str]:
 def _sweep(path: Path) -> tuple[list[str], list[str]]:
   """(Hydra's, the jobs') overrides of the sweep recorded in ``path`` (multirun.yaml)."""
   import yaml
+
   try:
     doc = yaml.safe_load(path.read_text())
     hydra_ov, task = (doc['hydra']['overrides'][k] for k in ('hydra', 'task'))
   except (yaml.YAMLError, UnicodeDecodeError, OSError, KeyError, TypeError):
     hydra_ov = task = None
-  if not all(isinstance(x, list) and all(isinstance(o, str) for o in x)
-             for x in (hydra_ov, task)):
-    fail(f'{path}: corrupt (expected the sweep\'s overrides under hydra.overrides)')
+  if not all(isinstance(x, list) and all(isinstance(o, str) for o in x) for x in (hydra_ov, task)):
+    fail(f"{path}: corrupt (expected the sweep's overrides under hydra.overrides)")
   return hydra_ov, task
 
 
@@ -304,13 +348,18 @@ def cmd_resume(argv: list[str]):
   resumed only with its batch.
   """
   from mjxevo.analysis.commands import Parser
+
   example = 'mjxevo resume runs/flat-modular/20250101-120000 generations=1000'
-  p = Parser(prog='mjxevo resume', usage='mjxevo resume RUN_DIR [OVERRIDES ...]',
-             allow_abbrev=False, epilog=f'e.g. {example}',
-             description='Continues a run (or a sweep, or a batch of runs) from its newest '
-                         'checkpoint with the overrides it was launched with, then OVERRIDES '
-                         '(e.g. generations=1000 to extend a finished run). A change that '
-                         'would change its results is refused.')
+  p = Parser(
+    prog='mjxevo resume',
+    usage='mjxevo resume RUN_DIR [OVERRIDES ...]',
+    allow_abbrev=False,
+    epilog=f'e.g. {example}',
+    description='Continues a run (or a sweep, or a batch of runs) from its newest '
+    'checkpoint with the overrides it was launched with, then OVERRIDES '
+    '(e.g. generations=1000 to extend a finished run). A change that '
+    'would change its results is refused.',
+  )
   p.add_argument('run_dir', nargs='?', metavar='RUN_DIR', help='the run folder')
   p.add_argument('overrides', nargs='*', metavar='OVERRIDES', help='KEY=VALUE, as for train')
   args = p.parse_intermixed_args(argv)
@@ -320,23 +369,35 @@ def cmd_resume(argv: list[str]):
   if not run_dir.is_dir():
     fail(f'{run_dir}: no such run folder')
   from mjxevo import loop, runio
+
   try:
     m = runio.read_run(run_dir)[1] if (run_dir / 'config.json').is_file() else None
   except _user_errors() as e:
     fail(str(e))
   if m is not None:  # before Hydra rewrites the run's record
-    fail(f'{run_dir} is {m.describe()} trained together; resume the batch: '
-         f'mjxevo resume {m.root_of(run_dir)}')
+    fail(
+      f'{run_dir} is {m.describe()} trained together; resume the batch: '
+      f'mjxevo resume {m.root_of(run_dir)}'
+    )
   saved = run_dir / '.hydra' / 'overrides.yaml'
   if saved.is_file():
-    return cmd_train(_replayed(_overrides(saved), extra, {'resume', 'hydra.run.dir'}) +
-                     ['resume=true', f'hydra.run.dir={_quoted(run_dir)}'])
+    return cmd_train(
+      _replayed(_overrides(saved), extra, {'resume', 'hydra.run.dir'})
+      + ['resume=true', f'hydra.run.dir={_quoted(run_dir)}']
+    )
   sweep = run_dir / 'multirun.yaml'
   if sweep.is_file():
     hydra_ov, task = _sweep(sweep)
     hydra_ov = _replayed(hydra_ov, [], {'hydra.sweep.dir', 'hydra.mode'})
-    return cmd_train(['--multirun', *hydra_ov, *_replayed(task, extra, {'resume'}),
-                      'resume=true', f'hydra.sweep.dir={_quoted(run_dir)}'])
+    return cmd_train(
+      [
+        '--multirun',
+        *hydra_ov,
+        *_replayed(task, extra, {'resume'}),
+        'resume=true',
+        f'hydra.sweep.dir={_quoted(run_dir)}',
+      ]
+    )
   try:
     if (run_dir / 'config.json').is_file():
       batches = [[run_dir]]
@@ -345,12 +406,17 @@ def cmd_resume(argv: list[str]):
     if not batches:
       fail(f'{run_dir}: not a run folder (no config.json, no .hydra/overrides.yaml)')
     if extra:
-      fail(f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
-           'it without overrides')
+      fail(
+        f'{run_dir} was not launched by `mjxevo train` (no .hydra/overrides.yaml): resume '
+        'it without overrides'
+      )
     import dataclasses
+
     for dirs in batches:
-      runs = [(c.replace(run=dataclasses.replace(c.run, resume=True)), d)
-              for c, d in ((runio.read_config(d), d) for d in dirs)]
+      runs = [
+        (c.replace(run=dataclasses.replace(c.run, resume=True)), d)
+        for c, d in ((runio.read_config(d), d) for d in dirs)
+      ]
       if len(runs) == 1:
         loop.run(*runs[0])
       else:
@@ -363,47 +429,73 @@ def _print(result: dict, as_json: bool):
   if as_json:
     print(json.dumps(result))
     return
-  label = f"{result['experiment']} / {result['controller']}"
+  label = f'{result["experiment"]} / {result["controller"]}'
   fit = result['fitness']
   if 'seeds' in result:
-    for i, (s, saved, f, d) in enumerate(zip(result['seeds'], result['saved_fitness'], fit,
-                                             result['diverged'])):
+    for i, (s, saved, f, d) in enumerate(
+      zip(result['seeds'], result['saved_fitness'], fit, result['diverged'])
+    ):
       spread = ''
       if result.get('lanes', 1) > 1:
-        spread = (f"; over {result['lanes']} lanes {result['lane_fitness_min'][i]:.4f}–"
-                  f"{result['lane_fitness_max'][i]:.4f}, mean {result['lane_fitness_mean'][i]:.4f}")
-      print(f'{label} seed {s}: fitness {f:.4f} (saved {saved:.4f}{spread})'
-            + (' DIVERGED' if d else ''))
+        spread = (
+          f'; over {result["lanes"]} lanes {result["lane_fitness_min"][i]:.4f}–'
+          f'{result["lane_fitness_max"][i]:.4f}, mean {result["lane_fitness_mean"][i]:.4f}'
+        )
+      print(
+        f'{label} seed {s}: fitness {f:.4f} (saved {saved:.4f}{spread})'
+        + (' DIVERGED' if d else '')
+      )
   elif len(fit) == 1:
     print(f'{label}: fitness {fit[0]:.4f}' + (' DIVERGED' if result['diverged'][0] else ''))
   else:
     import numpy as np
-    print(f'{label}: {len(fit)} genomes, fitness mean {np.mean(fit):.4f}, max {np.max(fit):.4f}, '
-          f'{int(np.sum(result["diverged"]))} diverged')
+
+    print(
+      f'{label}: {len(fit)} genomes, fitness mean {np.mean(fit):.4f}, max {np.max(fit):.4f}, '
+      f'{int(np.sum(result["diverged"]))} diverged'
+    )
 
 
 def _eval_parser():
   from mjxevo.analysis.commands import Parser
-  p = Parser(prog='mjxevo eval', allow_abbrev=False,
-             usage='mjxevo eval RUN_DIR [--json] [--record [--every K]]\n'
-                   '       mjxevo eval [OVERRIDES ...] [--json]',
-             description="Re-evaluates a run's champions (each seed's, from RUN_DIR), or the "
-                         'controller that OVERRIDES configure (e.g. controller=hand), on the '
-                         'CPU or the accelerator; prints the fitness.')
-  p.add_argument('args', nargs='*', metavar='RUN_DIR | OVERRIDES',
-                 help='a run folder, or KEY=VALUE overrides as for train')
+
+  p = Parser(
+    prog='mjxevo eval',
+    allow_abbrev=False,
+    usage='mjxevo eval RUN_DIR [--json] [--record [--every K]]\n'
+    '       mjxevo eval [OVERRIDES ...] [--json]',
+    description="Re-evaluates a run's champions (each seed's, from RUN_DIR), or the "
+    'controller that OVERRIDES configure (e.g. controller=hand), on the '
+    'CPU or the accelerator; prints the fitness.',
+  )
+  p.add_argument(
+    'args',
+    nargs='*',
+    metavar='RUN_DIR | OVERRIDES',
+    help='a run folder, or KEY=VALUE overrides as for train',
+  )
   p.add_argument('--json', action='store_true', help='one JSON object on stdout')
-  p.add_argument('--record', action='store_true',
-                 help="also record each champion's episode (RUN_DIR/recordings/, what gait, "
-                      'render and report read)')
-  p.add_argument('--every', nargs='?', const='', default=None, metavar='K',
-                 help='with --record: keep every K-th control step (default 1)')
+  p.add_argument(
+    '--record',
+    action='store_true',
+    help="also record each champion's episode (RUN_DIR/recordings/, what gait, "
+    'render and report read)',
+  )
+  p.add_argument(
+    '--every',
+    nargs='?',
+    const='',
+    default=None,
+    metavar='K',
+    help='with --record: keep every K-th control step (default 1)',
+  )
   return p
 
 
 def cmd_eval(argv: list[str]):
   from mjxevo import evaluate
   from mjxevo.analysis import commands as analysis
+
   parsed = _eval_parser().parse_intermixed_args(argv)
   as_json, record, args = parsed.json, parsed.record, parsed.args
   every = analysis.record_every(parsed.every, record)
@@ -443,11 +535,14 @@ def cmd_study(argv: list[str]):
   if any(a in ('-h', '--help') for a in argv):
     print(STUDY_USAGE)
     return
-  from hydra import compose as hydra_compose, initialize_config_dir
+  from hydra import compose as hydra_compose
+  from hydra import initialize_config_dir
   from hydra.errors import HydraException
   from omegaconf import OmegaConf
   from omegaconf.errors import OmegaConfBaseException
+
   from mjxevo import study
+
   flags = [a for a in argv if a.startswith('-')]
   if flags:
     fail(f'{flags[0]}: no such option of mjxevo study (see mjxevo study --help)')
@@ -466,10 +561,13 @@ def cmd_study(argv: list[str]):
     s = study.from_dict({**raw, 'overrides': [*raw.get('overrides', []), *jobs_extra]})
   except _user_errors() as e:
     fail(str(e))
-  jobs = {e: tuple(compose(study.job_overrides(s, e, c)) for c in study.CONTROLLERS)
-          for e in s.experiments}
+  jobs = {
+    e: tuple(compose(study.job_overrides(s, e, c)) for c in study.CONTROLLERS)
+    for e in s.experiments
+  }
   hands = {e: compose(study.hand_overrides(s, e)) for e in s.experiments}
   import logging
+
   logging.raiseExceptions = False
   try:
     study.run(s, jobs, hands, Path(s.dir))
@@ -479,15 +577,15 @@ def cmd_study(argv: list[str]):
 
 # Commands of other topics live beside their code and are imported only when called.
 COMMANDS = {
-    'train': cmd_train,
-    'resume': cmd_resume,
-    'eval': cmd_eval,
-    'gait': 'mjxevo.analysis.commands:cmd_gait',
-    'render': 'mjxevo.analysis.commands:cmd_render',
-    'report': 'mjxevo.analysis.commands:cmd_report',
-    'study': cmd_study,
-    'study-report': 'mjxevo.analysis.study_report:cmd_study_report',
-    'bench': 'benchmarks.harness:cmd_bench',
+  'train': cmd_train,
+  'resume': cmd_resume,
+  'eval': cmd_eval,
+  'gait': 'mjxevo.analysis.commands:cmd_gait',
+  'render': 'mjxevo.analysis.commands:cmd_render',
+  'report': 'mjxevo.analysis.commands:cmd_report',
+  'study': cmd_study,
+  'study-report': 'mjxevo.analysis.study_report:cmd_study_report',
+  'bench': 'benchmarks.harness:cmd_bench',
 }
 
 
@@ -495,6 +593,7 @@ def _resolve(cmd):
   if callable(cmd):
     return cmd
   import importlib
+
   module, func = cmd.split(':')
   return getattr(importlib.import_module(module), func)
 

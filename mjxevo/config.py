@@ -8,6 +8,7 @@ Defaults follow §4.1 of the paper (population 200, tournament 2, σ = 0.2, p = 
 500 generations, 60 s episodes at 0.01 s); robot dimensions are ours (the paper gives
 none) and are documented in README.md.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -190,17 +191,17 @@ class CellSystemConfig:
   cells: tuple[str, ...] = ('LF', 'RF', 'LR', 'RR')
   # arrow type → for each cell (in `cells` order) the cell whose state is that argument of F
   arrows: tuple[tuple[str, tuple[str, ...]], ...] = (
-      ('lateral', ('RF', 'LF', 'RR', 'LR')),
-      ('longitudinal', ('LR', 'RR', 'LF', 'RF')),
-      ('diagonal', ('RR', 'LR', 'RF', 'LF')),
+    ('lateral', ('RF', 'LF', 'RR', 'LR')),
+    ('longitudinal', ('LR', 'RR', 'LF', 'RF')),
+    ('diagonal', ('RR', 'LR', 'RF', 'LF')),
   )
   legs: tuple[str, ...] = ('LF', 'RF', 'LR', 'RR')  # the leg each cell controls
   # named gaits: pattern → phase of each cell in fractions of a period (Table 1)
   patterns: tuple[tuple[str, tuple[float, ...]], ...] = (
-      ('pronk', (0.0, 0.0, 0.0, 0.0)),
-      ('pace', (0.0, 0.5, 0.0, 0.5)),
-      ('bound', (0.0, 0.0, 0.5, 0.5)),
-      ('trot', (0.0, 0.5, 0.5, 0.0)),
+    ('pronk', (0.0, 0.0, 0.0, 0.0)),
+    ('pace', (0.0, 0.5, 0.0, 0.5)),
+    ('bound', (0.0, 0.0, 0.5, 0.5)),
+    ('trot', (0.0, 0.5, 0.5, 0.0)),
   )
 
 
@@ -239,8 +240,14 @@ class Config:
     arithmetic is the same, but XLA may fuse and order a scan of 2 generations unlike a scan
     of 1, so the last bits of the metrics could differ.
     """
-    return _hash({k: v for k, v in flatten(self).items() if k not in RESUME_FREE
-                  and not (k in HASHED_UNLESS_DEFAULT and v == HASHED_UNLESS_DEFAULT[k])})
+    return _hash(
+      {
+        k: v
+        for k, v in flatten(self).items()
+        if k not in RESUME_FREE
+        and not (k in HASHED_UNLESS_DEFAULT and v == HASHED_UNLESS_DEFAULT[k])
+      }
+    )
 
 
 # controller=pair: Figure 6 compares these two on the same robot; the alias trains them as
@@ -261,11 +268,21 @@ HASHED_UNLESS_DEFAULT = {'evolution.strategy': 'paper', 'evolution.lr': 0.01}
 # process_id) is free too: a run checkpointed on one cluster may resume on another. Like
 # the device count under run.devices=all, the process count sets the mesh, which can move
 # the last float32 bits (tests/test_distributed.py), not what is computed.
-RESUME_FREE = frozenset({
-    'run.progress', 'run.tensorboard', 'run.log_every', 'run.checkpoint_every',
-    'run.keep_checkpoints', 'run.resume', 'evolution.generations',
-    'run.distributed', 'run.coordinator', 'run.num_processes', 'run.process_id',
-})
+RESUME_FREE = frozenset(
+  {
+    'run.progress',
+    'run.tensorboard',
+    'run.log_every',
+    'run.checkpoint_every',
+    'run.keep_checkpoints',
+    'run.resume',
+    'evolution.generations',
+    'run.distributed',
+    'run.coordinator',
+    'run.num_processes',
+    'run.process_id',
+  }
+)
 
 
 def _hash(d) -> str:
@@ -284,27 +301,26 @@ def flatten(cfg: Config) -> dict[str, Any]:
 def resume_conflicts(saved: Config, new: Config) -> list[str]:
   """Dotted keys, sorted, whose change would make ``new`` not continue ``saved``."""
   a, b = flatten(saved), flatten(new)
-  return sorted(k for k in a.keys() | b.keys()
-                if k not in RESUME_FREE and a.get(k) != b.get(k))
+  return sorted(k for k in a.keys() | b.keys() if k not in RESUME_FREE and a.get(k) != b.get(k))
 
 
 _SECTIONS = {
-    'robot': RobotConfig,
-    'terrain': TerrainConfig,
-    'sim': SimConfig,
-    'controller': ControllerConfig,
-    'evolution': EvolutionConfig,
-    'run': RunConfig,
-    'cell_system': CellSystemConfig,
+  'robot': RobotConfig,
+  'terrain': TerrainConfig,
+  'sim': SimConfig,
+  'controller': ControllerConfig,
+  'evolution': EvolutionConfig,
+  'run': RunConfig,
+  'cell_system': CellSystemConfig,
 }
 
 # Top-level shorthands of the command line: `seeds=[0,1] generations=100 population=64`,
 # `resume=true`. When set (not null) they replace the section's value.
 _SHORTHANDS = {
-    'seeds': ('run', 'seeds'),
-    'generations': ('evolution', 'generations'),
-    'population': ('evolution', 'population'),
-    'resume': ('run', 'resume'),
+  'seeds': ('run', 'seeds'),
+  'generations': ('evolution', 'generations'),
+  'population': ('evolution', 'population'),
+  'resume': ('run', 'resume'),
 }
 
 # ---------------------------------------------------------------------------- conversion
@@ -321,7 +337,7 @@ def _plain(x):
 def short_repr(value: Any, limit: int = 60) -> str:
   """repr of a user's value, on one line and short enough to read in an error."""
   text = repr(value)
-  return text if len(text) <= limit else text[:limit - 3] + '...'
+  return text if len(text) <= limit else text[: limit - 3] + '...'
 
 
 def _keys(names) -> str:
@@ -386,13 +402,15 @@ def _seeds(raw) -> tuple[int, ...]:
   if isinstance(raw, int) and not isinstance(raw, bool):
     raw = [raw]
   if not isinstance(raw, (list, tuple)) or not raw:
-    raise ConfigError(f'run.seeds={short_repr(raw)}: expected a non-empty list of integers, '
-                      'e.g. [0,1,2]')
+    raise ConfigError(
+      f'run.seeds={short_repr(raw)}: expected a non-empty list of integers, e.g. [0,1,2]'
+    )
   out = []
   for s in raw:
     if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**31:
-      raise ConfigError(f'run.seeds={short_repr(list(raw))}: each seed must be an integer in '
-                        '[0, 2^31)')
+      raise ConfigError(
+        f'run.seeds={short_repr(list(raw))}: each seed must be an integer in [0, 2^31)'
+      )
     out.append(s)
   if len(set(out)) != len(out):
     raise ConfigError(f'run.seeds={short_repr(list(raw))}: seeds must be distinct')
@@ -412,7 +430,8 @@ def _pairs(key, raw, what: str) -> list[tuple[str, Any]]:
   if isinstance(raw, Mapping):
     raw = list(raw.items())
   if not isinstance(raw, (list, tuple)) or not all(
-      isinstance(p, (list, tuple)) and len(p) == 2 for p in raw):
+    isinstance(p, (list, tuple)) and len(p) == 2 for p in raw
+  ):
     raise ConfigError(f'{key}={short_repr(raw)}: expected a mapping {what}')
   for name, _ in raw:  # a name is printed in keys and errors: one printable word
     if not isinstance(name, str) or not name or not name.isprintable() or name != name.strip():
@@ -422,7 +441,8 @@ def _pairs(key, raw, what: str) -> list[tuple[str, Any]]:
 
 def _phases(key, v) -> tuple[float, ...]:
   if not isinstance(v, (list, tuple)) or not all(
-      isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+    isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
+  ):
     raise ConfigError(f'{key}={short_repr(v)}: expected a list of phases (fractions of a period)')
   try:
     out = tuple(float(x) for x in v)
@@ -475,8 +495,9 @@ def from_dict(raw: Mapping[str, Any] | None) -> Config:
       raw[section] = {**(sec or {}), key: value}
   experiment = raw.pop('experiment', 'flat')
   if not isinstance(experiment, str) or not _NAME.fullmatch(experiment):
-    raise ConfigError(f'experiment={short_repr(experiment)}: expected a name (letters, digits, '
-                      "'_', '-', '.')")
+    raise ConfigError(
+      f"experiment={short_repr(experiment)}: expected a name (letters, digits, '_', '-', '.')"
+    )
   kw = {k: _section(cls, k, raw.get(k)) for k, cls in _SECTIONS.items()}
   cfg = Config(experiment=experiment, **kw)
   validate(cfg)
@@ -496,8 +517,9 @@ def check_coordinator(key: str, value: str):
   """'' or host:port (an IPv6 host in brackets), the port 1..65535."""
   m = _HOST_PORT.fullmatch(value)
   if value and not (m and 1 <= int(m.group(2)) <= 65535):
-    raise ConfigError(f'{key}={short_repr(value)}: expected host:port, e.g. node001:12345 '
-                      '(port 1..65535)')
+    raise ConfigError(
+      f'{key}={short_repr(value)}: expected host:port, e.g. node001:12345 (port 1..65535)'
+    )
 
 
 def _check(ok: bool, key: str, value: Any, allowed: str):
@@ -517,8 +539,12 @@ def _in_range(key, value, lo, hi):
 
 def _check_types(cfg: Config):
   """A Config built in code (not by from_dict) gets the same type checks as one from YAML."""
-  _check(isinstance(cfg.experiment, str) and bool(_NAME.fullmatch(cfg.experiment)),
-         'experiment', cfg.experiment, "expected a name (letters, digits, '_', '-', '.')")
+  _check(
+    isinstance(cfg.experiment, str) and bool(_NAME.fullmatch(cfg.experiment)),
+    'experiment',
+    cfg.experiment,
+    "expected a name (letters, digits, '_', '-', '.')",
+  )
   for name, cls in _SECTIONS.items():
     section = getattr(cfg, name)
     if not isinstance(section, cls):
@@ -529,12 +555,17 @@ def _check_types(cfg: Config):
       if isinstance(ref, tuple):
         _check(isinstance(value, tuple), f'{name}.{f.name}', value, 'expected a tuple')
       elif isinstance(ref, float):
-        _check(isinstance(value, (int, float)) and not isinstance(value, bool)
-               and math.isfinite(value), f'{name}.{f.name}', value, 'expected a finite number')
+        _check(
+          isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
+          f'{name}.{f.name}',
+          value,
+          'expected a finite number',
+        )
       else:
         _coerce(f'{name}.{f.name}', value, ref)
-        _check(type(value) is type(ref), f'{name}.{f.name}', value,
-               f'expected a {type(ref).__name__}')
+        _check(
+          type(value) is type(ref), f'{name}.{f.name}', value, f'expected a {type(ref).__name__}'
+        )
 
 
 def validate(cfg: Config) -> Config:
@@ -546,18 +577,36 @@ def validate(cfg: Config) -> Config:
   """
   _check_types(cfg)
   r, t, s, c, e, u = cfg.robot, cfg.terrain, cfg.sim, cfg.controller, cfg.evolution, cfg.run
-  _check(r.legs >= 4 and r.legs % 2 == 0 and r.legs <= 12, 'robot.legs', r.legs,
-         'allowed: an even number from 4 to 12 (rows of two legs)')
+  _check(
+    r.legs >= 4 and r.legs % 2 == 0 and r.legs <= 12,
+    'robot.legs',
+    r.legs,
+    'allowed: an even number from 4 to 12 (rows of two legs)',
+  )
   _check(r.hip in ('hinge', 'universal'), 'robot.hip', r.hip, "allowed: 'hinge', 'universal'")
   _check(r.foot in ('capsule', 'sphere'), 'robot.foot', r.foot, "allowed: 'capsule', 'sphere'")
-  _positive('robot', r, ['body_length', 'body_width', 'body_height', 'body_mass', 'leg_length',
-                         'leg_radius', 'leg_mass', 'servo_kv', 'torque_limit', 'max_speed',
-                         'friction'])
+  _positive(
+    'robot',
+    r,
+    [
+      'body_length',
+      'body_width',
+      'body_height',
+      'body_mass',
+      'leg_length',
+      'leg_radius',
+      'leg_mass',
+      'servo_kv',
+      'torque_limit',
+      'max_speed',
+      'friction',
+    ],
+  )
   _check(0 < r.tilt_deg < 90, 'robot.tilt_deg', r.tilt_deg, 'allowed: 0 < tilt_deg < 90')
-  _check(0 < r.pitch_range_deg <= 90, 'robot.pitch_range_deg', r.pitch_range_deg,
-         'allowed: (0, 90]')
-  _check(0 < r.roll_range_deg <= 90, 'robot.roll_range_deg', r.roll_range_deg,
-         'allowed: (0, 90]')
+  _check(
+    0 < r.pitch_range_deg <= 90, 'robot.pitch_range_deg', r.pitch_range_deg, 'allowed: (0, 90]'
+  )
+  _check(0 < r.roll_range_deg <= 90, 'robot.roll_range_deg', r.roll_range_deg, 'allowed: (0, 90]')
   for n in ('hand_kp', 'joint_damping', 'armature'):
     _check(getattr(r, n) >= 0, f'robot.{n}', getattr(r, n), 'must be >= 0')
   _check(t.kind in ('flat', 'bumps'), 'terrain.kind', t.kind, "allowed: 'flat', 'bumps'")
@@ -570,87 +619,171 @@ def validate(cfg: Config) -> Config:
   _check(s.solver in ('newton', 'cg'), 'sim.solver', s.solver, "allowed: 'newton', 'cg'")
   _in_range('sim.iterations', s.iterations, 1, 1000)
   _in_range('sim.ls_iterations', s.ls_iterations, 1, 1000)
-  _check(s.linesearch in ('exact', 'mjx'), 'sim.linesearch', s.linesearch,
-         "allowed: 'exact', 'mjx'")
-  _check(s.linsolve in LINSOLVES, 'sim.linsolve', s.linsolve,
-         'allowed: ' + ', '.join(map(repr, LINSOLVES)))
-  _check(s.broadphase in ('walls', 'mjx'), 'sim.broadphase', s.broadphase,
-         "allowed: 'walls', 'mjx'")
-  _check(s.integrator in ('euler', 'implicitfast'), 'sim.integrator', s.integrator,
-         "allowed: 'euler', 'implicitfast'")
-  _check(s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone,
-         "allowed: 'pyramidal', 'elliptic'")
-  _check(s.fitness in fitness.FITNESSES, 'sim.fitness', s.fitness,
-         'allowed: ' + ', '.join(map(repr, fitness.FITNESSES)))
+  _check(
+    s.linesearch in ('exact', 'mjx'), 'sim.linesearch', s.linesearch, "allowed: 'exact', 'mjx'"
+  )
+  _check(
+    s.linsolve in LINSOLVES,
+    'sim.linsolve',
+    s.linsolve,
+    'allowed: ' + ', '.join(map(repr, LINSOLVES)),
+  )
+  _check(
+    s.broadphase in ('walls', 'mjx'), 'sim.broadphase', s.broadphase, "allowed: 'walls', 'mjx'"
+  )
+  _check(
+    s.integrator in ('euler', 'implicitfast'),
+    'sim.integrator',
+    s.integrator,
+    "allowed: 'euler', 'implicitfast'",
+  )
+  _check(
+    s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone, "allowed: 'pyramidal', 'elliptic'"
+  )
+  _check(
+    s.fitness in fitness.FITNESSES,
+    'sim.fitness',
+    s.fitness,
+    'allowed: ' + ', '.join(map(repr, fitness.FITNESSES)),
+  )
   if s.backend == 'mjx' and s.linesearch == 'exact':  # its cost is piecewise quadratic only so
-    _check(s.solver == 'newton', 'sim.solver', s.solver,
-           "sim.linesearch=exact needs 'newton' (or set sim.linesearch=mjx)")
-    _check(s.cone == 'pyramidal', 'sim.cone', s.cone,
-           "sim.linesearch=exact needs 'pyramidal' (or set sim.linesearch=mjx)")
+    _check(
+      s.solver == 'newton',
+      'sim.solver',
+      s.solver,
+      "sim.linesearch=exact needs 'newton' (or set sim.linesearch=mjx)",
+    )
+    _check(
+      s.cone == 'pyramidal',
+      'sim.cone',
+      s.cone,
+      "sim.linesearch=exact needs 'pyramidal' (or set sim.linesearch=mjx)",
+    )
   _check(s.backend in ('mjx', 'mujoco'), 'sim.backend', s.backend, "allowed: 'mjx', 'mujoco'")
   _in_range('sim.unroll', s.unroll, 1, 1000)
   _check(0 <= s.threads <= 4096, 'sim.threads', s.threads, 'allowed: 0..4096 (0: all cores)')
   _positive('sim', s, ['diverge_speed', 'diverge_height'])
-  _check(c.kind in ('modular', 'nonmodular', 'hand', 'pair'), 'controller.kind', c.kind,
-         "allowed: 'modular', 'nonmodular', 'hand', 'pair'")
-  _check(not c.paired or c.kind in PAIR, 'controller.paired', c.paired,
-         f'marks a run ({", ".join(PAIR)}) of a batch of several; it is not set by hand')
+  _check(
+    c.kind in ('modular', 'nonmodular', 'hand', 'pair'),
+    'controller.kind',
+    c.kind,
+    "allowed: 'modular', 'nonmodular', 'hand', 'pair'",
+  )
+  _check(
+    not c.paired or c.kind in PAIR,
+    'controller.paired',
+    c.paired,
+    f'marks a run ({", ".join(PAIR)}) of a batch of several; it is not set by hand',
+  )
   if c.kind == 'pair':  # batch.expand: both controllers as one batch (train.make_step)
-    _check(s.backend == 'mjx', 'sim.backend', s.backend,
-           "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
-           'the two controllers one after the other on CPU MuJoCo)')
-    _check(u.devices == 'one', 'run.devices', u.devices,
-           "controller=pair runs on one device: needs 'one'")
-    _check(u.eval_chunks in (0, 1) or u.eval_chunks % 2 == 0, 'run.eval_chunks', u.eval_chunks,
-           'controller=pair cuts each of its two runs into half of the chunks: needs 0, 1 or '
-           'an even number')
+    _check(
+      s.backend == 'mjx',
+      'sim.backend',
+      s.backend,
+      "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
+      'the two controllers one after the other on CPU MuJoCo)',
+    )
+    _check(
+      u.devices == 'one',
+      'run.devices',
+      u.devices,
+      "controller=pair runs on one device: needs 'one'",
+    )
+    _check(
+      u.eval_chunks in (0, 1) or u.eval_chunks % 2 == 0,
+      'run.eval_chunks',
+      u.eval_chunks,
+      'controller=pair cuts each of its two runs into half of the chunks: needs 0, 1 or '
+      'an even number',
+    )
   _in_range('controller.hidden_per_output', c.hidden_per_output, 1, 64)
-  _check(c.input_scale in ('range', 'raw'), 'controller.input_scale', c.input_scale,
-         "allowed: 'range', 'raw'")
+  _check(
+    c.input_scale in ('range', 'raw'),
+    'controller.input_scale',
+    c.input_scale,
+    "allowed: 'range', 'raw'",
+  )
   _check(c.hand_period > 0, 'controller.hand_period', c.hand_period, 'must be > 0')
-  _check(bool(c.hand_pattern), 'controller.hand_pattern', c.hand_pattern,
-         'expected the name of a pattern of the cell system')
-  _check(2 <= e.population <= 1_000_000, 'evolution.population', e.population,
-         'allowed: 2..10^6')
-  _check(1 <= e.generations <= 10_000_000, 'evolution.generations', e.generations,
-         'allowed: 1..10^7')
-  _check(1 <= e.tournament <= e.population, 'evolution.tournament', e.tournament,
-         f'allowed: 1..population ({e.population})')
+  _check(
+    bool(c.hand_pattern),
+    'controller.hand_pattern',
+    c.hand_pattern,
+    'expected the name of a pattern of the cell system',
+  )
+  _check(2 <= e.population <= 1_000_000, 'evolution.population', e.population, 'allowed: 2..10^6')
+  _check(
+    1 <= e.generations <= 10_000_000, 'evolution.generations', e.generations, 'allowed: 1..10^7'
+  )
+  _check(
+    1 <= e.tournament <= e.population,
+    'evolution.tournament',
+    e.tournament,
+    f'allowed: 1..population ({e.population})',
+  )
   _check(e.sigma >= 0, 'evolution.sigma', e.sigma, 'must be >= 0')
-  _check(0 <= e.mutation_prob <= 1, 'evolution.mutation_prob', e.mutation_prob,
-         'allowed: [0, 1]')
+  _check(0 <= e.mutation_prob <= 1, 'evolution.mutation_prob', e.mutation_prob, 'allowed: [0, 1]')
   _check(e.init_weight >= 0, 'evolution.init_weight', e.init_weight, 'must be >= 0')
-  _check(0 <= e.elitism < e.population, 'evolution.elitism', e.elitism,
-         f'allowed: 0..population-1 ({e.population - 1})')
-  _check(e.strategy in STRATEGIES, 'evolution.strategy', e.strategy,
-         f'allowed: {", ".join(map(repr, STRATEGIES))} (evolution=NAME: one with its settings)')
+  _check(
+    0 <= e.elitism < e.population,
+    'evolution.elitism',
+    e.elitism,
+    f'allowed: 0..population-1 ({e.population - 1})',
+  )
+  _check(
+    e.strategy in STRATEGIES,
+    'evolution.strategy',
+    e.strategy,
+    f'allowed: {", ".join(map(repr, STRATEGIES))} (evolution=NAME: one with its settings)',
+  )
   _check(e.lr > 0, 'evolution.lr', e.lr, 'must be > 0')
-  _check(e.strategy == 'paper' or e.sigma > 0, 'evolution.sigma', e.sigma,
-         f'evolution.strategy={e.strategy} needs an initial search std > 0')
-  _check(e.strategy not in ('openes', 'pgpe') or e.population % 2 == 0, 'evolution.population',
-         e.population, f'evolution.strategy={e.strategy} draws antithetic pairs: must be even')
+  _check(
+    e.strategy == 'paper' or e.sigma > 0,
+    'evolution.sigma',
+    e.sigma,
+    f'evolution.strategy={e.strategy} needs an initial search std > 0',
+  )
+  _check(
+    e.strategy not in ('openes', 'pgpe') or e.population % 2 == 0,
+    'evolution.population',
+    e.population,
+    f'evolution.strategy={e.strategy} draws antithetic pairs: must be even',
+  )
   _in_range('run.generations_per_call', u.generations_per_call, 1, 100_000)
   _in_range('run.log_every', u.log_every, 1, 10_000_000)
   _in_range('run.checkpoint_every', u.checkpoint_every, 1, 10_000_000)
   _in_range('run.keep_checkpoints', u.keep_checkpoints, 1, 1000)
   _check(u.devices in ('one', 'all'), 'run.devices', u.devices, "allowed: 'one', 'all'")
-  _check(u.shard in ('seeds', 'population'), 'run.shard', u.shard,
-         "allowed: 'seeds', 'population'")
+  _check(u.shard in ('seeds', 'population'), 'run.shard', u.shard, "allowed: 'seeds', 'population'")
   _in_range('run.eval_chunks', u.eval_chunks, 0, 1_000_000)
   robots = len(u.seeds) * e.population
-  _check(u.eval_chunks == 0 or robots % u.eval_chunks == 0, 'run.eval_chunks', u.eval_chunks,
-         f'must divide the {len(u.seeds)} × {e.population} = {robots} robots of a generation')
-  _check(u.shard != 'population' or u.eval_chunks == 0 or e.population % u.eval_chunks == 0,
-         'run.eval_chunks', u.eval_chunks,
-         f'with run.shard=population must divide evolution.population ({e.population})')
-  _check(u.distributed in ('auto', 'on', 'off'), 'run.distributed', u.distributed,
-         "allowed: 'auto', 'on', 'off'")
+  _check(
+    u.eval_chunks == 0 or robots % u.eval_chunks == 0,
+    'run.eval_chunks',
+    u.eval_chunks,
+    f'must divide the {len(u.seeds)} × {e.population} = {robots} robots of a generation',
+  )
+  _check(
+    u.shard != 'population' or u.eval_chunks == 0 or e.population % u.eval_chunks == 0,
+    'run.eval_chunks',
+    u.eval_chunks,
+    f'with run.shard=population must divide evolution.population ({e.population})',
+  )
+  _check(
+    u.distributed in ('auto', 'on', 'off'),
+    'run.distributed',
+    u.distributed,
+    "allowed: 'auto', 'on', 'off'",
+  )
   check_coordinator('run.coordinator', u.coordinator)
   _in_range('run.num_processes', u.num_processes, 0, MAX_PROCESSES)
   top = u.num_processes - 1 if u.num_processes else MAX_PROCESSES - 1
-  _check(-1 <= u.process_id <= top, 'run.process_id', u.process_id,
-         f'allowed: -1 (from the environment) or 0..{top}'
-         + (f' (run.num_processes={u.num_processes})' if u.num_processes else ''))
+  _check(
+    -1 <= u.process_id <= top,
+    'run.process_id',
+    u.process_id,
+    f'allowed: -1 (from the environment) or 0..{top}'
+    + (f' (run.num_processes={u.num_processes})' if u.num_processes else ''),
+  )
   _seeds(list(u.seeds))
   cs = cfg.cell_system
   _check(bool(cs.name), 'cell_system.name', cs.name, 'expected a name')

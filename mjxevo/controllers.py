@@ -4,6 +4,7 @@ A Controller turns a genome into per-step velocity commands for the robot's serv
 ``prepare(genome)`` once per episode (the jitted network builder), then
 ``act(params, t, angles)`` every step. The hand-designed controller has an empty genome.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -16,7 +17,6 @@ import numpy as np
 from mjxevo import networks, symmetry
 from mjxevo.config import Config, ConfigError
 from mjxevo.robots.table import RobotSpec
-
 
 # §4.5 hand-designed gait of the universal hip, as fractions of the joint ranges: the pitch
 # swings ±PITCH_AMPLITUDE·pitch_range and the roll rises from 0 to ROLL_PEAK·roll_range.
@@ -57,9 +57,14 @@ def joint_ranges(cfg: Config, spec: RobotSpec):
 
 def network_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem) -> Controller:
   modular = cfg.controller.kind == 'modular'
-  layout = networks.make_layout(system, spec.leg_names, spec.n_joints,
-                                cfg.controller.hidden_per_output, modular,
-                                joint_ranges(cfg, spec))
+  layout = networks.make_layout(
+    system,
+    spec.leg_names,
+    spec.n_joints,
+    cfg.controller.hidden_per_output,
+    modular,
+    joint_ranges(cfg, spec),
+  )
   vmax = cfg.robot.max_speed
 
   def act(net, t, angles):
@@ -68,14 +73,14 @@ def network_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem
     return (vmax * (2.0 * out - 1.0)).reshape(-1)  # (0,1) → desired velocity in ±vmax
 
   return Controller(
-      kind=cfg.controller.kind,
-      genome_size=layout.genome_size,
-      param_types=layout.param_types(),
-      init=lambda key, n: networks.init_genomes(key, layout, n, cfg.evolution.init_weight),
-      prepare=lambda g: networks.build(layout, g),
-      act=act,
-      layout=layout,
-      max_speed=vmax,
+    kind=cfg.controller.kind,
+    genome_size=layout.genome_size,
+    param_types=layout.param_types(),
+    init=lambda key, n: networks.init_genomes(key, layout, n, cfg.evolution.init_weight),
+    prepare=lambda g: networks.build(layout, g),
+    act=act,
+    layout=layout,
+    max_speed=vmax,
   )
 
 
@@ -112,8 +117,9 @@ def hand_controller(cfg: Config, spec: RobotSpec, system: symmetry.CellSystem) -
     return (rate + r.hand_kp * err).reshape(-1)
 
   empty = np.zeros((0,), np.int32)
-  return Controller('hand', 0, empty, lambda key, n: jnp.zeros((n, 0), jnp.float32),
-                    lambda g: None, act)
+  return Controller(
+    'hand', 0, empty, lambda key, n: jnp.zeros((n, 0), jnp.float32), lambda g: None, act
+  )
 
 
 def make_controller(cfg: Config, spec: RobotSpec) -> Controller:
@@ -124,7 +130,9 @@ def make_controller(cfg: Config, spec: RobotSpec) -> Controller:
   if cfg.controller.kind in ('modular', 'nonmodular'):
     return network_controller(cfg, spec, system)
   if cfg.controller.kind == 'pair':
-    raise ConfigError('controller=pair trains the modular and non-modular controllers as one '
-                      'batch (mjxevo train); evaluate or benchmark one of them: '
-                      'controller=modular or controller=nonmodular')
+    raise ConfigError(
+      'controller=pair trains the modular and non-modular controllers as one '
+      'batch (mjxevo train); evaluate or benchmark one of them: '
+      'controller=modular or controller=nonmodular'
+    )
   raise ConfigError(f'controller.kind={cfg.controller.kind!r}: allowed: modular, nonmodular, hand')

@@ -18,6 +18,7 @@ the shards on its own devices; values that span processes are gathered with ``ga
 (a collective: every process calls it at the same point), and only process 0 writes.
 On the CPU backend the cross-process collectives are gloo's, JAX's default there.
 """
+
 from __future__ import annotations
 
 import os
@@ -25,7 +26,8 @@ from typing import Mapping, NamedTuple
 
 import jax
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec as P
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from mjxevo.config import MAX_PROCESSES, ConfigError, RunConfig, check_coordinator
 
@@ -82,19 +84,26 @@ def plan(run: RunConfig, environ: Mapping[str, str] = os.environ) -> Launch | No
   if not run.coordinator:
     check_coordinator('MJXEVO_COORDINATOR', coordinator)
   num = run.num_processes or _env_int(environ, 'MJXEVO_NUM_PROCESSES', 1, MAX_PROCESSES)
-  pid = run.process_id if run.process_id >= 0 else _env_int(
-      environ, 'MJXEVO_PROCESS_ID', 0, MAX_PROCESSES - 1)
+  pid = (
+    run.process_id
+    if run.process_id >= 0
+    else _env_int(environ, 'MJXEVO_PROCESS_ID', 0, MAX_PROCESSES - 1)
+  )
   cluster = _srun_tasks(environ) > 1
   on = run.distributed == 'on' or environ.get('MJXEVO_DISTRIBUTED') == '1'
   if not (coordinator or cluster or on):
     if num is not None and num > 1:
-      raise ConfigError(f'run.num_processes={num}: a run of several processes needs '
-                        'run.coordinator=host:port (or MJXEVO_COORDINATOR), process 0\'s address')
+      raise ConfigError(
+        f'run.num_processes={num}: a run of several processes needs '
+        "run.coordinator=host:port (or MJXEVO_COORDINATOR), process 0's address"
+      )
     return None
   if coordinator and not cluster and not on and (num is None or pid is None):
     missing = 'run.num_processes' if num is None else 'run.process_id'
-    raise ConfigError(f'run.coordinator={coordinator}: {missing} is not set (nor '
-                      f'MJXEVO_{missing[4:].upper()}), and no SLURM step to read it from')
+    raise ConfigError(
+      f'run.coordinator={coordinator}: {missing} is not set (nor '
+      f'MJXEVO_{missing[4:].upper()}), and no SLURM step to read it from'
+    )
   if num is not None and pid is not None and pid >= num:
     key = 'run.process_id' if run.process_id >= 0 else 'MJXEVO_PROCESS_ID'
     raise ConfigError(f'{key}={pid}: allowed 0..{num - 1} for {num} processes')
@@ -114,10 +123,12 @@ def initialize(launch: Launch | None) -> bool:
   try:
     jax.distributed.initialize(*launch)
   except (RuntimeError, ValueError) as e:
-    where = launch.coordinator or 'the cluster\'s coordinator'
+    where = launch.coordinator or "the cluster's coordinator"
     first = next((x for x in str(e).splitlines() if x.strip()), type(e).__name__)
-    raise ConfigError(f'cannot start the distributed run (coordinator {where}, process '
-                      f'{launch.process_id} of {launch.num_processes}): {first[:200]}') from None
+    raise ConfigError(
+      f'cannot start the distributed run (coordinator {where}, process '
+      f'{launch.process_id} of {launch.num_processes}): {first[:200]}'
+    ) from None
   return True
 
 
@@ -140,6 +151,7 @@ def gather(tree):
     if isinstance(x, jax.Array) and not x.is_fully_addressable:
       return multihost_utils.process_allgather(x, tiled=True)
     return np.asarray(x)
+
   return jax.tree.map(one, tree)
 
 
@@ -149,6 +161,7 @@ def agree(values) -> np.ndarray:
   if jax.process_count() == 1:
     return mine
   from jax.experimental import multihost_utils
+
   return np.asarray(multihost_utils.process_allgather(mine[0]))
 
 
@@ -158,11 +171,15 @@ def check_run(devices: str, backend: str):
   if n == 1:
     return
   if devices == 'one':
-    raise ConfigError(f'run.devices=one: this run has {n} processes, each of which must hold '
-                      'a part of it; use run.devices=all')
+    raise ConfigError(
+      f'run.devices=one: this run has {n} processes, each of which must hold '
+      'a part of it; use run.devices=all'
+    )
   if backend == 'mujoco':
-    raise ConfigError(f'sim.backend=mujoco runs on one host\'s CPU, not over {n} processes; '
-                      'use sim.backend=mjx, or run.distributed=off')
+    raise ConfigError(
+      f"sim.backend=mujoco runs on one host's CPU, not over {n} processes; "
+      'use sim.backend=mjx, or run.distributed=off'
+    )
 
 
 # ---------------------------------------------------------------------------- devices
@@ -175,8 +192,9 @@ def make_mesh(devices: str | int = 'all') -> Mesh:
     devs = devs[:1]
   elif isinstance(devices, int):
     if not 1 <= devices <= len(devs):
-      raise ConfigError(f'run.devices={devices}: allowed 1..{len(devs)} (devices present), '
-                        "'one' or 'all'")
+      raise ConfigError(
+        f"run.devices={devices}: allowed 1..{len(devs)} (devices present), 'one' or 'all'"
+      )
     devs = devs[:devices]
   elif devices != 'all':
     raise ConfigError(f"run.devices={devices!r}: allowed 'one', 'all' or a count")
@@ -190,16 +208,20 @@ def state_sharding(mesh: Mesh, state, axis: str = 'seeds'):
   pop = state.population.shape[1]
   if axis == 'seeds':
     if seeds % n:
-      raise ConfigError(f'run.seeds: {seeds} seeds cannot be split evenly over {n} devices; '
-                        f'use a multiple of {n}, or run.shard=population')
+      raise ConfigError(
+        f'run.seeds: {seeds} seeds cannot be split evenly over {n} devices; '
+        f'use a multiple of {n}, or run.shard=population'
+      )
     return jax.tree.map(lambda x: NamedSharding(mesh, P(AXIS)), state)
   if axis == 'population':
     if pop % n:
-      raise ConfigError(f'evolution.population={pop} cannot be split evenly over {n} devices; '
-                        f'use a multiple of {n}')
+      raise ConfigError(
+        f'evolution.population={pop} cannot be split evenly over {n} devices; use a multiple of {n}'
+      )
 
     def spec(x):
       return NamedSharding(mesh, P(None, AXIS) if x.ndim >= 2 and x.shape[1] == pop else P())
+
     return jax.tree.map(spec, state)
   raise ConfigError(f"run.shard={axis!r}: allowed 'seeds', 'population'")
 
@@ -217,4 +239,5 @@ def place(state, mesh: Mesh, axis: str = 'seeds'):
   def put(x, sharding):
     host = np.asarray(x)
     return jax.make_array_from_callback(host.shape, sharding, lambda index: host[index])
+
   return jax.tree.map(put, state, shardings)

@@ -1,4 +1,5 @@
 """Re-evaluation: saved champions of a run folder, or a controller from config (`hand`)."""
+
 from __future__ import annotations
 
 import time
@@ -8,7 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjxevo import batch as batch_lib, runio, train
+from mjxevo import batch as batch_lib
+from mjxevo import runio, train
 from mjxevo.batch import Membership
 from mjxevo.config import Config
 from mjxevo.sim import mjx_rollout, mujoco_cpu
@@ -18,16 +20,22 @@ def evaluate_genomes(exp: train.Experiment, genomes: np.ndarray) -> dict:
   """Fitness of each genome (rows) in one batch, with the seconds the (compiled) call took."""
   genomes = jnp.asarray(genomes, jnp.float32)
   if genomes.ndim != 2 or genomes.shape[1] != exp.controller.genome_size:
-    raise ValueError(f'genomes of shape {genomes.shape}, expected (n, {exp.controller.genome_size})')
+    raise ValueError(
+      f'genomes of shape {genomes.shape}, expected (n, {exp.controller.genome_size})'
+    )
   t = time.perf_counter()
   on_cpu = exp.on_host
   if on_cpu:
     out = mujoco_cpu.evaluate(exp.sim, np.asarray(genomes))
   else:
     out = jax.tree.map(np.asarray, jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))(genomes))
-  return {'backend': 'mujoco' if on_cpu else 'mjx', 'fitness': out.fitness.tolist(),
-          'diverged': out.diverged.tolist(),
-          'final_xy': out.final_xy.tolist(), 'seconds': time.perf_counter() - t}
+  return {
+    'backend': 'mujoco' if on_cpu else 'mjx',
+    'fitness': out.fitness.tolist(),
+    'diverged': out.diverged.tolist(),
+    'final_xy': out.final_xy.tolist(),
+    'seconds': time.perf_counter() - t,
+  }
 
 
 def evaluate_run(run_dir: Path) -> dict:
@@ -65,24 +73,31 @@ def evaluate_run(run_dir: Path) -> dict:
     return np.asarray(x).reshape(len(genomes), lanes, *shape)[np.arange(len(genomes)), at]
 
   fit = np.asarray(res['fitness']).reshape(len(genomes), lanes)
-  res = {**res, 'fitness': at_lane(fit).tolist(), 'diverged': at_lane(res['diverged']).tolist(),
-         'final_xy': at_lane(res['final_xy'], 2).tolist(),
-         'champion_lane': champs['lanes'].tolist(),
-         'lanes': lanes, 'lane_fitness_min': fit.min(1).tolist(),
-         'lane_fitness_mean': fit.mean(1).tolist(), 'lane_fitness_max': fit.max(1).tolist()}
+  res = {
+    **res,
+    'fitness': at_lane(fit).tolist(),
+    'diverged': at_lane(res['diverged']).tolist(),
+    'final_xy': at_lane(res['final_xy'], 2).tolist(),
+    'champion_lane': champs['lanes'].tolist(),
+    'lanes': lanes,
+    'lane_fitness_min': fit.min(1).tolist(),
+    'lane_fitness_mean': fit.mean(1).tolist(),
+    'lane_fitness_max': fit.max(1).tolist(),
+  }
   return {
-      'run_dir': str(run_dir),
-      'experiment': cfg.experiment,
-      'controller': cfg.controller.kind,
-      'generation': int(champs['generation']),
-      'seeds': champs['seeds'].tolist(),
-      'saved_fitness': champs['fitness'].tolist(),
-      **res,
+    'run_dir': str(run_dir),
+    'experiment': cfg.experiment,
+    'controller': cfg.controller.kind,
+    'generation': int(champs['generation']),
+    'seeds': champs['seeds'].tolist(),
+    'saved_fitness': champs['fitness'].tolist(),
+    **res,
   }
 
 
-def in_training_batch(cfg: Config, membership: Membership | None, exp: train.Experiment,
-                      champions: np.ndarray) -> dict:
+def in_training_batch(
+  cfg: Config, membership: Membership | None, exp: train.Experiment, champions: np.ndarray
+) -> dict:
   """The (seeds, G) ``champions`` of the run ``cfg`` (``exp``), each in every lane of its
   seed's block of the batch the run trained in (``membership``; None: the run alone), the
   other runs' blocks filled with copies of them too, in the batch's genome space
@@ -91,8 +106,7 @@ def in_training_batch(cfg: Config, membership: Membership | None, exp: train.Exp
   cfgs = batch_lib.layouts(cfg, membership)
   mine = membership.index if membership is not None else 0
   host_cfg = batch_lib.host(cfgs)
-  host = exp if host_cfg.controller.kind == cfg.controller.kind else \
-      train.make_experiment(host_cfg)
+  host = exp if host_cfg.controller.kind == cfg.controller.kind else train.make_experiment(host_cfg)
   wide = np.asarray(train.to_host(exp.controller.layout, host, jnp.asarray(champions)))
   pops = []
   for j, c in enumerate(cfgs):
@@ -103,9 +117,13 @@ def in_training_batch(cfg: Config, membership: Membership | None, exp: train.Exp
   out = jax.jit(lambda *x: train.evaluate_runs(host, cfgs, x)[mine])(*pops)
   out = jax.tree.map(np.asarray, out)
   n = len(champions) * cfg.evolution.population
-  return {'backend': 'mjx', 'fitness': out.fitness.reshape(n).tolist(),
-          'diverged': out.diverged.reshape(n).tolist(),
-          'final_xy': out.final_xy.reshape(n, 2).tolist(), 'seconds': time.perf_counter() - t}
+  return {
+    'backend': 'mjx',
+    'fitness': out.fitness.reshape(n).tolist(),
+    'diverged': out.diverged.reshape(n).tolist(),
+    'final_xy': out.final_xy.reshape(n, 2).tolist(),
+    'seconds': time.perf_counter() - t,
+  }
 
 
 def evaluate_config(cfg: Config) -> dict:
@@ -116,5 +134,8 @@ def evaluate_config(cfg: Config) -> dict:
   else:
     key = jax.random.PRNGKey(cfg.run.seeds[0])
     genomes = np.asarray(exp.controller.init(key, cfg.evolution.population))
-  return {'experiment': cfg.experiment, 'controller': cfg.controller.kind,
-          **evaluate_genomes(exp, genomes)}
+  return {
+    'experiment': cfg.experiment,
+    'controller': cfg.controller.kind,
+    **evaluate_genomes(exp, genomes),
+  }

@@ -5,6 +5,7 @@ the three mutation operators (weights, biases, slopes), chosen with equal probab
 the operator perturbs each parameter of its type with probability ``prob`` by Gaussian
 noise of std ``sigma``. The ``elitism`` best genomes pass unchanged (the paper: one).
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -35,8 +36,9 @@ def tournament(key: jax.Array, fitness: jax.Array, n: int, size: int) -> jax.Arr
   return jnp.take_along_axis(cand, best[:, None], axis=1)[:, 0]
 
 
-def mutate(key: jax.Array, genomes: jax.Array, types: jax.Array,
-           params: EvolutionParams) -> jax.Array:
+def mutate(
+  key: jax.Array, genomes: jax.Array, types: jax.Array, params: EvolutionParams
+) -> jax.Array:
   """§4.1: each genome (row of (n, G)) with one of the three operators, chosen uniformly:
   every entry whose ``types`` code (networks.WEIGHT/BIAS/SLOPE) is the operator's gets
   N(0, sigma²) noise with probability ``prob``; the rest are unchanged."""
@@ -48,9 +50,16 @@ def mutate(key: jax.Array, genomes: jax.Array, types: jax.Array,
   return genomes + jnp.where(hit, noise, 0.0)
 
 
-def next_population(key: jax.Array, population: jax.Array, fitness: jax.Array,
-                    types: jax.Array, params: EvolutionParams, *, tournament_size: int = 2,
-                    elitism: int = 1) -> jax.Array:
+def next_population(
+  key: jax.Array,
+  population: jax.Array,
+  fitness: jax.Array,
+  types: jax.Array,
+  params: EvolutionParams,
+  *,
+  tournament_size: int = 2,
+  elitism: int = 1,
+) -> jax.Array:
   """§4.1: the next generation (n, G): the ``elitism`` fittest genomes unchanged first (ties
   to the lower index), then n − elitism offspring, each a :func:`tournament` winner
   :func:`mutate`-d. A pure function of ``key`` and its arrays."""

@@ -19,6 +19,7 @@ without crossing more of them, and gains nothing under this measure.
 A new fitness is one small class and a name: ``register('name', MyFitness())``; then
 ``sim.fitness=name`` selects it (config.validate accepts the registered names).
 """
+
 from __future__ import annotations
 
 from typing import Any, NamedTuple

@@ -16,6 +16,7 @@ One loop for one run or many: :func:`run_batch` trains the runs of a batch (batc
 compiled generation, each in its own ordinary run folder, checkpointed together and resumed
 together; :func:`run` is a batch of one (or controller=pair's batch of two).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -27,7 +28,9 @@ from typing import NamedTuple, Sequence
 import jax
 import numpy as np
 
-from mjxevo import batch as batch_lib, checkpoint, config as config_lib, distributed, runio, train
+from mjxevo import batch as batch_lib
+from mjxevo import checkpoint, distributed, runio, train
+from mjxevo import config as config_lib
 from mjxevo.batch import Membership
 from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError, WriteError
@@ -48,15 +51,15 @@ def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
   for g in range(n_gen):
     for si, seed in enumerate(seeds):
       yield {
-          'generation': start + g,
-          'seed': int(seed),
-          'best': float(m['best'][si, g]),
-          'champion': _champion(m['champion_fitness'][si, g]),
-          'mean': float(m['mean'][si, g]),
-          'std': float(m['std'][si, g]),
-          'diverged': int(m['diverged'][si, g]),
-          'seconds': per_gen,
-          'steps_per_s': robot_steps / seconds,
+        'generation': start + g,
+        'seed': int(seed),
+        'best': float(m['best'][si, g]),
+        'champion': _champion(m['champion_fitness'][si, g]),
+        'mean': float(m['mean'][si, g]),
+        'std': float(m['std'][si, g]),
+        'diverged': int(m['diverged'][si, g]),
+        'seconds': per_gen,
+        'steps_per_s': robot_steps / seconds,
       }
 
 
@@ -64,6 +67,7 @@ def _progress(cfg: Config, total: int, start: int):
   if not cfg.run.progress:
     return None
   from mjxevo import progress
+
   return progress.bar(total=total, initial=start, unit='gen', stream=sys.stderr)
 
 
@@ -71,6 +75,7 @@ def _tensorboard(cfg: Config, run_dir: Path, start: int):
   if not cfg.run.tensorboard:
     return None
   from tensorboardX import SummaryWriter
+
   # purge_step: a resumed run drops the events the checkpoint does not cover, as it does
   # with metrics.jsonl, so the curves have no doubled stretch.
   return SummaryWriter(str(run_dir / 'tensorboard'), purge_step=start or None)
@@ -86,8 +91,10 @@ class Start(NamedTuple):
 
 def _describe(diff: list[str], saved: Config, new: Config) -> str:
   a, b = config_lib.flatten(saved), config_lib.flatten(new)
-  shown = [f'{k} {config_lib.short_repr(a.get(k), 24)} → {config_lib.short_repr(b.get(k), 24)}'
-           for k in diff[:4]]
+  shown = [
+    f'{k} {config_lib.short_repr(a.get(k), 24)} → {config_lib.short_repr(b.get(k), 24)}'
+    for k in diff[:4]
+  ]
   more = f' and {len(diff) - 4} more' if len(diff) > 4 else ''
   return '; '.join(shown) + more
 
@@ -98,8 +105,10 @@ def _refuse_used(run_dir: Path):
   if held:
     m = runio.membership(run_dir)
     again = m.root_of(run_dir) if m is not None else run_dir
-    raise RunError(f'{run_dir} already holds a run ({held}); continue it with resume=true '
-                   f'(mjxevo resume {again}) or choose another hydra.run.dir')
+    raise RunError(
+      f'{run_dir} already holds a run ({held}); continue it with resume=true '
+      f'(mjxevo resume {again}) or choose another hydra.run.dir'
+    )
 
 
 def _names(m: Membership) -> str:
@@ -112,14 +121,20 @@ def _check_batch(run_dir: Path, saved: Membership | None, new: Membership | None
   if saved == new:
     return
   if new is None:
-    raise RunError(f'{run_dir} is {saved.describe()} trained together; resume the batch: '
-                   f'mjxevo resume {saved.root_of(run_dir)}')
+    raise RunError(
+      f'{run_dir} is {saved.describe()} trained together; resume the batch: '
+      f'mjxevo resume {saved.root_of(run_dir)}'
+    )
   if saved is None:
-    raise RunError(f'cannot resume {run_dir} in a batch: it was trained alone; resume it '
-                   f'alone (mjxevo resume {run_dir})')
-  raise RunError(f'cannot resume {run_dir}: it is {saved.describe()} ({_names(saved)}), not of '
-                 f'this batch of {len(new.members)} ({_names(new)}); resume it with the batch '
-                 'it was trained in')
+    raise RunError(
+      f'cannot resume {run_dir} in a batch: it was trained alone; resume it '
+      f'alone (mjxevo resume {run_dir})'
+    )
+  raise RunError(
+    f'cannot resume {run_dir}: it is {saved.describe()} ({_names(saved)}), not of '
+    f'this batch of {len(new.members)} ({_names(new)}); resume it with the batch '
+    'it was trained in'
+  )
 
 
 def plan_start(cfg: Config, run_dir: Path, membership: Membership | None = None) -> Start:
@@ -135,27 +150,34 @@ def plan_start(cfg: Config, run_dir: Path, membership: Membership | None = None)
     return Start(0, None)
   ckpt = checkpoint.latest(run_dir)
   if ckpt is not None:
-    saved, was = runio.run_from_doc(ckpt.meta['run'], ckpt.path / 'meta.json',
-                                    formats=(runio.FORMAT_VERSION,))
+    saved, was = runio.run_from_doc(
+      ckpt.meta['run'], ckpt.path / 'meta.json', formats=(runio.FORMAT_VERSION,)
+    )
   elif (run_dir / 'config.json').exists():
     saved, was = runio.read_run(run_dir, formats=(runio.FORMAT_VERSION,))
   else:
     held = runio.holds_run(run_dir)
     if held:  # the root of a batch, resumed as one run
-      raise RunError(f'cannot resume {run_dir} as a {cfg.controller.kind} run: it holds a '
-                     f'batch of runs ({held}); resume them together: mjxevo resume {run_dir}')
+      raise RunError(
+        f'cannot resume {run_dir} as a {cfg.controller.kind} run: it holds a '
+        f'batch of runs ({held}); resume them together: mjxevo resume {run_dir}'
+      )
     saved = was = None  # killed before it wrote anything: start it afresh
   if saved is not None:
     _check_batch(run_dir, was, membership)
     diff = config_lib.resume_conflicts(saved, cfg)
     if diff:
-      raise RunError(f'cannot resume {run_dir}: the config differs in {", ".join(diff)} '
-                     f'({_describe(diff, saved, cfg)}); only '
-                     f'{", ".join(sorted(config_lib.RESUME_FREE - {"run.resume"}))} may change')
+      raise RunError(
+        f'cannot resume {run_dir}: the config differs in {", ".join(diff)} '
+        f'({_describe(diff, saved, cfg)}); only '
+        f'{", ".join(sorted(config_lib.RESUME_FREE - {"run.resume"}))} may change'
+      )
   start = ckpt.generation if ckpt is not None else 0
   if start > cfg.evolution.generations:
-    raise RunError(f'cannot resume {run_dir}: its checkpoint is at generation {start}, past '
-                   f'generations={cfg.evolution.generations}; ask for at least {start}')
+    raise RunError(
+      f'cannot resume {run_dir}: its checkpoint is at generation {start}, past '
+      f'generations={cfg.evolution.generations}; ask for at least {start}'
+    )
   return Start(start, ckpt)
 
 
@@ -163,8 +185,9 @@ def _check_root(root: Path):
   """A batch's root folder holds its runs' folders, not a run of its own."""
   own = [n for n in ('config.json', checkpoint.DIRNAME, runio.METRICS) if (root / n).exists()]
   if own:
-    raise RunError(f'{root} holds a run of its own ({own[0]}); a batch of runs needs a folder '
-                   'of its own')
+    raise RunError(
+      f'{root} holds a run of its own ({own[0]}); a batch of runs needs a folder of its own'
+    )
 
 
 def _plan(runs: list[tuple[Config, Path]], memberships: list, log) -> list[Start]:
@@ -181,12 +204,16 @@ def _plan(runs: list[tuple[Config, Path]], memberships: list, log) -> list[Start
     if b.generation > g:
       ckpt = checkpoint.latest(d, g) if g else None
       if g and ckpt is None:
-        raise RunError(f'cannot resume {d}: it is saved at generation {b.generation} but no '
-                       f'longer at {g}, where another run of its batch is; the runs cannot be '
-                       'brought to one generation')
-      log(f'mjxevo: {d.name} was saved at generation {b.generation}, another run of its batch '
-          f'at {g} (killed between the two): all resume at {g}, {d.name}\'s newer checkpoint '
-          'is discarded')
+        raise RunError(
+          f'cannot resume {d}: it is saved at generation {b.generation} but no '
+          f'longer at {g}, where another run of its batch is; the runs cannot be '
+          'brought to one generation'
+        )
+      log(
+        f'mjxevo: {d.name} was saved at generation {b.generation}, another run of its batch '
+        f"at {g} (killed between the two): all resume at {g}, {d.name}'s newer checkpoint "
+        'is discarded'
+      )
       b = Start(g, ckpt)
     out.append(b)
   return out
@@ -209,8 +236,15 @@ def _restore(exp: train.Experiment, begin: Start):
   return state
 
 
-def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state,
-          writer: bool, membership: Membership | None):
+def _open(
+  cfg: Config,
+  run_dir: Path,
+  exp: train.Experiment,
+  begin: Start,
+  state,
+  writer: bool,
+  membership: Membership | None,
+):
   """The metrics log, the folder brought in line with the ``state`` restored for ``begin``.
 
   The metrics prefix is checked before the first byte is changed (the checkpoint was in
@@ -228,9 +262,14 @@ def _open(cfg: Config, run_dir: Path, exp: train.Experiment, begin: Start, state
     checkpoint.discard_after(run_dir, begin.generation)
   runio.write_config(run_dir, cfg, exp.spec.xml, membership)
   if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
-    runio.save_champions(run_dir, cfg.run.seeds, np.asarray(state.champion),
-                         np.asarray(state.champion_fitness), begin.generation,
-                         np.asarray(state.champion_lane))
+    runio.save_champions(
+      run_dir,
+      cfg.run.seeds,
+      np.asarray(state.champion),
+      np.asarray(state.champion_fitness),
+      begin.generation,
+      np.asarray(state.champion_lane),
+    )
   return metrics
 
 
@@ -257,8 +296,10 @@ def _together(what: str, fn, *args):
     raise err
   if failed.any():
     k = int(np.flatnonzero(failed)[0])
-    raise RunError(f'process {k} of {len(failed)} stopped while {what} (its own output says '
-                   'why); this process stops with it')
+    raise RunError(
+      f'process {k} of {len(failed)} stopped while {what} (its own output says '
+      'why); this process stops with it'
+    )
   return out
 
 
@@ -266,10 +307,14 @@ def _check_same_start(begin: Start, run_dir: Path):
   """Every process must resume from the same checkpoint: one run folder that all can see."""
   seen = distributed.agree([begin.generation, begin.checkpoint is not None])
   if (seen != seen[0]).any():
-    views = ', '.join(f'process {i}: generation {g}' + ('' if c else ' (no checkpoint)')
-                      for i, (g, c) in enumerate(seen.tolist()))
-    raise RunError(f'the processes see different checkpoints in {run_dir} ({views}); the run '
-                   'folder must be one folder that every host shares')
+    views = ', '.join(
+      f'process {i}: generation {g}' + ('' if c else ' (no checkpoint)')
+      for i, (g, c) in enumerate(seen.tolist())
+    )
+    raise RunError(
+      f'the processes see different checkpoints in {run_dir} ({views}); the run '
+      'folder must be one folder that every host shares'
+    )
 
 
 def _prepare_folder(run_dir: Path) -> Path:
@@ -286,8 +331,9 @@ class _Reporter:
   log (a run alone: none).
   """
 
-  def __init__(self, cfg: Config, runs: list[tuple[Config, Path]], labels: list[str],
-               start: int, log):
+  def __init__(
+    self, cfg: Config, runs: list[tuple[Config, Path]], labels: list[str], start: int, log
+  ):
     self.cfg, self.log, total = cfg, log, cfg.evolution.generations
     self.labels = labels
     self.bar = _progress(cfg, total, start)
@@ -297,8 +343,9 @@ class _Reporter:
     bests = []
     for label, rs in zip(self.labels, rows):
       found = [r['champion'] for r in rs if r['champion'] is not None]
-      bests.append((label + ' ' if label else '') +
-                   ('none yet' if not found else f'{max(found):.4f}'))
+      bests.append(
+        (label + ' ' if label else '') + ('none yet' if not found else f'{max(found):.4f}')
+      )
     best = ', '.join(bests)
     diverged = sum(r['diverged'] for rs in rows for r in rs)
     every, total = self.cfg.run.log_every, self.cfg.evolution.generations
@@ -330,11 +377,15 @@ def run(cfg: Config, run_dir: Path, log=print, stop=None, on_saved=None) -> dict
   if cfg.controller.paired:
     m = runio.membership(run_dir)
     if cfg.run.resume and m is not None:
-      raise RunError(f'{run_dir} is {m.describe()} trained together; resume the batch: '
-                     f'mjxevo resume {m.root_of(run_dir)}')
-    raise ConfigError('controller.paired=true marks the runs of a batch (mjxevo sets it); train '
-                      'them as one (hydra/launcher=batched, controller=pair), or leave '
-                      'controller.paired false')
+      raise RunError(
+        f'{run_dir} is {m.describe()} trained together; resume the batch: '
+        f'mjxevo resume {m.root_of(run_dir)}'
+      )
+    raise ConfigError(
+      'controller.paired=true marks the runs of a batch (mjxevo sets it); train '
+      'them as one (hydra/launcher=batched, controller=pair), or leave '
+      'controller.paired false'
+    )
   runs, root = batch_lib.expand(cfg, run_dir)
   return run_batch(runs, root, log=log, stop=stop, on_saved=on_saved)
 
@@ -344,13 +395,16 @@ def _root_of(dirs: list[Path], root: Path | None) -> Path:
   dirs = [Path(os.path.abspath(d)) for d in dirs]
   root = Path(os.path.abspath(root if root is not None else os.path.commonpath(dirs)))
   if len(set(dirs)) < len(dirs) or any(root == d or root not in d.parents for d in dirs):
-    raise ConfigError(f'the runs of a batch need folders of their own inside its root {root}: '
-                      + ', '.join(map(str, dirs)))
+    raise ConfigError(
+      f'the runs of a batch need folders of their own inside its root {root}: '
+      + ', '.join(map(str, dirs))
+    )
   return root
 
 
-def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log=print,
-              stop=None, on_saved=None) -> dict:
+def run_batch(
+  runs: Sequence[tuple[Config, Path]], root: Path | None = None, log=print, stop=None, on_saved=None
+) -> dict:
   """Evolves every run ``(cfg, run folder)`` of a batch (batch.py) in one compiled
   generation: each run's ``run.seeds`` populations for ``evolution.generations``
   generations, each into its own ordinary run folder, and returns its summary (a batch of
@@ -381,16 +435,19 @@ def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log
     batch_lib.check(cfgs)
     root = _root_of(dirs, root)
     if jax.process_count() > 1:
-      raise ConfigError(f'a batch of runs trains in one process on one device, not over '
-                        f'{jax.process_count()} processes; train its runs apart')
+      raise ConfigError(
+        f'a batch of runs trains in one process on one device, not over '
+        f'{jax.process_count()} processes; train its runs apart'
+      )
   cfgs = batch_lib.mark(cfgs)
   cfg, u = cfgs[0], cfgs[0].run
   distributed.check_run(u.devices, cfg.sim.backend)
   writer, processes = distributed.is_writer(), jax.process_count()
   if not writer:  # one voice: the other processes neither log nor draw progress bars
     log = _quiet
-    cfgs = [c.replace(run=dataclasses.replace(c.run, progress=False, tensorboard=False))
-            for c in cfgs]
+    cfgs = [
+      c.replace(run=dataclasses.replace(c.run, progress=False, tensorboard=False)) for c in cfgs
+    ]
     cfg = cfgs[0]
 
   def prepare():
@@ -413,36 +470,49 @@ def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log
   begin = begins[0]
   exps = [train.make_experiment(c) for c in cfgs]
   host_cfg = batch_lib.host(cfgs)
-  host = next((e for e in exps if e.cfg.controller.kind == host_cfg.controller.kind), None) \
-      or train.make_experiment(host_cfg)
+  host = next(
+    (e for e in exps if e.cfg.controller.kind == host_cfg.controller.kind), None
+  ) or train.make_experiment(host_cfg)
   states = [_together('reading the checkpoint', _restore, e, b) for e, b in zip(exps, begins)]
   for d, b in zip(dirs, begins):
     if b.checkpoint is not None and 'champion_lane' in checkpoint.predates(b.checkpoint):
-      log(f'mjxevo: {d}: the checkpoint of generation {b.generation} predates champion lanes; '
-          'its champions are taken as scored at robot 0, so `mjxevo eval` may not reproduce '
-          'their saved fitness exactly until each is beaten')
+      log(
+        f'mjxevo: {d}: the checkpoint of generation {b.generation} predates champion lanes; '
+        'its champions are taken as scored at robot 0, so `mjxevo eval` may not reproduce '
+        'their saved fitness exactly until each is beaten'
+      )
   # every run's log read and checked before any folder is changed
   _together('checking the run folder', _verify_logs, runs, begins)
-  logs = [_together('opening the run folder', _open, c, d, e, b, st, writer, m)
-          for (c, d), e, b, st, m in zip(runs, exps, begins, states, memberships)]
+  logs = [
+    _together('opening the run folder', _open, c, d, e, b, st, writer, m)
+    for (c, d), e, b, st, m in zip(runs, exps, begins, states, memberships)
+  ]
   state = tuple(states)
   total = cfg.evolution.generations
   if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned
     state = (distributed.place(state[0], distributed.make_mesh(u.devices), u.shard),)
   per_call = min(u.generations_per_call, total)
-  where = ('new run' if not u.resume else f'resuming at generation {begin.generation}'
-           if begin.checkpoint else 'resume: no checkpoint yet, starting at generation 0')
-  on = jax.default_backend() + (f' ({processes} processes, {jax.device_count()} devices)'
-                                if processes > 1 else '')
-  genomes = list(dict.fromkeys(f'{e.cfg.controller.kind}: genome {e.controller.genome_size} '
-                               'floats' for e in exps))
+  where = (
+    'new run'
+    if not u.resume
+    else f'resuming at generation {begin.generation}'
+    if begin.checkpoint
+    else 'resume: no checkpoint yet, starting at generation 0'
+  )
+  on = jax.default_backend() + (
+    f' ({processes} processes, {jax.device_count()} devices)' if processes > 1 else ''
+  )
+  genomes = list(
+    dict.fromkeys(
+      f'{e.cfg.controller.kind}: genome {e.controller.genome_size} floats' for e in exps
+    )
+  )
   if several:
     robots = sum(len(c.run.seeds) * c.evolution.population for c in cfgs)
     what = f'a batch of {len(cfgs)} runs ({", ".join(genomes)}), {robots} robots in all'
   else:
     what = f'{genomes[0]}, {len(u.seeds)} seeds × {cfg.evolution.population} robots'
-  log(f'mjxevo: {cfg.experiment} / {what}, {cfg.sim.steps} steps, on {on} → {where_to} '
-      f'({where})')
+  log(f'mjxevo: {cfg.experiment} / {what}, {cfg.sim.steps} steps, on {on} → {where_to} ({where})')
   compiled, compile_s = {}, [0.0]
 
   def get(n):
@@ -462,14 +532,26 @@ def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log
     for m, r in zip(logs, rows):
       m.append(r)
     for (c, d), (champion, champion_fitness, lane) in zip(runs, champions):
-      runio.save_champions(d, c.run.seeds, np.asarray(champion), np.asarray(champion_fitness),
-                           done + n, np.asarray(lane))
+      runio.save_champions(
+        d,
+        c.run.seeds,
+        np.asarray(champion),
+        np.asarray(champion_fitness),
+        done + n,
+        np.asarray(lane),
+      )
     if on_saved is not None:  # before the checkpoint: one at done + n implies it ran
       on_saved(done + n)
     if host_states is not None:
       for (c, d), m, st, ms in zip(runs, logs, host_states, memberships):
-        checkpoint.save(d, st, generation=done + n, config_doc=runio.config_doc(c, ms),
-                        metrics=m.position(), keep=keep)
+        checkpoint.save(
+          d,
+          st,
+          generation=done + n,
+          config_doc=runio.config_doc(c, ms),
+          metrics=m.position(),
+          keep=keep,
+        )
     return True
 
   done = saved_at = begin.generation
@@ -480,16 +562,17 @@ def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log
       n = min(per_call - done % per_call, total - done)  # calls keep their boundaries
       res = train.run_call(get(n), state)
       state = res.state
-      rows = [list(_rows(c, done, m, res.seconds, robot_steps * n))
-              for c, m in zip(cfgs, res.metrics)]
+      rows = [
+        list(_rows(c, done, m, res.seconds, robot_steps * n)) for c, m in zip(cfgs, res.metrics)
+      ]
       stopping = stop is not None and done + n < total and bool(stop(done + n, res.seconds))
       due = _due(done, done + n, u.checkpoint_every, total) or stopping
       # Collectives over processes (no-ops in one): every process gathers, one writes.
-      champions = [distributed.gather((st.champion, st.champion_fitness, st.champion_lane))
-                   for st in state]
+      champions = [
+        distributed.gather((st.champion, st.champion_fitness, st.champion_lane)) for st in state
+      ]
       host_states = [distributed.gather(st) for st in state] if due else None
-      _together(f'writing generation {done + n}', write, done, n, rows, champions,
-                host_states)
+      _together(f'writing generation {done + n}', write, done, n, rows, champions, host_states)
       prev, done = done, done + n
       if due:
         saved_at = done
@@ -499,46 +582,70 @@ def run_batch(runs: Sequence[tuple[Config, Path]], root: Path | None = None, log
         log(f'mjxevo: stopped at generation {done} (checkpoint written); resume to continue')
         break
   except WriteError as e:
-    safe = (f'the checkpoint of generation {saved_at} is intact' if saved_at else
-            'no checkpoint was written yet')
-    raise WriteError(f'{e}; {safe}: free space or fix the folder, then resume '
-                     f'(mjxevo resume {where_to})') from None
+    safe = (
+      f'the checkpoint of generation {saved_at} is intact'
+      if saved_at
+      else 'no checkpoint was written yet'
+    )
+    raise WriteError(
+      f'{e}; {safe}: free space or fix the folder, then resume (mjxevo resume {where_to})'
+    ) from None
   finally:
     report.close()
-  summaries = [_summary(c, d, label, distributed.gather(st.champion_fitness), begin, done,
-                        t_run, log, robot_steps) for (c, d), label, st in zip(runs, labels, state)]
+  summaries = [
+    _summary(
+      c, d, label, distributed.gather(st.champion_fitness), begin, done, t_run, log, robot_steps
+    )
+    for (c, d), label, st in zip(runs, labels, state)
+  ]
   for x in summaries:
     x['compile_s'] = compile_s[0]
   if not several:
     return summaries[0]
-  return {'run_dir': str(root), 'runs': summaries, 'generations': total, 'reached': done,
-          'compile_s': compile_s[0],
-          'seconds_per_generation': summaries[0]['seconds_per_generation'],
-          'robot_steps_per_s': summaries[0]['robot_steps_per_s']}
+  return {
+    'run_dir': str(root),
+    'runs': summaries,
+    'generations': total,
+    'reached': done,
+    'compile_s': compile_s[0],
+    'seconds_per_generation': summaries[0]['seconds_per_generation'],
+    'robot_steps_per_s': summaries[0]['robot_steps_per_s'],
+  }
 
 
 def _quiet(*_):
   pass
 
 
-def _summary(cfg: Config, run_dir: Path, label: str, champion_fitness, begin: Start, done: int,
-             t_run: float, log, robot_steps: float) -> dict:
+def _summary(
+  cfg: Config,
+  run_dir: Path,
+  label: str,
+  champion_fitness,
+  begin: Start,
+  done: int,
+  t_run: float,
+  log,
+  robot_steps: float,
+) -> dict:
   """``robot_steps``: a generation's, of everything the calls stepped (a batch: all its
   runs); ``done``: the generations completed when the run ended (stopped early: fewer than
   asked)."""
   total = cfg.evolution.generations
   ran = done - begin.generation
   summary = {
-      'run_dir': str(run_dir),
-      'generations': total,
-      'reached': done,
-      'resumed_from': begin.generation if cfg.run.resume else None,
-      'champion_fitness': [_champion(x) for x in np.asarray(champion_fitness)],
-      'seconds_per_generation': t_run / max(ran, 1),
-      'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
+    'run_dir': str(run_dir),
+    'generations': total,
+    'reached': done,
+    'resumed_from': begin.generation if cfg.run.resume else None,
+    'champion_fitness': [_champion(x) for x in np.asarray(champion_fitness)],
+    'seconds_per_generation': t_run / max(ran, 1),
+    'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
   }
   shown = [None if x is None else round(x, 3) for x in summary['champion_fitness']]
-  log(f'mjxevo: done: {label + " " if label else ""}champions {shown}; '
-      f'{summary["seconds_per_generation"]:.2f} s/generation, '
-      f'{summary["robot_steps_per_s"]:.3g} robot-steps/s')
+  log(
+    f'mjxevo: done: {label + " " if label else ""}champions {shown}; '
+    f'{summary["seconds_per_generation"]:.2f} s/generation, '
+    f'{summary["robot_steps_per_s"]:.3g} robot-steps/s'
+  )
   return summary

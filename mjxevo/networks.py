@@ -19,6 +19,7 @@ A limited joint's angle may also be mapped affinely from its range onto the hing
 the inputs are the joint angles, not in what units, §3.3): the map is folded into the first
 layer's weights and biases by ``build``, so every backend that evaluates the Net gets it.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -65,15 +66,23 @@ class Layout:
   def param_types(self) -> np.ndarray:
     """(genome_size,) WEIGHT/BIAS/SLOPE code of every genome entry."""
     H, I = self.hidden, self.n_inputs
-    per_output = np.concatenate([
-        np.full(H * I, WEIGHT), np.full(H, BIAS), np.full(H, SLOPE),
-        np.full(H, WEIGHT), [BIAS], [SLOPE]])
+    per_output = np.concatenate(
+      [
+        np.full(H * I, WEIGHT),
+        np.full(H, BIAS),
+        np.full(H, SLOPE),
+        np.full(H, WEIGHT),
+        [BIAS],
+        [SLOPE],
+      ]
+    )
     module = np.tile(per_output, self.n_joints)
     return np.tile(module, 1 if self.modular else self.n_cells).astype(np.int32)
 
 
-def make_layout(system, robot_legs: tuple[str, ...], n_joints: int, hidden: int,
-                modular: bool, joint_ranges=None) -> Layout:
+def make_layout(
+  system, robot_legs: tuple[str, ...], n_joints: int, hidden: int, modular: bool, joint_ranges=None
+) -> Layout:
   """The Layout of a cell system's network (§3.4) for a robot's legs (``robot_legs``, in
   the robot's order), ``n_joints`` joints per leg and ``hidden`` hidden units per output.
 
@@ -86,8 +95,15 @@ def make_layout(system, robot_legs: tuple[str, ...], n_joints: int, hidden: int,
       raise ValueError(f'joint_ranges has {len(joint_ranges)} entries, expected {n_joints}')
     offset = tuple(0.0 if r is None else 0.5 * (r[0] + r[1]) for r in joint_ranges)
     scale = tuple(1.0 if r is None else 2 * np.pi / (r[1] - r[0]) for r in joint_ranges)
-  return Layout(tuple(map(tuple, perm.tolist())), tuple(system.leg_order(robot_legs).tolist()),
-                n_joints, hidden, modular, offset, scale)
+  return Layout(
+    tuple(map(tuple, perm.tolist())),
+    tuple(system.leg_order(robot_legs).tolist()),
+    n_joints,
+    hidden,
+    modular,
+    offset,
+    scale,
+  )
 
 
 class Net(NamedTuple):
@@ -109,7 +125,7 @@ def build(layout: Layout, genome: jax.Array) -> Net:
   modules = genome.reshape(1 if layout.modular else C, J, H * (I + 3) + 2)
   modules = jnp.broadcast_to(modules, (C, J, modules.shape[-1]))
   o = np.cumsum([0, H * I, H, H, H, 1, 1])
-  w1, b1 = modules[..., o[0]:o[1]].reshape(C, J, H, I), modules[..., o[1]:o[2]]
+  w1, b1 = modules[..., o[0] : o[1]].reshape(C, J, H, I), modules[..., o[1] : o[2]]
   if layout.input_scale:
     # w·k(x − c) + b = (w·k)·x + (b − Σ w·k·c): the input map folded into the first layer.
     A = len(layout.perm[0])
@@ -118,12 +134,12 @@ def build(layout: Layout, genome: jax.Array) -> Net:
     b1 = b1 - jnp.einsum('cjhi,i->cjh', w1, kc, precision=jax.lax.Precision.HIGHEST)
     w1 = w1 * k
   return Net(
-      w1=w1,
-      b1=b1,
-      s1=modules[..., o[2]:o[3]],
-      w2=modules[..., o[3]:o[4]],
-      b2=modules[..., o[4]],
-      s2=modules[..., o[5]],
+    w1=w1,
+    b1=b1,
+    s1=modules[..., o[2] : o[3]],
+    w2=modules[..., o[3] : o[4]],
+    b2=modules[..., o[4]],
+    s2=modules[..., o[5]],
   )
 
 
@@ -133,8 +149,9 @@ def as_nonmodular(layout: Layout, genomes: jax.Array) -> jax.Array:
   A modular genome is its module tiled over the C cells (§3.4: the module is replicated);
   ``build`` of the non-modular layout then gives the same Net, value for value.
   """
-  return jnp.tile(genomes, (1,) * (genomes.ndim - 1) + (layout.n_cells,)) if layout.modular \
-      else genomes
+  return (
+    jnp.tile(genomes, (1,) * (genomes.ndim - 1) + (layout.n_cells,)) if layout.modular else genomes
+  )
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:

@@ -5,6 +5,7 @@ place. Written to a file (a log, a SLURM job's output, a pipe) tqdm's redraws pi
 per update, so there the same calls write tqdm's line (ASCII) as a whole line at most every
 LOG_INTERVAL_S seconds, and once more when the bar closes.
 """
+
 from __future__ import annotations
 
 import sys
@@ -14,9 +15,17 @@ from typing import Iterable, TextIO
 LOG_INTERVAL_S = 10.0
 
 
-def bar(iterable: Iterable | None = None, *, total: int | None = None, desc: str | None = None,
-        unit: str = 'it', initial: int = 0, enabled: bool = True, stream: TextIO | None = None,
-        interval_s: float = LOG_INTERVAL_S):
+def bar(
+  iterable: Iterable | None = None,
+  *,
+  total: int | None = None,
+  desc: str | None = None,
+  unit: str = 'it',
+  initial: int = 0,
+  enabled: bool = True,
+  stream: TextIO | None = None,
+  interval_s: float = LOG_INTERVAL_S,
+):
   """A progress bar over `iterable` (or advanced by `.update(n)`), on `stream` (stderr).
 
   The result takes tqdm's calls that mjxevo makes: iteration, `update`, `set_postfix`,
@@ -24,11 +33,20 @@ def bar(iterable: Iterable | None = None, *, total: int | None = None, desc: str
   Which kind is decided once, here, by whether `stream` is a terminal.
   """
   from tqdm import tqdm
+
   stream = sys.stderr if stream is None else stream
   if enabled and not _is_tty(stream):
     return LogBar(iterable, total, desc, unit, initial, stream, interval_s)
-  return tqdm(iterable, total=total, desc=desc, unit=unit, initial=initial, file=stream,
-              disable=not enabled, dynamic_ncols=True)
+  return tqdm(
+    iterable,
+    total=total,
+    desc=desc,
+    unit=unit,
+    initial=initial,
+    file=stream,
+    disable=not enabled,
+    dynamic_ncols=True,
+  )
 
 
 def _is_tty(stream) -> bool:
@@ -80,10 +98,11 @@ class LogBar:
 
   def set_postfix(self, ordered_dict=None, refresh: bool = True, **kwargs):
     from tqdm import tqdm
+
     items = {**(ordered_dict or {}), **kwargs}
     self._postfix = ', '.join(
-        f'{k}={tqdm.format_num(v) if isinstance(v, (int, float)) else v}'
-        for k, v in items.items())
+      f'{k}={tqdm.format_num(v) if isinstance(v, (int, float)) else v}' for k, v in items.items()
+    )
     if self._due:
       self._write()
 
@@ -101,10 +120,18 @@ class LogBar:
 
   def _write(self):
     from tqdm import tqdm
+
     now = time.monotonic()
-    line = tqdm.format_meter(self.n, self.total, now - self._start, prefix=self.desc or '',
-                             ascii=True, unit=self.unit, postfix=self._postfix or None,
-                             initial=self._initial)
+    line = tqdm.format_meter(
+      self.n,
+      self.total,
+      now - self._start,
+      prefix=self.desc or '',
+      ascii=True,
+      unit=self.unit,
+      postfix=self._postfix or None,
+      initial=self._initial,
+    )
     self._stream.write(line.rstrip() + '\n')
     self._stream.flush()
     self._last, self._printed, self._due = now, (self.n, self._postfix), False

@@ -16,6 +16,7 @@ so a line half-written by a killed process, or lines of generations the checkpoi
 cover, are dropped and then written again. A failed write (disk full, folder not writable)
 raises :class:`WriteError`, one line for the user, and leaves the earlier content in place.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -28,7 +29,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from mjxevo import batch as batch_lib, config as config_lib
+from mjxevo import batch as batch_lib
+from mjxevo import config as config_lib
 from mjxevo.batch import Membership
 from mjxevo.config import Config, ConfigError
 
@@ -108,10 +110,10 @@ def atomic_write_bytes(path: Path, data: bytes):
   tmp = path.parent / f'.{path.name}.{os.getpid()}.tmp'
   try:
     with open(tmp, 'wb') as f:
-      f.write(data[:len(data) // 2])
+      f.write(data[: len(data) // 2])
       f.flush()
       crash_point(f'write:{path.name}')  # a kill here leaves only the temporary file
-      f.write(data[len(data) // 2:])
+      f.write(data[len(data) // 2 :])
       f.flush()
       os.fsync(f.fileno())
     os.replace(tmp, path)
@@ -135,8 +137,9 @@ def ensure_dir(path: Path) -> Path:
   try:
     path.mkdir(parents=True, exist_ok=True)
   except OSError as e:
-    raise WriteError(f'cannot create run folder {path}: {e.strerror or e} '
-                     f'(errno {e.errno})') from None
+    raise WriteError(
+      f'cannot create run folder {path}: {e.strerror or e} (errno {e.errno})'
+    ) from None
   if not os.access(path, os.W_OK | os.X_OK):
     raise WriteError(f'cannot write run folder {path}: permission denied')
   return path
@@ -148,16 +151,21 @@ def ensure_dir(path: Path) -> Path:
 def config_doc(cfg: Config, membership: Membership | None = None) -> dict:
   """config.json's document (also every checkpoint's ``run``): the config, its hashes and,
   for a run of a batch of several, its record of the batch."""
-  doc = {'format': FORMAT_VERSION, 'results_hash': cfg.results_hash(),
-         'resume_hash': cfg.resume_hash(), 'config': cfg.to_dict()}
+  doc = {
+    'format': FORMAT_VERSION,
+    'results_hash': cfg.results_hash(),
+    'resume_hash': cfg.resume_hash(),
+    'config': cfg.to_dict(),
+  }
   if membership is not None:
     doc['batch'] = membership.to_doc()
   return doc
 
 
 def write_config(run_dir: Path, cfg: Config, xml: str, membership: Membership | None = None):
-  atomic_write_bytes(Path(run_dir) / 'config.json',
-                     json.dumps(config_doc(cfg, membership), indent=2).encode())
+  atomic_write_bytes(
+    Path(run_dir) / 'config.json', json.dumps(config_doc(cfg, membership), indent=2).encode()
+  )
   atomic_write_bytes(Path(run_dir) / 'model.xml', xml.encode())
 
 
@@ -166,19 +174,25 @@ def write_config(run_dir: Path, cfg: Config, xml: str, membership: Membership | 
 # §2c; sim.broadphase: MJX's sort over every wall segment, before sim/walls.py;
 # terrain.contacts_per_leg: 6, i.e. 32 contact slots for the quadruped on the bumps), so that
 # such a run resumes and re-evaluates on the physics it was trained on.
-SETTINGS_BEFORE_KEY = {('sim', 'linesearch'): 'mjx', ('sim', 'broadphase'): 'mjx',
-                       ('terrain', 'contacts_per_leg'): 6}
+SETTINGS_BEFORE_KEY = {
+  ('sim', 'linesearch'): 'mjx',
+  ('sim', 'broadphase'): 'mjx',
+  ('terrain', 'contacts_per_leg'): 6,
+}
 
 
-def run_from_doc(doc: Any, where: Path,
-                 formats=READABLE_FORMATS) -> tuple[Config, Membership | None]:
+def run_from_doc(
+  doc: Any, where: Path, formats=READABLE_FORMATS
+) -> tuple[Config, Membership | None]:
   """The Config of a config.json (or checkpoint) document and, for a run of a batch of
   several, its record of the batch (a controller=pair half written before batches: read as
   the pair's batch, batch.legacy_pair); RunError if it is not one."""
   fmt = doc.get('format') if isinstance(doc, dict) else None
   if fmt not in formats:
-    raise RunError(f'{where}: written by an incompatible mjxevo (format {fmt!r}; this '
-                   f'version reads {", ".join(map(str, formats))})')
+    raise RunError(
+      f'{where}: written by an incompatible mjxevo (format {fmt!r}; this '
+      f'version reads {", ".join(map(str, formats))})'
+    )
   if not isinstance(doc.get('config'), dict):
     raise RunError(f'{where}: corrupt (no config)')
   raw = doc['config']
@@ -276,8 +290,9 @@ def _claims_batch(path: Path) -> bool:
   except (OSError, ValueError):
     return False
   ctrl = (doc.get('config') or {}).get('controller') if isinstance(doc, dict) else None
-  return isinstance(doc, dict) and ('batch' in doc or
-                                    (isinstance(ctrl, dict) and ctrl.get('paired') is True))
+  return isinstance(doc, dict) and (
+    'batch' in doc or (isinstance(ctrl, dict) and ctrl.get('paired') is True)
+  )
 
 
 def _refuse_batch_root(run_dir: Path):
@@ -286,8 +301,9 @@ def _refuse_batch_root(run_dir: Path):
   if batches:
     runs = [d for b in batches for d in b]
     names = ' or '.join(map(str, runs)) if len(runs) <= 3 else f'e.g. {runs[0]}'
-    raise RunError(f'{run_dir} holds a batch of {len(runs)} runs trained together: name '
-                   f'one, {names}')
+    raise RunError(
+      f'{run_dir} holds a batch of {len(runs)} runs trained together: name one, {names}'
+    )
 
 
 def run_folders(paths) -> list[Path]:
@@ -348,14 +364,18 @@ class MetricsLog:
       return None
     size = self.path.stat().st_size
     if size < n:
-      raise RunError(f'{self.path}: {size} bytes, but {at}: it was truncated or replaced; '
-                     'cannot resume without losing lines')
+      raise RunError(
+        f'{self.path}: {size} bytes, but {at}: it was truncated or replaced; '
+        'cannot resume without losing lines'
+      )
     with open(self.path, 'rb') as f:
       head = f.read(n)
     sha = hashlib.sha256(head)
     if sha.hexdigest() != digest or head.count(b'\n') != lines:
-      raise RunError(f'{self.path}: its first {n} bytes differ from what {at} (edited or '
-                     'replaced?); cannot resume safely')
+      raise RunError(
+        f'{self.path}: its first {n} bytes differ from what {at} (edited or '
+        'replaced?); cannot resume safely'
+      )
     return sha
 
   def resume(self, pos: dict, generation: int):
@@ -423,22 +443,29 @@ def read_metrics(run_dir: Path) -> list[dict[str, Any]]:
 # ---------------------------------------------------------------------------- champions
 
 
-def save_champions(run_dir: Path, seeds, genomes: np.ndarray, fitness: np.ndarray,
-                   generation: int, lanes):
+def save_champions(
+  run_dir: Path, seeds, genomes: np.ndarray, fitness: np.ndarray, generation: int, lanes
+):
   """``lanes``: each champion's population index where it scored ``fitness``
   (EvoState.champion_lane), which `mjxevo eval` and the recordings re-simulate it at."""
   buf = io.BytesIO()
-  np.savez(buf, seeds=np.asarray(seeds, np.int64), genomes=np.asarray(genomes, np.float32),
-           fitness=np.asarray(fitness, np.float32), generation=np.int64(generation),
-           lanes=np.asarray(lanes, np.int64))
+  np.savez(
+    buf,
+    seeds=np.asarray(seeds, np.int64),
+    genomes=np.asarray(genomes, np.float32),
+    fitness=np.asarray(fitness, np.float32),
+    generation=np.int64(generation),
+    lanes=np.asarray(lanes, np.int64),
+  )
   atomic_write_bytes(Path(run_dir) / 'champions.npz', buf.getvalue())
 
 
 CHAMPION_KEYS = ('seeds', 'genomes', 'fitness', 'generation')
 
 
-def load_champions(run_dir: Path, genome_size: int | None = None,
-                   population: int | None = None) -> dict[str, np.ndarray]:
+def load_champions(
+  run_dir: Path, genome_size: int | None = None, population: int | None = None
+) -> dict[str, np.ndarray]:
   """seeds, genomes, fitness, generation and lanes of champions.npz; ``genome_size`` and
   ``population`` (the lanes' bound), where given, are checked."""
   path = Path(run_dir) / 'champions.npz'
@@ -462,16 +489,22 @@ def load_champions(run_dir: Path, genome_size: int | None = None,
     raise RunError(f'{path}: corrupt or truncated ({type(e).__name__})') from None
   g = out['genomes']
   if g.ndim != 2 or (genome_size is not None and g.shape[1] != genome_size):
-    raise RunError(f'{path}: genomes of shape {g.shape}, the config needs '
-                   f'(seeds, {genome_size})')
+    raise RunError(f'{path}: genomes of shape {g.shape}, the config needs (seeds, {genome_size})')
   n = g.shape[0]
   if out['seeds'].shape != (n,) or out['fitness'].shape != (n,) or out['lanes'].shape != (n,):
-    raise RunError(f'{path}: {n} genomes but seeds {out["seeds"].shape}, fitness '
-                   f'{out["fitness"].shape} and lanes {out["lanes"].shape}: corrupt')
+    raise RunError(
+      f'{path}: {n} genomes but seeds {out["seeds"].shape}, fitness '
+      f'{out["fitness"].shape} and lanes {out["lanes"].shape}: corrupt'
+    )
   lanes = out['lanes']
-  if lanes.dtype.kind not in 'iu' or np.any(lanes < 0) or (
-      population is not None and np.any(lanes >= population)):
-    raise RunError(f'{path}: lanes {lanes.tolist()} are not population indices'
-                   + (f' in 0..{population - 1}' if population is not None else '')
-                   + ': corrupt')
+  if (
+    lanes.dtype.kind not in 'iu'
+    or np.any(lanes < 0)
+    or (population is not None and np.any(lanes >= population))
+  ):
+    raise RunError(
+      f'{path}: lanes {lanes.tolist()} are not population indices'
+      + (f' in 0..{population - 1}' if population is not None else '')
+      + ': corrupt'
+    )
   return out

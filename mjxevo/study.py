@@ -34,6 +34,7 @@ property of one compiled program (batch size, backend, XLA version), whereas a p
 start asks what the controller does near its initial condition on any backend, and it is the
 measure the hand-designed baselines were calibrated with (benchmarks/NOTES.md §2d).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -44,13 +45,15 @@ import os
 import socket
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from mjxevo import batch as batch_lib, checkpoint, config as config_lib, runio
+from mjxevo import batch as batch_lib
+from mjxevo import checkpoint, runio
+from mjxevo import config as config_lib
 from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError
 
@@ -83,8 +86,16 @@ class StudyConfig:
 
   # What a study folder's results depend on: a rerun must agree (generations may grow,
   # experiments may be added or dropped, the schedule and the budget may change).
-  FIXED = ('seeds', 'population', 'episode_s', 'robust_every', 'robust_starts', 'robust_eps',
-           'record_every', 'overrides')
+  FIXED = (
+    'seeds',
+    'population',
+    'episode_s',
+    'robust_every',
+    'robust_starts',
+    'robust_eps',
+    'record_every',
+    'overrides',
+  )
 
   def doc(self) -> dict:
     d = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
@@ -119,48 +130,76 @@ def from_dict(raw: dict) -> StudyConfig:
       continue
     v = raw[f.name]
     if f.name in ('experiments', 'overrides'):
-      _fail_if(not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v),
-               f.name, v, 'a list of strings')
+      _fail_if(
+        not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v),
+        f.name,
+        v,
+        'a list of strings',
+      )
       v = tuple(v)
     elif f.name in ('seeds', 'milestones'):
-      _fail_if(not isinstance(v, (list, tuple)) or not v or
-               not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v),
-               f.name, v, 'a non-empty list of integers ≥ 0')
+      _fail_if(
+        not isinstance(v, (list, tuple))
+        or not v
+        or not all(isinstance(x, int) and not isinstance(x, bool) and x >= 0 for x in v),
+        f.name,
+        v,
+        'a non-empty list of integers ≥ 0',
+      )
       v = tuple(v)
     elif f.type in ('int',):
-      _fail_if(not isinstance(v, int) or isinstance(v, bool) or v < 1, f.name, v,
-               'an integer ≥ 1')
+      _fail_if(not isinstance(v, int) or isinstance(v, bool) or v < 1, f.name, v, 'an integer ≥ 1')
     elif f.type in ('float',):
-      _fail_if(not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0, f.name, v,
-               'a number > 0')
+      _fail_if(
+        not isinstance(v, (int, float)) or isinstance(v, bool) or not v > 0,
+        f.name,
+        v,
+        'a number > 0',
+      )
       v = float(v)
     else:
       _fail_if(not isinstance(v, str) or not v, f.name, v, 'a non-empty string')
     kw[f.name] = v
   s = StudyConfig(**kw)
-  _fail_if(not s.experiments or len(set(s.experiments)) != len(s.experiments), 'experiments',
-           list(s.experiments), 'a non-empty list of distinct experiments')
+  _fail_if(
+    not s.experiments or len(set(s.experiments)) != len(s.experiments),
+    'experiments',
+    list(s.experiments),
+    'a non-empty list of distinct experiments',
+  )
   _fail_if(len(set(s.seeds)) != len(s.seeds), 'seeds', list(s.seeds), 'distinct seeds')
   _fail_if(s.robust_starts < 2, 'robust_starts', s.robust_starts, 'at least 2 starts')
-  _fail_if(s.reserve_s >= s.budget_s, 'reserve_s', s.reserve_s,
-           f'less than study.budget_s={s.budget_s:g}')
+  _fail_if(
+    s.reserve_s >= s.budget_s, 'reserve_s', s.reserve_s, f'less than study.budget_s={s.budget_s:g}'
+  )
   return s
 
 
 def job_overrides(s: StudyConfig, experiment: str, controller: str) -> list[str]:
   """The `mjxevo train` overrides of the ``controller``'s run of an experiment's job (cli.py
   composes them; the job trains the runs of every controller of CONTROLLERS as a batch)."""
-  return [f'experiment={experiment}', f'controller={controller}',
-          f'seeds=[{",".join(map(str, s.seeds))}]', f'generations={s.generations}',
-          f'population={s.population}', f'sim.episode_s={s.episode_s}',
-          f'run.checkpoint_every={s.checkpoint_every}', 'run.progress=false',
-          f'run.log_every={s.checkpoint_every}', *s.overrides]
+  return [
+    f'experiment={experiment}',
+    f'controller={controller}',
+    f'seeds=[{",".join(map(str, s.seeds))}]',
+    f'generations={s.generations}',
+    f'population={s.population}',
+    f'sim.episode_s={s.episode_s}',
+    f'run.checkpoint_every={s.checkpoint_every}',
+    'run.progress=false',
+    f'run.log_every={s.checkpoint_every}',
+    *s.overrides,
+  ]
 
 
 def hand_overrides(s: StudyConfig, experiment: str) -> list[str]:
   """The overrides of an experiment's hand-designed controller (§3.2)."""
-  return [f'experiment={experiment}', 'controller=hand', f'sim.episode_s={s.episode_s}',
-          *s.overrides]
+  return [
+    f'experiment={experiment}',
+    'controller=hand',
+    f'sim.episode_s={s.episode_s}',
+    *s.overrides,
+  ]
 
 
 # ---------------------------------------------------------------------------- the folder
@@ -184,19 +223,26 @@ def open_study(s: StudyConfig, root: Path) -> dict:
   if path.is_file():
     saved = runio.read_json(path)
     if not isinstance(saved, dict) or saved.get('format') != FORMAT:
-      raise RunError(f'{path}: not a study of this mjxevo (format {saved.get("format")!r})'
-                     if isinstance(saved, dict) else f'{path}: not a study file')
+      raise RunError(
+        f'{path}: not a study of this mjxevo (format {saved.get("format")!r})'
+        if isinstance(saved, dict)
+        else f'{path}: not a study file'
+      )
     diff = [k for k in StudyConfig.FIXED if saved.get(k) != doc[k]]
     if diff:
       k = diff[0]
-      raise RunError(f'cannot continue the study in {root}: study.{k} was '
-                     f'{config_lib.short_repr(saved.get(k))}, now '
-                     f'{config_lib.short_repr(doc[k])}; only generations, experiments, '
-                     'milestones and the budget may change (or choose another study.dir)')
+      raise RunError(
+        f'cannot continue the study in {root}: study.{k} was '
+        f'{config_lib.short_repr(saved.get(k))}, now '
+        f'{config_lib.short_repr(doc[k])}; only generations, experiments, '
+        'milestones and the budget may change (or choose another study.dir)'
+      )
     reached = max((reached_generation(root, e) for e in s.experiments), default=0)
     if s.generations < reached:
-      raise RunError(f'cannot continue the study in {root} with generations={s.generations}: '
-                     f'a job is at generation {reached} already')
+      raise RunError(
+        f'cannot continue the study in {root} with generations={s.generations}: '
+        f'a job is at generation {reached} already'
+      )
   elif any(root.iterdir()):
     raise RunError(f'{root} is not empty and holds no study.json; choose another study.dir')
   _write_json(path, doc)
@@ -230,6 +276,7 @@ def hand_path(root: Path, experiment: str) -> Path:
 
 def _keep_history(s: StudyConfig, root: Path, experiment: str) -> Callable[[int], None]:
   """loop.run_batch's on_saved: the runs' champions at the generations to re-evaluate."""
+
   def on_saved(done: int):
     if done % s.robust_every and done != s.generations:
       return
@@ -238,6 +285,7 @@ def _keep_history(s: StudyConfig, root: Path, experiment: str) -> Callable[[int]
       dst = history_path(root, experiment, c, done)
       runio.ensure_dir(dst.parent)
       runio.atomic_write_bytes(dst, src.read_bytes())
+
   return on_saved
 
 
@@ -261,11 +309,15 @@ def _evaluator(cfg: Config, record_every: int):
   key = (cfg.results_hash(), record_every)
   if key not in _EVALUATORS:
     import jax
+
     from mjxevo import train
     from mjxevo.sim import mjx_rollout
+
     exp = train.make_experiment(cfg)
-    _EVALUATORS[key] = exp, jax.jit(
-        lambda g, dq, k: mjx_rollout.from_starts(exp.sim, g, dq, k, record_every))
+    _EVALUATORS[key] = (
+      exp,
+      jax.jit(lambda g, dq, k: mjx_rollout.from_starts(exp.sim, g, dq, k, record_every)),
+    )
   return _EVALUATORS[key]
 
 
@@ -275,6 +327,7 @@ def _simulate(cfg: Config, genomes: np.ndarray, s: StudyConfig, copies: int):
   xy (n, T, 2)); and the Experiment."""
   import jax
   import jax.numpy as jnp
+
   exp, fn = _evaluator(cfg, s.record_every)
   nv = int(exp.sim.data0.qvel.shape[0])
   noise = starts_noise(s, nv)
@@ -284,32 +337,43 @@ def _simulate(cfg: Config, genomes: np.ndarray, s: StudyConfig, copies: int):
   keep = np.arange(copies) * S
   traj = jax.tree.map(np.asarray, fn(jnp.asarray(batch), jnp.asarray(dqvel), jnp.asarray(keep)))
   out = traj.outcome
-  return (out.fitness.reshape(copies, S), out.diverged.reshape(copies, S),
-          out.final_xy.reshape(copies, S, 2), traj.time, traj.angles, traj.qpos[..., :2]), exp
+  return (
+    out.fitness.reshape(copies, S),
+    out.diverged.reshape(copies, S),
+    out.final_xy.reshape(copies, S, 2),
+    traj.time,
+    traj.angles,
+    traj.qpos[..., :2],
+  ), exp
 
 
 def _meta(exp, s: StudyConfig) -> dict:
   spec = exp.spec
-  return dict(starts=np.int64(s.robust_starts), eps=np.float64(s.robust_eps),
-              dt_record=np.float64(exp.cfg.sim.dt * s.record_every),
-              leg_names=np.asarray(spec.leg_names), joint_names=np.asarray(spec.joint_names),
-              hip=np.asarray(exp.cfg.robot.hip))
+  return dict(
+    starts=np.int64(s.robust_starts),
+    eps=np.float64(s.robust_eps),
+    dt_record=np.float64(exp.cfg.sim.dt * s.record_every),
+    leg_names=np.asarray(spec.leg_names),
+    joint_names=np.asarray(spec.joint_names),
+    hip=np.asarray(exp.cfg.robot.hip),
+  )
 
 
-def robust_eval(s: StudyConfig, root: Path, experiment: str, generation: int,
-                job: tuple[Config, ...]):
+def robust_eval(
+  s: StudyConfig, root: Path, experiment: str, generation: int, job: tuple[Config, ...]
+):
   """Both runs' champions of ``generation`` (history/), each on the study's starts, in one
   batch in the genome space of their batch (batch.host: the non-modular one, as the job
   trains them); written to robust/<experiment>/gNNNN.npz. ``job``: the runs' configs, in
   CONTROLLERS' order. Returns its path."""
   from mjxevo import train
+
   exps = [_evaluator(c, s.record_every)[0] for c in job]  # built once per process
   host = batch_lib.host(job)
   host_exp = _evaluator(host, s.record_every)[0]
   genomes, controllers, seeds, saved = [], [], [], []
   for c, e in zip(CONTROLLERS, exps):
-    champs = _load_history(history_path(root, experiment, c, generation),
-                           e.controller.genome_size)
+    champs = _load_history(history_path(root, experiment, c, generation), e.controller.genome_size)
     genomes.append(np.asarray(train.to_host(e.controller.layout, host_exp, champs['genomes'])))
     controllers += [c] * len(champs['seeds'])
     seeds += champs['seeds'].tolist()
@@ -318,10 +382,22 @@ def robust_eval(s: StudyConfig, root: Path, experiment: str, generation: int,
   (fit, div, final_xy, t, angles, xy), host_exp = _simulate(host, genomes, s, len(genomes))
   path = robust_path(root, experiment, generation)
   runio.ensure_dir(path.parent)
-  runio.atomic_write_bytes(path, _npz_bytes(
-      generation=np.int64(generation), controllers=np.asarray(controllers),
-      seeds=np.asarray(seeds, np.int64), saved=np.asarray(saved, np.float32), fitness=fit,
-      diverged=div, final_xy=final_xy, time=t, angles=angles, xy=xy, **_meta(host_exp, s)))
+  runio.atomic_write_bytes(
+    path,
+    _npz_bytes(
+      generation=np.int64(generation),
+      controllers=np.asarray(controllers),
+      seeds=np.asarray(seeds, np.int64),
+      saved=np.asarray(saved, np.float32),
+      fitness=fit,
+      diverged=div,
+      final_xy=final_xy,
+      time=t,
+      angles=angles,
+      xy=xy,
+      **_meta(host_exp, s),
+    ),
+  )
   return path
 
 
@@ -332,8 +408,9 @@ def _load_history(path: Path, genome_size: int) -> dict:
   except (OSError, ValueError, KeyError) as e:
     raise RunError(f'{path}: unreadable champions ({type(e).__name__}: {e})') from None
   if out['genomes'].ndim != 2 or out['genomes'].shape[1] != genome_size:
-    raise RunError(f'{path}: genomes of shape {out["genomes"].shape}, expected '
-                   f'(seeds, {genome_size})')
+    raise RunError(
+      f'{path}: genomes of shape {out["genomes"].shape}, expected (seeds, {genome_size})'
+    )
   return out
 
 
@@ -344,9 +421,18 @@ def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path
   runio.ensure_dir(path.parent)
   # The experiment's settings (robot, terrain, sim) for the report, before any job has run.
   _write_json(path.with_suffix('.config.json'), runio.config_doc(hand))
-  runio.atomic_write_bytes(path, _npz_bytes(
-      fitness=fit[0], diverged=div[0], final_xy=final_xy[0], time=t, angles=angles, xy=xy,
-      **_meta(exp, s)))
+  runio.atomic_write_bytes(
+    path,
+    _npz_bytes(
+      fitness=fit[0],
+      diverged=div[0],
+      final_xy=final_xy[0],
+      time=t,
+      angles=angles,
+      xy=xy,
+      **_meta(exp, s),
+    ),
+  )
   return path
 
 
@@ -356,7 +442,9 @@ def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path
 def environment() -> dict:
   """Where this piece runs: device, software versions, code revision, host."""
   import importlib.metadata as md
+
   import jax
+
   dev = jax.devices()[0]
 
   def version(name):
@@ -368,14 +456,24 @@ def environment() -> dict:
   rev = os.environ.get('MJXEVO_REVISION')
   if not rev:
     try:
-      rev = subprocess.run(['git', 'rev-parse', '--short=12', 'HEAD'], capture_output=True,
-                           text=True, cwd=Path(__file__).parent, timeout=5).stdout.strip()
+      rev = subprocess.run(
+        ['git', 'rev-parse', '--short=12', 'HEAD'],
+        capture_output=True,
+        text=True,
+        cwd=Path(__file__).parent,
+        timeout=5,
+      ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
       rev = ''
-  return {'device': getattr(dev, 'device_kind', str(dev)), 'backend': jax.default_backend(),
-          'jax': jax.__version__, 'mujoco': version('mujoco'),
-          'mujoco_mjx': version('mujoco-mjx'), 'revision': rev or 'unknown',
-          'host': socket.gethostname()}
+  return {
+    'device': getattr(dev, 'device_kind', str(dev)),
+    'backend': jax.default_backend(),
+    'jax': jax.__version__,
+    'mujoco': version('mujoco'),
+    'mujoco_mjx': version('mujoco-mjx'),
+    'revision': rev or 'unknown',
+    'host': socket.gethostname(),
+  }
 
 
 def _now() -> str:
@@ -417,13 +515,22 @@ def _least_cost(root: Path, experiment: str, device: str) -> float:
 
 
 def _pending_robust(s: StudyConfig, root: Path, experiment: str, reached: int) -> list[int]:
-  return [g for g in s.robust_generations(reached)
-          if history_path(root, experiment, CONTROLLERS[0], g).is_file()
-          and not robust_path(root, experiment, g).is_file()]
+  return [
+    g
+    for g in s.robust_generations(reached)
+    if history_path(root, experiment, CONTROLLERS[0], g).is_file()
+    and not robust_path(root, experiment, g).is_file()
+  ]
 
 
-def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Config],
-        root: Path, log=print, clock=time.monotonic) -> dict:
+def run(
+  s: StudyConfig,
+  jobs: dict[str, tuple[Config, ...]],
+  hands: dict[str, Config],
+  root: Path,
+  log=print,
+  clock=time.monotonic,
+) -> dict:
   """Advances the study in ``root`` within ``s.budget_s`` seconds; returns this piece's record.
 
   ``jobs``: each experiment's runs' Configs (one per controller of CONTROLLERS, trained as
@@ -434,22 +541,34 @@ def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Co
   followed by the robust evaluation of the generations it reached.
   """
   from mjxevo import loop
+
   t0 = clock()
   deadline = t0 + s.budget_s
   root = Path(root)
   for e, cfgs in jobs.items():
     for cfg in cfgs:
       if cfg.sim.backend != 'mjx':
-        raise ConfigError(f'sim.backend={cfg.sim.backend}: a study runs on MJX (its robust '
-                          'evaluation batches perturbed starts); leave sim.backend=mjx')
+        raise ConfigError(
+          f'sim.backend={cfg.sim.backend}: a study runs on MJX (its robust '
+          'evaluation batches perturbed starts); leave sim.backend=mjx'
+        )
     batch_lib.check(cfgs)
   open_study(s, root)
-  record = {'started': _now(), 'ended': None, 'budget_s': s.budget_s, 'wall_s': 0.0,
-            **environment(), 'jobs': [], 'stopped': 'running'}
+  record = {
+    'started': _now(),
+    'ended': None,
+    'budget_s': s.budget_s,
+    'wall_s': 0.0,
+    **environment(),
+    'jobs': [],
+    'stopped': 'running',
+  }
   pieces = _Pieces(root, record)
-  log(f'mjxevo study: {root}: {len(s.experiments)} experiments × {len(CONTROLLERS)} '
-      f'controllers × {len(s.seeds)} seeds, to generation {s.generations}; budget '
-      f'{s.budget_s:g} s on {record["device"]}')
+  log(
+    f'mjxevo study: {root}: {len(s.experiments)} experiments × {len(CONTROLLERS)} '
+    f'controllers × {len(s.seeds)} seeds, to generation {s.generations}; budget '
+    f'{s.budget_s:g} s on {record["device"]}'
+  )
 
   def left() -> float:
     return deadline - clock()
@@ -458,24 +577,40 @@ def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Co
     if not hand_path(root, e).is_file():
       t = clock()
       hand_eval(s, root, e, hands[e])
-      log(f'mjxevo study: {e}: hand-designed controller on {s.robust_starts} starts '
-          f'({clock() - t:.1f} s)')
+      log(
+        f'mjxevo study: {e}: hand-designed controller on {s.robust_starts} starts '
+        f'({clock() - t:.1f} s)'
+      )
 
   def advance(e: str, target: int, share_end: float) -> dict | None:
     start = reached_generation(root, e)
-    entry = {'experiment': e, 'from': start, 'to': start, 'seconds': 0.0, 'compile_s': 0.0,
-             'robust': []}
+    entry = {
+      'experiment': e,
+      'from': start,
+      'to': start,
+      'seconds': 0.0,
+      'compile_s': 0.0,
+      'robust': [],
+    }
     t = clock()
     if start < target:
-      runs = [(cfg.replace(evolution=dataclasses.replace(cfg.evolution, generations=target),
-                           run=dataclasses.replace(cfg.run, resume=True)),
-               job_dir(root, e) / c) for c, cfg in zip(CONTROLLERS, jobs[e])]
+      runs = [
+        (
+          cfg.replace(
+            evolution=dataclasses.replace(cfg.evolution, generations=target),
+            run=dataclasses.replace(cfg.run, resume=True),
+          ),
+          job_dir(root, e) / c,
+        )
+        for c, cfg in zip(CONTROLLERS, jobs[e])
+      ]
 
       def stop(done, call_s):
         return clock() + 1.25 * call_s > share_end
 
-      summary = loop.run_batch(runs, job_dir(root, e), log=log, stop=stop,
-                               on_saved=_keep_history(s, root, e))
+      summary = loop.run_batch(
+        runs, job_dir(root, e), log=log, stop=stop, on_saved=_keep_history(s, root, e)
+      )
       entry.update(to=summary['reached'], compile_s=round(summary['compile_s'], 2))
     for g in _pending_robust(s, root, e, entry['to']):
       robust_eval(s, root, e, g, jobs[e])
@@ -486,8 +621,12 @@ def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Co
 
   stopped = 'done'
   for target in s.schedule():
-    todo = [e for e in s.experiments if reached_generation(root, e) < target
-            or _pending_robust(s, root, e, reached_generation(root, e))]
+    todo = [
+      e
+      for e in s.experiments
+      if reached_generation(root, e) < target
+      or _pending_robust(s, root, e, reached_generation(root, e))
+    ]
     for i, e in enumerate(todo):
       spare = left() - s.reserve_s
       if spare <= 0 or spare < _least_cost(root, e, record['device']):
@@ -498,8 +637,10 @@ def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Co
       record['jobs'].append(entry)
       record['wall_s'] = round(clock() - t0, 2)
       pieces.write()
-      log(f'mjxevo study: {e}: generation {entry["from"]} → {entry["to"]} '
-          f'({entry["seconds"]:.1f} s, {left():.0f} s of the budget left)')
+      log(
+        f'mjxevo study: {e}: generation {entry["from"]} → {entry["to"]} '
+        f'({entry["seconds"]:.1f} s, {left():.0f} s of the budget left)'
+      )
     if stopped == 'budget':
       break
     if any(reached_generation(root, e) < target for e in s.experiments):
@@ -508,7 +649,9 @@ def run(s: StudyConfig, jobs: dict[str, tuple[Config, ...]], hands: dict[str, Co
   record.update(ended=_now(), wall_s=round(clock() - t0, 2), stopped=stopped)
   pieces.write()
   status = {e: reached_generation(root, e) for e in s.experiments}
-  log(f'mjxevo study: {"done" if stopped == "done" else "stopped at the budget"}: '
-      + ', '.join(f'{e} {g}/{s.generations}' for e, g in status.items())
-      + ('' if stopped == 'done' else f'; continue with the same command'))
+  log(
+    f'mjxevo study: {"done" if stopped == "done" else "stopped at the budget"}: '
+    + ', '.join(f'{e} {g}/{s.generations}' for e, g in status.items())
+    + ('' if stopped == 'done' else '; continue with the same command')
+  )
   return record

@@ -13,6 +13,7 @@ seed's population in one threaded batch) and only selection and mutation are jit
 step it compiles takes and returns the same EvoState and metrics, so the run loop does not
 know which backend it drives.
 """
+
 from __future__ import annotations
 
 import time
@@ -28,7 +29,8 @@ from mjxevo.config import Config, ConfigError
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
 from mjxevo.sim.episode import EpisodeSpec
-from mjxevo.strategies import champion as champion_lib, paper_ga
+from mjxevo.strategies import champion as champion_lib
+from mjxevo.strategies import paper_ga
 from mjxevo.strategies.base import Strategy
 
 
@@ -77,8 +79,16 @@ class Experiment:
 
 def make_experiment(cfg: Config) -> Experiment:
   s = cfg.sim
-  spec = table.build(cfg.robot, cfg.terrain, dt=s.dt, solver=s.solver, iterations=s.iterations,
-                     ls_iterations=s.ls_iterations, integrator=s.integrator, cone=s.cone)
+  spec = table.build(
+    cfg.robot,
+    cfg.terrain,
+    dt=s.dt,
+    solver=s.solver,
+    iterations=s.iterations,
+    ls_iterations=s.ls_iterations,
+    integrator=s.integrator,
+    cone=s.cone,
+  )
   controller = controllers.make_controller(cfg, spec)
   episode = EpisodeSpec.from_config(cfg)
   if s.backend == 'mujoco':
@@ -96,6 +106,7 @@ def make_strategy(cfg: Config, layout: networks.Layout | None) -> Strategy | Non
   if cfg.evolution.strategy == 'paper':
     return paper_ga.from_config(cfg.evolution, layout)
   from mjxevo.strategies import evosax  # imports evosax (flax, optax) only when asked for
+
   return evosax.from_config(cfg.evolution, layout)
 
 
@@ -124,12 +135,20 @@ def make_advance(exp: Experiment):
   def advance(state: EvoState, fit: jax.Array, diverged: jax.Array):
     key, k_ask = jax.random.split(state.key)
     champ = champion_lib.update(
-        champion_lib.Champion(state.champion, state.champion_fitness, state.champion_lane),
-        state.population, fit, diverged)
+      champion_lib.Champion(state.champion, state.champion_fitness, state.champion_lane),
+      state.population,
+      fit,
+      diverged,
+    )
     told = strategy.tell(state.strategy, state.population, fit, diverged)
     pop = strategy.ask(k_ask, told)
-    metrics = GenMetrics(fit[jnp.argmax(fit)], jnp.mean(fit), jnp.std(fit),
-                         jnp.sum(diverged).astype(jnp.int32), champ.fitness)
+    metrics = GenMetrics(
+      fit[jnp.argmax(fit)],
+      jnp.mean(fit),
+      jnp.std(fit),
+      jnp.sum(diverged).astype(jnp.int32),
+      champ.fitness,
+    )
     return EvoState(key, pop, state.generation + 1, *champ, told), metrics
 
   return advance
@@ -145,8 +164,10 @@ def check_chunks(cfg: Config, devices: int):
   """Every device must get an equal share of run.eval_chunks (config.validate checks the rest)."""
   k = cfg.run.eval_chunks
   if k % devices:
-    raise ConfigError(f'run.eval_chunks={k}: a run over {devices} devices needs a multiple of '
-                      f'{devices} (each device evaluates an equal share of the chunks)')
+    raise ConfigError(
+      f'run.eval_chunks={k}: a run over {devices} devices needs a multiple of '
+      f'{devices} (each device evaluates an equal share of the chunks)'
+    )
 
 
 def to_chunks(cfg: Config, x, devices: int = 1):
@@ -189,15 +210,15 @@ def batch_chunks(cfgs: Sequence[Config], pops: Sequence, devices: int = 1):
   return jnp.concatenate([to_chunks(c, p) for c, p in zip(cfgs, pops)], axis=0)
 
 
-def batch_unchunks(cfgs: Sequence[Config], shapes: Sequence[tuple[int, int]], x,
-                   devices: int = 1) -> list:
+def batch_unchunks(
+  cfgs: Sequence[Config], shapes: Sequence[tuple[int, int]], x, devices: int = 1
+) -> list:
   """The inverse of :func:`batch_chunks`: (C, B, ...) → each run's (s, p, ...)."""
   if len(cfgs) == 1:
     return [from_chunks(cfgs[0], x, *shapes[0], devices)]
   if all(c.run.eval_chunks == 0 for c in cfgs):
     cuts = np.cumsum([s * p for s, p in shapes])[:-1].tolist()
-    return [y.reshape(s, p, *x.shape[2:])
-            for y, (s, p) in zip(jnp.split(x[0], cuts), shapes)]
+    return [y.reshape(s, p, *x.shape[2:]) for y, (s, p) in zip(jnp.split(x[0], cuts), shapes)]
   cuts = np.cumsum([c.run.eval_chunks for c in cfgs])[:-1].tolist()
   return [from_chunks(c, y, s, p) for c, y, (s, p) in zip(cfgs, jnp.split(x, cuts), shapes)]
 
@@ -244,8 +265,10 @@ def evaluate_batch(exp: Experiment, genomes: jax.Array) -> mjx_rollout.Outcome:
   this is one batch, whose lanes round as lanes of an n-robot batch do.
   """
   if exp.on_host:
-    raise ConfigError('sim.backend=mujoco steps episodes on the host; evaluate_batch runs '
-                      'them on MJX (sim.backend=mjx)')
+    raise ConfigError(
+      'sim.backend=mujoco steps episodes on the host; evaluate_batch runs '
+      'them on MJX (sim.backend=mjx)'
+    )
   return mjx_rollout.evaluate(exp.sim, genomes)
 
 
@@ -254,8 +277,9 @@ def to_host(layout: networks.Layout, host: Experiment, genomes: jax.Array) -> ja
   return genomes if host.controller.layout.modular else networks.as_nonmodular(layout, genomes)
 
 
-def evaluate_runs(host: Experiment, cfgs: Sequence[Config], pops: Sequence[jax.Array],
-                  devices: int = 1) -> list[mjx_rollout.Outcome]:
+def evaluate_runs(
+  host: Experiment, cfgs: Sequence[Config], pops: Sequence[jax.Array], devices: int = 1
+) -> list[mjx_rollout.Outcome]:
   """Outcome (s, p) of every robot of a batch's runs: configs ``cfgs``, (s, p, G) genomes
   ``pops`` in the genome space of ``host``, whose simulator steps them all.
 
@@ -278,16 +302,19 @@ def evaluate_runs(host: Experiment, cfgs: Sequence[Config], pops: Sequence[jax.A
   chunks = batch_chunks(cfgs, pops, devices)
   # Reshapes and transposes only, so that under sharding a device's chunks stay on it (the
   # partitioner keeps them local; a gather by index would not be).
-  out = jax.lax.map(lambda x: mjx_rollout.evaluate(host.sim, x), chunks) \
-      if chunks.shape[0] > 1 else \
-      jax.tree.map(lambda x: x[None], mjx_rollout.evaluate(host.sim, chunks[0]))
+  out = (
+    jax.lax.map(lambda x: mjx_rollout.evaluate(host.sim, x), chunks)
+    if chunks.shape[0] > 1
+    else jax.tree.map(lambda x: x[None], mjx_rollout.evaluate(host.sim, chunks[0]))
+  )
   shapes = [p.shape[:2] for p in pops]
   parts = [batch_unchunks(cfgs, shapes, x, devices) for x in out]
   return [type(out)(*fields) for fields in zip(*parts)]
 
 
-def evaluate_population(exp: Experiment, population: jax.Array,
-                        devices: int = 1) -> mjx_rollout.Outcome:
+def evaluate_population(
+  exp: Experiment, population: jax.Array, devices: int = 1
+) -> mjx_rollout.Outcome:
   """Outcome (seeds, population) of every robot of a run's (S, P, G) population, on the
   ``devices`` its state is sharded over (:func:`evaluate_runs` of a run alone)."""
   return evaluate_runs(exp, [exp.cfg], [population], devices)[0]
@@ -296,6 +323,7 @@ def evaluate_population(exp: Experiment, population: jax.Array,
 def _scanned(generation, generations: int):
   """jit(scan of ``generation`` state → (state, metrics)), metrics as (seeds, generations);
   the old state is donated."""
+
   def many(state):
     state, metrics = jax.lax.scan(lambda st, _: generation(st), state, None, length=generations)
     return state, jax.tree.map(lambda m: jnp.swapaxes(m, 0, 1), metrics)
@@ -345,8 +373,9 @@ def _advance_on(exp: Experiment, layout):
   return on_mesh
 
 
-def make_step(exps: Sequence[Experiment], host: Experiment, generations: int, devices: int = 1,
-              layout=None):
+def make_step(
+  exps: Sequence[Experiment], host: Experiment, generations: int, devices: int = 1, layout=None
+):
   """jit(scan over ``generations`` of (evaluate every run's robots, vmap(advance) over each
   run's seeds)) of a batch's runs ``exps`` (a run alone: one), their states a tuple.
 
@@ -389,9 +418,15 @@ class _HostStep:
 
   def __init__(self, exp: Experiment, state: EvoState, generations: int):
     self.exp, self.generations = exp, generations
-    self.advance = jax.jit(_advance_on(exp, layout_of(state)), donate_argnums=0).lower(
-        state, jnp.zeros(state.population.shape[:2], jnp.float32),
-        jnp.zeros(state.population.shape[:2], bool)).compile()
+    self.advance = (
+      jax.jit(_advance_on(exp, layout_of(state)), donate_argnums=0)
+      .lower(
+        state,
+        jnp.zeros(state.population.shape[:2], jnp.float32),
+        jnp.zeros(state.population.shape[:2], bool),
+      )
+      .compile()
+    )
 
   def __call__(self, state: EvoState):
     ms = []
@@ -399,8 +434,9 @@ class _HostStep:
       pop = np.asarray(state.population)
       s, p = pop.shape[:2]
       out = mujoco_cpu.evaluate(self.exp.sim, pop.reshape(s * p, -1))
-      state, m = self.advance(state, jnp.asarray(out.fitness.reshape(s, p)),
-                              jnp.asarray(out.diverged.reshape(s, p)))
+      state, m = self.advance(
+        state, jnp.asarray(out.fitness.reshape(s, p)), jnp.asarray(out.diverged.reshape(s, p))
+      )
       ms.append(m)
     return state, jax.tree.map(lambda *xs: jnp.stack(xs, axis=1), *ms)
 
@@ -454,5 +490,7 @@ def run_call(compiled, state) -> CallResult:
 
 def check_trainable(cfg: Config):
   if cfg.controller.kind == 'hand':
-    raise ConfigError("controller=hand: the hand-designed controller has nothing to evolve; "
-                      "evaluate it with `mjxevo eval controller=hand`")
+    raise ConfigError(
+      'controller=hand: the hand-designed controller has nothing to evolve; '
+      'evaluate it with `mjxevo eval controller=hand`'
+    )

@@ -3,6 +3,7 @@
 MJX compiles take 10–20 s each on a 2-core CPU, so tests share compiled functions through
 module- or session-scoped fixtures and keep sizes small (population 8, a few hundred steps).
 """
+
 import os
 
 os.environ.setdefault('JAX_PLATFORMS', 'cpu')
@@ -58,8 +59,13 @@ def _osmesa_loadable() -> bool:
   """Whether the OSMesa library loads, by the names PyOpenGL's osmesa platform tries."""
   import ctypes
   import ctypes.util
-  for name in (ctypes.util.find_library('OSMesa'), 'libOSMesa.so', 'libOSMesa.so.8',
-               'libOSMesa.so.6'):
+
+  for name in (
+    ctypes.util.find_library('OSMesa'),
+    'libOSMesa.so',
+    'libOSMesa.so.8',
+    'libOSMesa.so.6',
+  ):
     if name:
       try:
         ctypes.CDLL(name)
@@ -81,9 +87,9 @@ def gl():
 def small_config(**sections) -> config.Config:
   """Population 8, 2 s episodes, two seeds, three generations: a test-sized run."""
   base = {
-      'evolution': {'population': 8, 'generations': 3},
-      'sim': {'episode_s': 2.0},
-      'run': {'seeds': [0, 1], 'progress': False},
+    'evolution': {'population': 8, 'generations': 3},
+    'sim': {'episode_s': 2.0},
+    'run': {'seeds': [0, 1], 'progress': False},
   }
   for k, v in sections.items():
     base[k] = {**base.get(k, {}), **v}
@@ -100,6 +106,7 @@ def memoise_compiles(mp: pytest.MonkeyPatch) -> dict:
   experiment per program (its resume hash: not generations or logging), one compile per
   batch of experiments (a run alone: of one) and generations per call. Returns the steps."""
   from mjxevo import train
+
   experiments, steps = {}, {}
   real_make, real_compile = train.make_experiment, train.compile_step
 

@@ -1,5 +1,6 @@
 """What the render tests read back from rendered output (test helpers, not the package's):
 a frame with and without the robot, and the brax system a viewer page carries."""
+
 import base64
 import json
 import re
@@ -10,8 +11,9 @@ import numpy as np
 from mjxevo.analysis import render
 
 
-def robot_pixels(xml: str, qpos: np.ndarray | None = None, width: int = 320,
-                 height: int = 240) -> tuple[np.ndarray, np.ndarray]:
+def robot_pixels(
+  xml: str, qpos: np.ndarray | None = None, width: int = 320, height: int = 240
+) -> tuple[np.ndarray, np.ndarray]:
   """(with robot, without robot) images of one pose (default the model's qpos0): what the
   robot adds to the scene (render.FrameRenderer, its geom group shown and hidden)."""
   with render.FrameRenderer(xml, width, height) as r:

@@ -1,5 +1,6 @@
 """The library's surface (mjxevo/__init__.py): compose raises instead of exiting, and the
 README's "Using mjxevo from Python" example runs as written."""
+
 import re
 import subprocess
 import sys
@@ -33,8 +34,16 @@ def test_readme_example_runs_as_written(capsys):
 
 
 def test_surface_is_named_and_resolves():
-  assert set(mjxevo.__all__) >= {'compose', 'make_experiment', 'evaluate_batch', 'Strategy',
-                                 'paper_ga', 'update_champion', 'run', 'ConfigError'}
+  assert set(mjxevo.__all__) >= {
+    'compose',
+    'make_experiment',
+    'evaluate_batch',
+    'Strategy',
+    'paper_ga',
+    'update_champion',
+    'run',
+    'ConfigError',
+  }
   for name in mjxevo.__all__:
     assert getattr(mjxevo, name) is not None, name
   with pytest.raises(AttributeError):
@@ -47,13 +56,17 @@ def test_import_loads_neither_jax_nor_mujoco():
   assert out.stdout.strip() == '[]'
 
 
-@pytest.mark.parametrize('override, message', [
+@pytest.mark.parametrize(
+  'override, message',
+  [
     ('population=1', 'evolution.population=1'),
     ('experiment=nosuch', "Could not find 'experiment/nosuch'"),
     ('evolution.nosuch=1', 'nosuch'),
-])
+  ],
+)
 def test_compose_raises_the_commands_one_line(override, message):
   from mjxevo import cli
+
   with pytest.raises(mjxevo.ConfigError) as e:
     mjxevo.compose([override])
   assert message in str(e.value) and '\n' not in str(e.value)

@@ -12,18 +12,18 @@ left-right symmetric robot symmetrically, the C engine's float64 keeps that symm
 and float32 rounding breaks it; a symmetry-broken robot travels farther. The C engine given
 noise of float32 size misses the criteria against itself (test_c_engine_under_float32_noise).
 """
-import dataclasses
 
-import mujoco.batch
+import dataclasses
 
 import jax
 import jax.numpy as jnp
 import mujoco
+import mujoco.batch
 import numpy as np
 import pytest
+from conftest import small_config
 from mujoco import mjx
 
-from conftest import small_config
 from mjxevo import evaluate, train
 from mjxevo.robots import table
 from mjxevo.sim import mjx_rollout, mujoco_cpu
@@ -33,10 +33,12 @@ REF_ITERATIONS, REF_LS_ITERATIONS = 100, 50
 
 def spearman(a, b) -> float:
   """Rank correlation from numpy ranks (ties broken by order; scipy need not be present)."""
+
   def rank(x):
     r = np.empty(len(x))
     r[np.argsort(x, kind='stable')] = np.arange(len(x))
     return r
+
   return float(np.corrcoef(rank(np.asarray(a)), rank(np.asarray(b)))[0, 1])
 
 
@@ -48,8 +50,9 @@ def reference(exp) -> mujoco_cpu.CpuSimulator:
 
 
 def make_exp(kind='modular', episode_s=5.0, **sim):
-  return train.make_experiment(small_config(controller={'kind': kind},
-                                            sim={'episode_s': episode_s, **sim}))
+  return train.make_experiment(
+    small_config(controller={'kind': kind}, sim={'episode_s': episode_s, **sim})
+  )
 
 
 def mjx_fitness(exp, genomes):
@@ -85,7 +88,9 @@ def test_physics_step_matches_c_engine_with_clamped_servos():
 def test_fwd_velocity_is_mjx_s():
   """mjx_rollout.fwd_velocity only adds a barrier before rne: MJX's results, on a moving
   robot (body turning, legs swinging)."""
-  from mujoco.mjx._src import forward as mjx_forward, smooth
+  from mujoco.mjx._src import forward as mjx_forward
+  from mujoco.mjx._src import smooth
+
   exp, m, d = _clamped_state()
   d.qvel[:6] = [0.3, -0.2, 0.1, 0.7, -0.4, 0.5]
   mx, dx = mjx.put_model(m), mjx.put_data(m, d)
@@ -95,8 +100,9 @@ def test_fwd_velocity_is_mjx_s():
   theirs = jax.jit(mjx_forward.fwd_velocity)(mx, dx)
   assert np.abs(np.asarray(theirs.qfrc_bias)).max() > 1.0  # Coriolis and gravity act
   for f in ('qfrc_bias', 'qfrc_passive', 'cvel', 'cdof_dot'):
-    np.testing.assert_allclose(getattr(ours, f), getattr(theirs, f), rtol=1e-6, atol=1e-6,
-                               err_msg=f)
+    np.testing.assert_allclose(
+      getattr(ours, f), getattr(theirs, f), rtol=1e-6, atol=1e-6, err_msg=f
+    )
 
 
 @pytest.mark.slow
@@ -192,8 +198,9 @@ def random_agreement():
 def test_hand_controller_agrees():
   exp = make_exp('hand', episode_s=10.0)
   ours = mjx_fitness(exp, np.zeros((1, 0), np.float32)).fitness[0]
-  ref = evaluate.evaluate_genomes(dataclasses.replace(exp, sim=reference(exp)),
-                                  np.zeros((1, 0), np.float32))
+  ref = evaluate.evaluate_genomes(
+    dataclasses.replace(exp, sim=reference(exp)), np.zeros((1, 0), np.float32)
+  )
   ref = ref['fitness'][0]
   assert ref > 1.0  # it walks
   assert abs(ours / ref - 1) < 0.05, (ours, ref)
@@ -211,10 +218,13 @@ def test_random_genomes_distribution_close(random_agreement):
   assert spearman(ours.fitness, ref.fitness) > 0.75
 
 
-@pytest.mark.xfail(strict=True, reason='float32 breaks the mirror symmetry that the C engine '
-                   'keeps in float64; symmetric random genomes then travel farther (measured '
-                   '5 s: ratio 1.17, Spearman 0.82). Float64 MJX passes: '
-                   'test_float64_mjx_meets_issue_criteria')
+@pytest.mark.xfail(
+  strict=True,
+  reason='float32 breaks the mirror symmetry that the C engine '
+  'keeps in float64; symmetric random genomes then travel farther (measured '
+  '5 s: ratio 1.17, Spearman 0.82). Float64 MJX passes: '
+  'test_float64_mjx_meets_issue_criteria',
+)
 def test_random_genomes_agree_issue_criteria(random_agreement):
   ours, ref = random_agreement
   assert abs(ours.fitness.mean() / ref.fitness.mean() - 1) < 0.05
@@ -309,8 +319,9 @@ def test_numpy_network_is_the_jax_network():
   for kind in ('modular', 'nonmodular'):
     exp = make_exp(kind, backend='mujoco')
     g = exp.controller.init(jax.random.PRNGKey(1), 16)
-    angles = jax.random.uniform(jax.random.PRNGKey(2), (16, exp.spec.n_legs, exp.spec.n_joints),
-                                minval=-7, maxval=7)
+    angles = jax.random.uniform(
+      jax.random.PRNGKey(2), (16, exp.spec.n_legs, exp.spec.n_joints), minval=-7, maxval=7
+    )
     params = jax.vmap(exp.controller.prepare)(g)
     want = jax.vmap(exp.controller.act, in_axes=(0, None, 0))(params, 0.0, angles)
     got = exp.sim.policy(jax.tree.map(np.asarray, params), 0.0, np.asarray(angles))
@@ -330,8 +341,9 @@ def test_cpu_divergence_scored_zero():
 
 def test_train_on_cpu_mujoco():
   """backend=mujoco: the loop's interface (compile_step, run_call, EvoState) unchanged."""
-  cfg = small_config(sim={'backend': 'mujoco', 'episode_s': 1.0},
-                     evolution={'population': 8, 'generations': 3})
+  cfg = small_config(
+    sim={'backend': 'mujoco', 'episode_s': 1.0}, evolution={'population': 8, 'generations': 3}
+  )
   exp = train.make_experiment(cfg)
   assert isinstance(exp.sim, mujoco_cpu.CpuSimulator)
   results = []
@@ -368,7 +380,9 @@ def test_one_supported_release_and_a_one_line_error_for_others(monkeypatch):
   import importlib.metadata as md
   import tomllib
   from pathlib import Path
+
   from mjxevo import sim
+
   monkeypatch.delenv('MJXEVO_ANY_MUJOCO', raising=False)
   sim.check_versions()  # the installed ones
   sim.check_versions({'mujoco': '4.1.2', 'mujoco-mjx': '4.1.0.dev3'})

@@ -2,6 +2,7 @@
 
 Benchmarks, not timed tests: no speed is asserted here.
 """
+
 import json
 import sys
 from pathlib import Path
@@ -19,8 +20,9 @@ FIELDS = ('compile_s', 'run_s', 'robot_steps_per_s', 's_per_generation')
 
 def test_quick_harness_writes_json(tmp_path, capsys):
   out = tmp_path / 'bench.json'
-  result = harness.cmd_bench(['--quick', '--sizes', '4', '--steps', '30', '--json', str(out),
-                              'controller=modular'])
+  result = harness.cmd_bench(
+    ['--quick', '--sizes', '4', '--steps', '30', '--json', str(out), 'controller=modular']
+  )
   table = capsys.readouterr().out
   data = json.loads(out.read_text())
   assert data['rows'] == json.loads(json.dumps(result['rows']))
@@ -45,8 +47,22 @@ def test_quick_harness_writes_json(tmp_path, capsys):
 def test_devices_rows_split_the_robots_and_agree_with_one_device(tmp_path, capsys):
   """--devices 2: the same robots on two virtual CPU devices, measured in a subprocess."""
   out = tmp_path / 'bench.json'
-  harness.cmd_bench(['--sizes', '4', '--steps', '30', '--devices', '2', '--no-cpu',
-                     '--repeats', '1', '--json', str(out), 'controller=modular'])
+  harness.cmd_bench(
+    [
+      '--sizes',
+      '4',
+      '--steps',
+      '30',
+      '--devices',
+      '2',
+      '--no-cpu',
+      '--repeats',
+      '1',
+      '--json',
+      str(out),
+      'controller=modular',
+    ]
+  )
   table = capsys.readouterr().out
   one, two = json.loads(out.read_text())['rows']
   assert 'devices' not in one and two['devices'] == 2
@@ -61,15 +77,23 @@ def test_devices_rows_split_the_robots_and_agree_with_one_device(tmp_path, capsy
 
 def test_devices_that_do_not_divide_the_sizes_are_refused(capsys):
   import pytest
+
   with pytest.raises(SystemExit):
     harness.parse(['--sizes', '6', '--devices', '4'])
-  assert capsys.readouterr().err.strip().splitlines()[-1].endswith(
+  assert (
+    capsys.readouterr()
+    .err.strip()
+    .splitlines()[-1]
+    .endswith(
       '--sizes 6 cannot be split evenly over --devices 4; use sizes that are multiples of '
-      'every device count')
+      'every device count'
+    )
+  )
 
 
 def _scaled_sine(x):
   import jax.numpy as jnp
+
   return jnp.sin(x) * 2.0 + 1.0  # one elementwise fusion on every backend
 
 
@@ -81,12 +105,15 @@ def test_profile_names_each_fusion_s_source_line():
   import jax.numpy as jnp
 
   from benchmarks import profile_step
+
   x = jnp.ones((64,))
   text = jax.jit(lambda x: _scaled_sine(x) * x).lower(x).compile().as_text()
   sources = profile_step.hlo_sources(text)
   line = inspect.getsourcelines(_scaled_sine)[1] + 2
   assert sources and all('.' not in name for name in sources)  # as a profile names kernels
-  assert any(f'test_bench.py:{line} _scaled_sine' in s for v in sources.values() for s in v), sources
+  assert any(f'test_bench.py:{line} _scaled_sine' in s for v in sources.values() for s in v), (
+    sources
+  )
   assert profile_step._stage([]) == '(no fusion: library call or copy)'
   assert profile_step._stage(['math.py:1 f [smooth.py:96 kinematics]']) == 'smooth.py:96 kinematics'
 
@@ -96,9 +123,26 @@ def test_strategy_comparison_runs_resumes_and_tables(tmp_path, capsys):
   to generation 2 across two calls (the first stopped by its budget after one call), one
   table row and one figure curve each."""
   from benchmarks import strategies
-  args = ['--out', str(tmp_path), '--seeds', '2', '--robust-starts', '0', '--experiments',
-          'flat', '--controllers', 'modular', '--strategies', 'paper,openes', 'population=4',
-          'generations=2', 'sim.episode_s=0.2', 'sim.backend=mujoco', 'sim.threads=1']
+
+  args = [
+    '--out',
+    str(tmp_path),
+    '--seeds',
+    '2',
+    '--robust-starts',
+    '0',
+    '--experiments',
+    'flat',
+    '--controllers',
+    'modular',
+    '--strategies',
+    'paper,openes',
+    'population=4',
+    'generations=2',
+    'sim.episode_s=0.2',
+    'sim.backend=mujoco',
+    'sim.threads=1',
+  ]
   assert strategies.targets(500) == [25, 50, 100, 250, 500] and strategies.targets(2) == [2]
   assert strategies.main([*args, '--budget-s', '0.001']) == 0
   assert 'stopped' in capsys.readouterr().out
@@ -109,7 +153,9 @@ def test_strategy_comparison_runs_resumes_and_tables(tmp_path, capsys):
   doc = json.loads((tmp_path / 'strategies.json').read_text())
   rows = doc['runs']
   assert [(r['strategy'], r['generation'], r['generations']) for r in rows] == [
-      ('paper', 2, 2), ('openes', 2, 2)]
+    ('paper', 2, 2),
+    ('openes', 2, 2),
+  ]
   assert all(len(r['saved']) == 2 and min(r['saved']) > 0 for r in rows)
   md = (tmp_path / 'strategies.md').read_text()
   assert '| flat | modular | GA (§4.1) | 2/2 | 4 × 0.2 s | 2 |' in md and '| OpenES |' in md

@@ -3,13 +3,13 @@ and every damaged or unwritable file refused in one line with earlier results in
 
 No simulation here: states are small random EvoStates; runs are in test_resume.py.
 """
+
 import collections
 import errno
 import json
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import jax
 import jax.numpy as jnp
@@ -31,18 +31,24 @@ def make_state(seed: int = 0, genome: int = GENOME, typed_keys: bool = False) ->
   if typed_keys:
     keys = jax.random.wrap_key_data(keys)
   return EvoState(
-      key=keys,
-      population=jnp.asarray(rng.standard_normal((SEEDS, POP, genome)), jnp.float32),
-      generation=jnp.full((SEEDS,), seed, jnp.int32),
-      champion=jnp.asarray(rng.standard_normal((SEEDS, genome)), jnp.float32),
-      champion_fitness=jnp.asarray(rng.random(SEEDS), jnp.float32),
-      champion_lane=jnp.asarray(rng.integers(0, POP, SEEDS), jnp.int32))
+    key=keys,
+    population=jnp.asarray(rng.standard_normal((SEEDS, POP, genome)), jnp.float32),
+    generation=jnp.full((SEEDS,), seed, jnp.int32),
+    champion=jnp.asarray(rng.standard_normal((SEEDS, genome)), jnp.float32),
+    champion_fitness=jnp.asarray(rng.random(SEEDS), jnp.float32),
+    champion_lane=jnp.asarray(rng.integers(0, POP, SEEDS), jnp.int32),
+  )
 
 
 def save(run_dir, gen, state=None, keep=3, metrics=None):
-  return checkpoint.save(run_dir, make_state(gen) if state is None else state, generation=gen,
-                         config_doc=DOC, keep=keep,
-                         metrics=metrics or {'lines': gen, 'bytes': 10 * gen, 'sha256': 'x'})
+  return checkpoint.save(
+    run_dir,
+    make_state(gen) if state is None else state,
+    generation=gen,
+    config_doc=DOC,
+    keep=keep,
+    metrics=metrics or {'lines': gen, 'bytes': 10 * gen, 'sha256': 'x'},
+  )
 
 
 def assert_same(a: EvoState, b: EvoState):
@@ -73,8 +79,14 @@ def test_round_trip_is_bit_exact(tmp_path, typed_keys):
   assert ck.meta['run']['results_hash'] == CFG.results_hash()
   out = checkpoint.restore(ck, make_state(0, typed_keys=typed_keys))
   assert_same(out, state)
-  assert set(ck.meta['arrays']) == {'key', 'population', 'generation', 'champion',
-                                    'champion_fitness', 'champion_lane'}
+  assert set(ck.meta['arrays']) == {
+    'key',
+    'population',
+    'generation',
+    'champion',
+    'champion_fitness',
+    'champion_lane',
+  }
 
 
 # The run state before EvoState.champion_lane: what checkpoints written then hold.
@@ -95,8 +107,10 @@ def test_checkpoint_from_before_champion_lanes_resumes_with_lane_0(tmp_path):
   save(tmp_path, 8, collections.namedtuple('EvoState', EvoState._fields[:2])(*state[:2]))
   with pytest.raises(RunError) as e:
     checkpoint.restore(checkpoint.latest(tmp_path), make_state(0))
-  assert ('holds key, population; this mjxevo needs key, population, generation, champion, '
-          'champion_fitness, champion_lane (another version?)') in one_line(e)
+  assert (
+    'holds key, population; this mjxevo needs key, population, generation, champion, '
+    'champion_fitness, champion_lane (another version?)'
+  ) in one_line(e)
   assert path.is_dir()
 
 
@@ -123,13 +137,18 @@ def test_half_written_checkpoints_are_never_taken(tmp_path):
   assert os.listdir(root) == ['gen_00000004']
 
 
-@pytest.mark.parametrize('damage, needle', [
+@pytest.mark.parametrize(
+  'damage, needle',
+  [
     (lambda p: (p / 'COMMITTED').unlink(), 'incomplete (no COMMITTED)'),
     (lambda p: (p / 'state.npz').unlink(), 'incomplete (no state.npz)'),
     (lambda p: (p / 'meta.json').write_text('{}'), 'does not match its COMMITTED'),
-    (lambda p: (p / 'state.npz').write_bytes((p / 'state.npz').read_bytes()[:200]),
-     'state.npz unreadable'),
-])
+    (
+      lambda p: (p / 'state.npz').write_bytes((p / 'state.npz').read_bytes()[:200]),
+      'state.npz unreadable',
+    ),
+  ],
+)
 def test_damaged_checkpoint_is_refused_in_one_line(tmp_path, damage, needle):
   save(tmp_path, 2)
   path = save(tmp_path, 4)
@@ -162,6 +181,7 @@ def test_incompatible_checkpoint_format_and_genome_size(tmp_path):
   data = json.dumps(meta).encode()
   (path / 'meta.json').write_bytes(data)
   import hashlib
+
   (path / 'COMMITTED').write_text(hashlib.sha256(data).hexdigest())
   with pytest.raises(RunError) as e:
     checkpoint.latest(tmp_path)
@@ -279,7 +299,7 @@ def test_champions_missing_truncated_foreign_or_wrong_size(tmp_path):
   with pytest.raises(RunError) as e:
     runio.load_champions(tmp_path, genome_size=5)
   assert 'genomes of shape (2, 3), the config needs (seeds, 5)' in one_line(e)
-  (tmp_path / 'champions.npz').write_bytes(good[:len(good) // 2])
+  (tmp_path / 'champions.npz').write_bytes(good[: len(good) // 2])
   with pytest.raises(RunError) as e:
     runio.load_champions(tmp_path)
   assert 'corrupt or truncated' in one_line(e)
@@ -352,10 +372,12 @@ def test_eval_of_a_corrupt_champions_file_is_one_line(tmp_path, capsys, monkeypa
 
 
 def test_crash_point_kills_at_the_named_hit(tmp_path):
-  code = ('from mjxevo import runio\n'
-          'for i in range(3):\n'
-          '  print(i, flush=True)\n'
-          '  runio.crash_point("here")\n')
+  code = (
+    'from mjxevo import runio\n'
+    'for i in range(3):\n'
+    '  print(i, flush=True)\n'
+    '  runio.crash_point("here")\n'
+  )
   env = {**os.environ, 'MJXEVO_CRASH_AT': 'here@2'}
   p = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True)
   assert p.returncode == -9 and p.stdout.split() == ['0', '1']
@@ -364,11 +386,14 @@ def test_crash_point_kills_at_the_named_hit(tmp_path):
   assert p.returncode == 0 and p.stdout.split() == ['0', '1', '2']
 
 
-@pytest.mark.parametrize('section, key, today, then', [
+@pytest.mark.parametrize(
+  'section, key, today, then',
+  [
     ('sim', 'linesearch', 'exact', 'mjx'),  # MJX's own solver (NOTES.md §2c)
     ('sim', 'broadphase', 'walls', 'mjx'),  # MJX's sort over every wall segment
     ('terrain', 'contacts_per_leg', 2, 6),  # 32 contact slots for the quadruped (§2e)
-])
+  ],
+)
 def test_config_written_before_a_key_keeps_what_it_ran(tmp_path, section, key, today, then):
   """A config.json from before a physics key existed ran as runio.SETTINGS_BEFORE_KEY says:
   read back it says so (resume and eval then step the physics it was trained on), not

@@ -1,5 +1,6 @@
 """The command line a user meets: --help for every command, one clear line and exit status 2
 for a mistake, progress bars that suit both a terminal and a log file."""
+
 import io
 import json
 import subprocess
@@ -9,18 +10,22 @@ import pytest
 
 
 def mjxevo(*args, timeout=120):
-  return subprocess.run([sys.executable, '-m', 'mjxevo.cli', *args], capture_output=True,
-                        text=True, timeout=timeout)
+  return subprocess.run(
+    [sys.executable, '-m', 'mjxevo.cli', *args], capture_output=True, text=True, timeout=timeout
+  )
 
 
-@pytest.mark.parametrize('override, words', [
+@pytest.mark.parametrize(
+  'override, words',
+  [
     ('robot.legs=5', ['robot.legs=5', 'even']),
     ('evolution.population=-3', ['evolution.population=-3', 'allowed']),
     ('sim.solver=magic', ['sim.solver', "'newton'"]),
     ('controller=banana', ['controller/banana']),
     ('robot.nolegs=1', ['robot.nolegs']),
     ('seeds=[0,0]', ['run.seeds', 'distinct']),
-])
+  ],
+)
 def test_bad_value_gives_one_line_and_exit_2(override, words):
   r = mjxevo('train', override)
   assert r.returncode == 2, r.stderr
@@ -43,8 +48,17 @@ def test_unknown_command_and_missing_run_folder(tmp_path):
 
 def test_train_then_eval_json(tmp_path):
   run = tmp_path / 'run'  # in 2 chunks, which eval takes from the run's config
-  r = mjxevo('train', 'generations=2', 'population=4', 'sim.episode_s=0.5', 'seeds=[3]',
-             'run.eval_chunks=2', 'run.progress=false', f'hydra.run.dir={run}', timeout=300)
+  r = mjxevo(
+    'train',
+    'generations=2',
+    'population=4',
+    'sim.episode_s=0.5',
+    'seeds=[3]',
+    'run.eval_chunks=2',
+    'run.progress=false',
+    f'hydra.run.dir={run}',
+    timeout=300,
+  )
   assert r.returncode == 0, r.stderr
   r = mjxevo('eval', str(run), '--json', timeout=300)
   assert r.returncode == 0, r.stderr
@@ -59,6 +73,7 @@ def test_train_then_eval_json(tmp_path):
 def _help(capsys, *argv):
   """(exit status, stdout, stderr) of cli.main(argv), in this process."""
   from mjxevo import cli
+
   try:
     cli.main(list(argv))
     code = 0
@@ -68,12 +83,12 @@ def _help(capsys, *argv):
   return code, out, err
 
 
-COMMANDS = ['train', 'resume', 'eval', 'gait', 'render', 'report', 'study', 'study-report',
-            'bench']
+COMMANDS = ['train', 'resume', 'eval', 'gait', 'render', 'report', 'study', 'study-report', 'bench']
 
 
 def test_the_commands_listed_here_are_all_of_them():
   from mjxevo import cli
+
   assert sorted(cli.COMMANDS) == sorted(COMMANDS)
 
 
@@ -103,7 +118,9 @@ def test_help_exits_0_from_the_shell():
   assert r.returncode == 0 and 'mjxevo COMMAND --help' in r.stdout
 
 
-@pytest.mark.parametrize('argv, message', [
+@pytest.mark.parametrize(
+  'argv, message',
+  [
     (['eval', '--bogus'], 'eval: unrecognized arguments: --bogus'),
     (['eval', '{run}', 'population=4'], 'eval RUN_DIR takes no overrides'),
     (['eval', '{missing}', '--json'], 'missing: no such run folder'),
@@ -113,7 +130,8 @@ def test_help_exits_0_from_the_shell():
     (['resume', '{run}', '--bogus'], 'resume: unrecognized arguments: --bogus'),
     (['resume', '{missing}', 'generations=5'], 'missing: no such run folder'),
     (['resume', '{run}'], 'not a run folder (no config.json, no .hydra/overrides.yaml)'),
-])
+  ],
+)
 def test_eval_and_resume_mistakes_are_one_line(tmp_path, capsys, argv, message):
   argv = [a.format(run=tmp_path, missing=tmp_path / 'missing') for a in argv]
   code, out, err = _help(capsys, *argv)
@@ -140,6 +158,7 @@ class _Terminal(io.StringIO):
 
 def test_progress_in_a_log_is_a_whole_line_every_interval(monkeypatch):
   from mjxevo import progress
+
   clock = _Clock()
   monkeypatch.setattr(progress.time, 'monotonic', clock)
   log = io.StringIO()
@@ -160,6 +179,7 @@ def test_progress_in_a_log_is_a_whole_line_every_interval(monkeypatch):
 
 def test_progress_shorter_than_the_interval_writes_its_last_line_only():
   from mjxevo import progress
+
   log = io.StringIO()
   for _ in progress.bar(range(600), desc='render seed 1', unit='frame', stream=log):
     pass
@@ -175,7 +195,9 @@ def test_progress_shorter_than_the_interval_writes_its_last_line_only():
 
 def test_progress_on_a_terminal_is_tqdms_bar_and_disabled_is_silent():
   from tqdm import tqdm
+
   from mjxevo import progress
+
   term = _Terminal()
   bar = progress.bar(total=5, unit='gen', stream=term)
   assert isinstance(bar, tqdm)
@@ -191,6 +213,7 @@ def test_progress_on_a_terminal_is_tqdms_bar_and_disabled_is_silent():
 def test_the_packages_bars_are_made_by_the_progress_helper(monkeypatch):
   from mjxevo import config, loop, progress
   from mjxevo.analysis import record
+
   monkeypatch.setattr(sys, 'stderr', io.StringIO())
   cfg = config.from_dict({})
   assert isinstance(loop._progress(cfg, 10, 2), progress.LogBar)

@@ -7,6 +7,7 @@ change of speed gets its joint kicked to ~160 rad/s in a step, past sim.diverge_
 while one that asks for little stays stable; about 10 random robots in 16 diverge. A slow
 test drives every robot past the limits (kv 10^6).
 """
+
 import json
 import math
 
@@ -18,12 +19,16 @@ from mujoco import mjx
 
 from mjxevo import config, loop, runio, train
 
-UNSTABLE = config.from_dict({
-    'population': 16, 'generations': 3, 'seeds': [0, 1],
+UNSTABLE = config.from_dict(
+  {
+    'population': 16,
+    'generations': 3,
+    'seeds': [0, 1],
     'robot': {'servo_kv': 200.0, 'torque_limit': 200.0},
     'sim': {'episode_s': 1.0},
     'run': {'generations_per_call': 3, 'progress': False},
-})
+  }
+)
 
 
 @pytest.fixture(scope='module')
@@ -36,8 +41,7 @@ def unstable_run(tmp_path_factory):
     # The initial state's forward pass, jitted: 12 s instead of ~40 s eagerly (reported).
     mp.setattr(mjx, 'forward', jax.jit(mjx.forward))
     mp.setattr(train, 'make_experiment', lambda cfg: built.append(real_make(cfg)) or built[-1])
-    mp.setattr(train, 'compile_step',
-               lambda *a: compiled.append(real_compile(*a)) or compiled[-1])
+    mp.setattr(train, 'compile_step', lambda *a: compiled.append(real_compile(*a)) or compiled[-1])
     summary = loop.run(UNSTABLE, run_dir, log=lambda *_: None)
   return run_dir, summary, built[0], compiled[0][0]
 
@@ -45,8 +49,7 @@ def unstable_run(tmp_path_factory):
 def test_run_completes_with_finite_metrics_and_counts_divergence(unstable_run):
   run_dir, summary, _, _ = unstable_run
   rows = runio.read_metrics(run_dir)
-  assert [(r['generation'], r['seed']) for r in rows] == [(g, s) for g in range(3)
-                                                          for s in (0, 1)]
+  assert [(r['generation'], r['seed']) for r in rows] == [(g, s) for g in range(3) for s in (0, 1)]
   for r in rows:
     for k in ('best', 'mean', 'std', 'champion'):
       assert math.isfinite(r[k]), (k, r)
@@ -67,7 +70,8 @@ def test_champion_is_never_a_diverged_robot(unstable_run):
   # of a batch (a lane has differed by 1 ulp), and best is the max over lanes.
   pop = UNSTABLE.evolution.population
   state = train.init_states(exp)._replace(
-      population=jnp.asarray(np.repeat(champs['genomes'][:, None], pop, axis=1)))
+    population=jnp.asarray(np.repeat(champs['genomes'][:, None], pop, axis=1))
+  )
   m = train.run_call(step, (state,)).metrics[0]  # the loop's step: a batch of one
   assert np.all(m['diverged'][:, 0] == 0)
   np.testing.assert_allclose(m['best'][:, 0], champs['fitness'], rtol=1e-6)
@@ -79,11 +83,18 @@ def test_every_robot_nan_still_completes(tmp_path):
   """kv 10^6: every robot blows up within its first steps; all are scored 0, nothing NaN.
   A diverged robot is never the champion, so no seed has one: null in metrics.jsonl (strict
   JSON, no -Infinity) and in the summary."""
-  cfg = config.from_dict({**UNSTABLE.to_dict(), 'robot': {'servo_kv': 1e6, 'torque_limit': 1e6},
-                          'evolution': {'population': 4, 'generations': 2}})
+  cfg = config.from_dict(
+    {
+      **UNSTABLE.to_dict(),
+      'robot': {'servo_kv': 1e6, 'torque_limit': 1e6},
+      'evolution': {'population': 4, 'generations': 2},
+    }
+  )
   summary = loop.run(cfg, tmp_path / 'run', log=lambda *_: None)
+
   def strict(token):
     raise AssertionError(f'metrics.jsonl holds {token}, which is not JSON')
+
   lines = (tmp_path / 'run' / 'metrics.jsonl').read_text().splitlines()
   rows = [json.loads(line, parse_constant=strict) for line in lines]
   assert rows == runio.read_metrics(tmp_path / 'run') and len(rows) == 4

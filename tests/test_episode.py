@@ -1,5 +1,6 @@
 """The episode spec (mjxevo.sim.episode): what physics knows of a run, and the one
 divergence rule both simulators apply."""
+
 import ast
 import dataclasses
 from pathlib import Path
@@ -7,8 +8,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-
 from conftest import small_config
+
 from mjxevo import config, fitness
 from mjxevo.sim import episode, solver
 
@@ -16,13 +17,31 @@ SIM = Path(episode.__file__).parent
 
 
 def test_from_config_takes_the_sim_section_and_its_fitness():
-  cfg = small_config(sim={'episode_s': 0.5, 'dt': 0.005, 'fitness': 'max', 'diverge_speed': 50.0,
-                          'linsolve': 'block2', 'broadphase': 'mjx', 'unroll': 2, 'threads': 3})
+  cfg = small_config(
+    sim={
+      'episode_s': 0.5,
+      'dt': 0.005,
+      'fitness': 'max',
+      'diverge_speed': 50.0,
+      'linsolve': 'block2',
+      'broadphase': 'mjx',
+      'unroll': 2,
+      'threads': 3,
+    }
+  )
   spec = episode.EpisodeSpec.from_config(cfg)
   assert spec == episode.EpisodeSpec(
-      steps=100, dt=0.005, fitness=fitness.FITNESSES['max'], diverge_speed=50.0,
-      diverge_height=10.0, linesearch='exact', linsolve='block2', broadphase='mjx', unroll=2,
-      threads=3)
+    steps=100,
+    dt=0.005,
+    fitness=fitness.FITNESSES['max'],
+    diverge_speed=50.0,
+    diverge_height=10.0,
+    linesearch='exact',
+    linsolve='block2',
+    broadphase='mjx',
+    unroll=2,
+    threads=3,
+  )
   assert isinstance(spec.fitness, fitness.ChebyshevMax)
   assert hash(spec) == hash(dataclasses.replace(spec))  # frozen: a static constant of a jit
 
@@ -31,9 +50,13 @@ def test_sim_does_not_import_the_config():
   """Physics takes an EpisodeSpec, never the application's Config (issue 20)."""
   for path in sorted(SIM.glob('*.py')):
     for node in ast.walk(ast.parse(path.read_text())):
-      names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-               [node.module or ''] + [f'{node.module}.{a.name}' for a in node.names]
-               if isinstance(node, ast.ImportFrom) else [])
+      names = (
+        [a.name for a in node.names]
+        if isinstance(node, ast.Import)
+        else [node.module or ''] + [f'{node.module}.{a.name}' for a in node.names]
+        if isinstance(node, ast.ImportFrom)
+        else []
+      )
       assert not any(n.startswith('mjxevo.config') for n in names), (path.name, names)
 
 
@@ -43,8 +66,10 @@ def test_linsolve_methods_are_the_configs_less_auto():
 
 # A batch of five states, nq = 4 (x, y, z, a joint), nv = 3: healthy, NaN, too fast, too high,
 # at exactly the speed limit (not below it: diverged).
-QPOS = np.array([[0, 0, 0.5, 1], [0, np.nan, 0.5, 1], [0, 0, 0.5, 1], [0, 0, -10.5, 1],
-                 [0, 0, 0.5, 1]], np.float64)
+QPOS = np.array(
+  [[0, 0, 0.5, 1], [0, np.nan, 0.5, 1], [0, 0, 0.5, 1], [0, 0, -10.5, 1], [0, 0, 0.5, 1]],
+  np.float64,
+)
 QVEL = np.array([[1, -2, 3], [0, 0, 0], [0, -101, 0], [0, 0, 0], [0, 0, 100]], np.float64)
 HEALTHY = [True, False, False, False, False]
 

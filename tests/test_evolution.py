@@ -1,4 +1,5 @@
 """Selection and mutation (§4.1): statistics with fixed keys."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -43,7 +44,7 @@ def test_mutation_probability_and_sigma(mutated):
     hits = changed[rows][:, TYPES == k]
     # ... perturb each parameter of type k with p = 0.5, conditioned on at least one hit.
     m = (TYPES == k).sum()
-    p_cond = 0.5 / (1 - 0.5 ** m)
+    p_cond = 0.5 / (1 - 0.5**m)
     assert abs(hits.mean() - p_cond) < 0.02
   d = delta[changed]
   assert abs(d.std() - 0.2) < 0.005 and abs(d.mean()) < 0.005
@@ -62,8 +63,9 @@ def test_tournament_selection_probabilities():
 def test_elitism_keeps_the_best_unchanged():
   pop = jax.random.normal(jax.random.PRNGKey(2), (16, TYPES.size))
   fit = jax.random.uniform(jax.random.PRNGKey(3), (16,))
-  nxt = evolution.next_population(jax.random.PRNGKey(4), pop, fit, jnp.asarray(TYPES), PARAMS,
-                                  tournament_size=2, elitism=1)
+  nxt = evolution.next_population(
+    jax.random.PRNGKey(4), pop, fit, jnp.asarray(TYPES), PARAMS, tournament_size=2, elitism=1
+  )
   assert nxt.shape == pop.shape
   np.testing.assert_array_equal(nxt[0], pop[int(jnp.argmax(fit))])
   # Every offspring descends from a parent by one typed mutation: it differs from some
@@ -85,6 +87,7 @@ def test_layout_types_match_the_module_used_here():
   from mjxevo import symmetry
   from mjxevo.config import CellSystemConfig
   from mjxevo.robots.table import leg_names
+
   system = symmetry.from_config(CellSystemConfig(), leg_names(4))
   lay = networks.make_layout(system, leg_names(4), 1, 2, True)
   np.testing.assert_array_equal(np.sort(lay.param_types()), np.sort(TYPES))

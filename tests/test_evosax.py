@@ -4,6 +4,7 @@ The runs step their episodes on CPU MuJoCo (sim.backend=mujoco): nothing to comp
 strategy's generation, so every strategy trains, checkpoints and resumes in seconds; the
 strategy's code is the same jitted function on either backend.
 """
+
 import dataclasses
 import json
 import shutil
@@ -16,19 +17,28 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import memoise_compiles
+from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint
 
 from mjxevo import checkpoint, cli, config, loop, networks, runio, symmetry, train
 from mjxevo.config import CellSystemConfig, ConfigError
 from mjxevo.robots.table import leg_names
 from mjxevo.strategies import evosax as es_lib
-from conftest import memoise_compiles
-from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint
 
 NAMES = es_lib.NAMES
 QUIET = dict(log=lambda *a, **k: None)
-SMALL = ['population=8', 'generations=4', 'seeds=[0,1]', 'sim.episode_s=0.5',
-         'sim.backend=mujoco', 'sim.threads=1', 'run.generations_per_call=2',
-         'run.checkpoint_every=2', 'run.keep_checkpoints=2', 'run.progress=false']
+SMALL = [
+  'population=8',
+  'generations=4',
+  'seeds=[0,1]',
+  'sim.episode_s=0.5',
+  'sim.backend=mujoco',
+  'sim.threads=1',
+  'run.generations_per_call=2',
+  'run.checkpoint_every=2',
+  'run.keep_checkpoints=2',
+  'run.progress=false',
+]
 
 
 def compose(name, *extra):
@@ -105,8 +115,9 @@ def test_strategy_maximises_the_fitness_jitted_in_a_scan(layout, name):
     return strat.tell(state, genomes, fit, jnp.zeros(16, bool)), jnp.max(fit)
 
   start = strat.init(jax.random.PRNGKey(1), 16)
-  end, best = jax.jit(lambda s: jax.lax.scan(generation, s, jax.random.split(
-      jax.random.PRNGKey(2), 40)))(start)
+  end, best = jax.jit(
+    lambda s: jax.lax.scan(generation, s, jax.random.split(jax.random.PRNGKey(2), 40))
+  )(start)
   before = float(jnp.linalg.norm(start.mean - TARGET))
   after = float(jnp.linalg.norm(end.mean - TARGET))
   assert after < 0.6 * before, (before, after)
@@ -157,8 +168,7 @@ def test_each_strategy_trains_and_its_state_evolves(references, name):
   cfg = runio.read_config(run_dir)
   assert cfg.evolution.strategy == name and cfg.evolution.population == 8
   rows = runio.read_metrics(run_dir)
-  assert [(r['generation'], r['seed']) for r in rows] == [(g, s) for g in range(4)
-                                                          for s in (0, 1)]
+  assert [(r['generation'], r['seed']) for r in rows] == [(g, s) for g in range(4) for s in (0, 1)]
   assert all(np.isfinite(r['best']) and r['best'] > 0 and r['std'] > 0 for r in rows)
   for s in (0, 1):  # the champion is the best seen so far
     best = np.maximum.accumulate([r['best'] for r in rows if r['seed'] == s])
@@ -228,9 +238,18 @@ def test_a_run_of_one_strategy_does_not_resume_as_another(references, tmp_path):
     assert '\n' not in msg and 'config differs in evolution.strategy' in msg, msg
 
 
-CPU_ARGS = ['population=6', 'generations=6', 'seeds=[0,1]', 'sim.episode_s=0.5',
-            'sim.backend=mujoco', 'sim.threads=1', 'run.generations_per_call=2',
-            'run.checkpoint_every=2', 'run.keep_checkpoints=2', 'run.progress=false']
+CPU_ARGS = [
+  'population=6',
+  'generations=6',
+  'seeds=[0,1]',
+  'sim.episode_s=0.5',
+  'sim.backend=mujoco',
+  'sim.threads=1',
+  'run.generations_per_call=2',
+  'run.checkpoint_every=2',
+  'run.keep_checkpoints=2',
+  'run.progress=false',
+]
 
 
 @pytest.mark.parametrize('name', [pytest.param('openes', marks=pytest.mark.slow), 'cma_es'])
@@ -242,19 +261,27 @@ def test_cli_train_sigkill_resume_equals_uninterrupted(shared_compiles, tmp_path
   run_dir = tmp_path / 'run'
   assert kill_after_first_checkpoint(run_dir, args=args) == -signal.SIGKILL
   assert len(runio.read_metrics(run_dir)) < 12
-  p = subprocess.run([*MJXEVO, 'resume', str(run_dir)], env=env(), capture_output=True,
-                     text=True, timeout=300, cwd=Path(__file__).parent.parent)
+  p = subprocess.run(
+    [*MJXEVO, 'resume', str(run_dir)],
+    env=env(),
+    capture_output=True,
+    text=True,
+    timeout=300,
+    cwd=Path(__file__).parent.parent,
+  )
   assert p.returncode == 0, p.stderr
   assert 'resuming at generation' in p.stdout
   assert_same_run(tmp_path / 'reference', run_dir)
 
 
 def test_bad_strategy_names_and_settings_are_one_line(capsys, monkeypatch, tmp_path):
-  for overrides, key in ((['evolution=nes'], 'evolution'),
-                         (['evolution.strategy=nes'], 'evolution.strategy'),
-                         (['evolution=openes', 'population=7'], 'evolution.population'),
-                         (['evolution=cma_es', 'evolution.sigma=0'], 'evolution.sigma'),
-                         (['evolution=pgpe', 'evolution.lr=-1'], 'evolution.lr')):
+  for overrides, key in (
+    (['evolution=nes'], 'evolution'),
+    (['evolution.strategy=nes'], 'evolution.strategy'),
+    (['evolution=openes', 'population=7'], 'evolution.population'),
+    (['evolution=cma_es', 'evolution.sigma=0'], 'evolution.sigma'),
+    (['evolution=pgpe', 'evolution.lr=-1'], 'evolution.lr'),
+  ):
     with pytest.raises(ConfigError) as e:
       cli.compose_config(overrides)
     msg = str(e.value)
@@ -271,8 +298,10 @@ def test_bad_strategy_names_and_settings_are_one_line(capsys, monkeypatch, tmp_p
 
 def test_report_of_an_evosax_run_names_its_strategy(references, tmp_path):
   from mjxevo.analysis import report
-  index = report.build([references['cma_es']], tmp_path / 'report', hand=None, videos='none',
-                       progress=False)
+
+  index = report.build(
+    [references['cma_es']], tmp_path / 'report', hand=None, videos='none', progress=False
+  )
   md = (index.parent / 'index.md').read_text()
   assert '| strategy |' in md.splitlines()[4] and '| cma_es |' in md
   assert 'cma_es' in index.read_text()
@@ -285,7 +314,7 @@ def test_report_of_an_evosax_run_names_its_strategy(references, tmp_path):
 
 # ---------------------------------------------------------------------------- sharding
 
-SHARDED = r'''
+SHARDED = r"""
 import json, sys
 import numpy as np
 from mjxevo import checkpoint, cli, loop
@@ -305,7 +334,7 @@ for name, tag, seeds, devices, shard in (
   with np.load(ck.path / 'state.npz') as z:
     out[f'{name}-{tag}'] = {k: z[k].tolist() for k in z.files}
 print(json.dumps(out))
-'''
+"""
 
 
 def test_sharded_runs_equal_the_single_device_run(tmp_path):
@@ -319,12 +348,21 @@ def test_sharded_runs_equal_the_single_device_run(tmp_path):
   std, alike for every seed, is also where XLA replicated an output that went in sharded
   (train._advance_on holds the layout)."""
   from test_distributed import ONE_THREAD
+
   e = {**env(), 'XLA_FLAGS': f'--xla_force_host_platform_device_count=2 {ONE_THREAD}'}
-  r = subprocess.run([sys.executable, '-c', SHARDED, str(tmp_path)], env=e, text=True,
-                     capture_output=True, timeout=600, cwd=Path(__file__).parent.parent)
+  r = subprocess.run(
+    [sys.executable, '-c', SHARDED, str(tmp_path)],
+    env=e,
+    text=True,
+    capture_output=True,
+    timeout=600,
+    cwd=Path(__file__).parent.parent,
+  )
   assert r.returncode == 0, r.stderr[-3000:]
-  out = {k: {n: np.asarray(v) for n, v in d.items()}
-         for k, d in json.loads(r.stdout.strip().splitlines()[-1]).items()}
+  out = {
+    k: {n: np.asarray(v) for n, v in d.items()}
+    for k, d in json.loads(r.stdout.strip().splitlines()[-1]).items()
+  }
   one = out['cma_es-one']
   assert 'strategy.C' in one and one['strategy.generation_counter'].tolist() == [3, 3]
   for where in ('seeds', 'population'):
@@ -339,7 +377,7 @@ def test_sharded_runs_equal_the_single_device_run(tmp_path):
       np.testing.assert_array_equal(sharded[k][s], alone[k][0], err_msg=f'seed {s} {k}')
 
 
-MJX_SHARDED = r'''
+MJX_SHARDED = r"""
 import json, sys
 sys.path.insert(0, {tests!r})
 import numpy as np
@@ -364,7 +402,7 @@ for mode in ('single:2', 'seeds', 'population'):
   for k in ('mean', 'std', 'C'):
     out[mode][k] = np.asarray(getattr(r.state.strategy, k)).tolist()
 print(json.dumps(out))
-'''
+"""
 
 
 @pytest.mark.slow
@@ -374,15 +412,23 @@ def test_mjx_sharded_cma_es_run_equals_the_chunked_single_device_run():
   one call; each device evaluates only its own robots (a replicated evaluation would round
   otherwise: train._advance_on)."""
   from test_distributed import ONE_THREAD
+
   e = {**env(), 'XLA_FLAGS': f'--xla_force_host_platform_device_count=2 {ONE_THREAD}'}
   code = MJX_SHARDED.format(tests=str(Path(__file__).parent))
-  r = subprocess.run([sys.executable, '-c', code], env=e, text=True, capture_output=True,
-                     timeout=900, cwd=Path(__file__).parent.parent)
+  r = subprocess.run(
+    [sys.executable, '-c', code],
+    env=e,
+    text=True,
+    capture_output=True,
+    timeout=900,
+    cwd=Path(__file__).parent.parent,
+  )
   assert r.returncode == 0, r.stderr[-3000:]
   out = json.loads(r.stdout.strip().splitlines()[-1])
   one = out['single:2']
   assert np.all(np.asarray(one['best']) > 0)
   for where in ('seeds', 'population'):
     for k in one:
-      np.testing.assert_array_equal(np.asarray(out[where][k]), np.asarray(one[k]),
-                                    err_msg=f'{where} {k}')
+      np.testing.assert_array_equal(
+        np.asarray(out[where][k]), np.asarray(one[k]), err_msg=f'{where} {k}'
+      )

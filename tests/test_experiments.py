@@ -4,6 +4,7 @@ networks, and the hand-designed controllers (§3.2, §4.3–4.5) that calibrate 
 The 60 s hand-designed episodes run on CPU MuJoCo (``sim.backend=mujoco``), a few seconds
 each; the MJX path is checked on short episodes here and at full length under ``slow``.
 """
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -17,18 +18,18 @@ from mjxevo.sim import mjx_rollout, mujoco_cpu
 EXPERIMENTS = ('flat', 'bumps', 'hexapod', 'universal')
 # experiment → (legs, hip, terrain, cell system, hand pattern, hand period)
 EXPECTED = {
-    'flat': (4, 'hinge', 'flat', 'quadruped', 'trot', 1.5),
-    'bumps': (4, 'hinge', 'bumps', 'quadruped', 'trot', 1.5),
-    'hexapod': (6, 'hinge', 'flat', 'hexapod', 'tripod', 1.5),
-    'universal': (4, 'universal', 'flat', 'quadruped', 'trot', 1.0),
+  'flat': (4, 'hinge', 'flat', 'quadruped', 'trot', 1.5),
+  'bumps': (4, 'hinge', 'bumps', 'quadruped', 'trot', 1.5),
+  'hexapod': (6, 'hinge', 'flat', 'hexapod', 'tripod', 1.5),
+  'universal': (4, 'universal', 'flat', 'quadruped', 'trot', 1.0),
 }
 # Modular / non-modular genome sizes: per output 2 hidden × (inputs + bias + slope) + 2
 # out-weights + bias + slope (Figure 5), one output per joint; non-modular has C modules.
 GENOME_SIZES = {
-    'flat': (16, 64),  # 4 inputs
-    'bumps': (16, 64),
-    'hexapod': (20, 120),  # 6 inputs, 6 cells (§4.4)
-    'universal': (48, 192),  # 8 inputs, 2 outputs per module (§4.5)
+  'flat': (16, 64),  # 4 inputs
+  'bumps': (16, 64),
+  'hexapod': (20, 120),  # 6 inputs, 6 cells (§4.4)
+  'universal': (48, 192),  # 8 inputs, 2 outputs per module (§4.5)
 }
 
 
@@ -48,8 +49,14 @@ def spec_of(cfg):
 def test_experiment_composes(experiment, kind):
   cfg = compose(f'experiment={experiment}', f'controller={kind}', 'preset=quick')
   assert cfg.experiment == experiment and cfg.controller.kind == kind
-  got = (cfg.robot.legs, cfg.robot.hip, cfg.terrain.kind, cfg.cell_system.name,
-         cfg.controller.hand_pattern, cfg.controller.hand_period)
+  got = (
+    cfg.robot.legs,
+    cfg.robot.hip,
+    cfg.terrain.kind,
+    cfg.cell_system.name,
+    cfg.controller.hand_pattern,
+    cfg.controller.hand_period,
+  )
   assert got == EXPECTED[experiment]
   assert cfg.evolution.population == 64  # the preset still applies on top
 
@@ -57,7 +64,12 @@ def test_experiment_composes(experiment, kind):
 def test_bumps_height_is_the_calibrated_one():
   t = compose('experiment=bumps').terrain
   assert (t.bump_first, t.bump_spacing, t.bump_count, t.bump_height, t.bump_width) == (
-      10.0, 5.0, 5, 0.05, 0.2)
+    10.0,
+    5.0,
+    5,
+    0.05,
+    0.2,
+  )
 
 
 def test_command_line_overrides_beat_the_experiment():
@@ -89,10 +101,16 @@ def test_hand_controller_has_no_genome():
 def relabelled_quadruped() -> CellSystemConfig:
   """Figure 2's system with cells listed in another order than the robot's legs."""
   return CellSystemConfig(
-      'relabelled', ('RR', 'LR', 'RF', 'LF'),
-      (('lateral', ('LR', 'RR', 'LF', 'RF')), ('longitudinal', ('RF', 'LF', 'RR', 'LR')),
-       ('diagonal', ('LF', 'RF', 'LR', 'RR'))),
-      ('RR', 'LR', 'RF', 'LF'), (('trot', (0.0, 0.5, 0.5, 0.0)),))
+    'relabelled',
+    ('RR', 'LR', 'RF', 'LF'),
+    (
+      ('lateral', ('LR', 'RR', 'LF', 'RF')),
+      ('longitudinal', ('RF', 'LF', 'RR', 'LR')),
+      ('diagonal', ('LF', 'RF', 'LR', 'RR')),
+    ),
+    ('RR', 'LR', 'RF', 'LF'),
+    (('trot', (0.0, 0.5, 0.5, 0.0)),),
+  )
 
 
 def systems():
@@ -102,8 +120,9 @@ def systems():
   yield 'universal', relabelled_quadruped()
 
 
-@pytest.mark.parametrize('experiment,system_cfg', list(systems()),
-                         ids=lambda x: x if isinstance(x, str) else 'relabelled')
+@pytest.mark.parametrize(
+  'experiment,system_cfg', list(systems()), ids=lambda x: x if isinstance(x, str) else 'relabelled'
+)
 def test_modular_network_is_equivariant_under_every_symmetry(experiment, system_cfg):
   """For γ in the group: moving each cell's leg state to γ(cell)'s leg moves the commands
   the same way (§2.2, §3.4) — through the controller the rollout uses, cells → legs."""
@@ -211,8 +230,12 @@ def test_hand_controller_walks_forward_on_mjx(experiment):
 # Full-length MJX episodes: what `mjxevo eval experiment=X controller=hand --json` reports.
 # MJX on CPU measured (contact-frame fix, 2026-12-12): flat 18.1, bumps 10.3, hexapod 24.5,
 # universal 33.2 m.
-MJX_HAND = {'flat': (14.0, 21.0), 'bumps': (9.5, 15.0), 'hexapod': (20.0, 32.0),
-            'universal': (27.0, 40.0)}
+MJX_HAND = {
+  'flat': (14.0, 21.0),
+  'bumps': (9.5, 15.0),
+  'hexapod': (20.0, 32.0),
+  'universal': (27.0, 40.0),
+}
 
 
 @pytest.mark.slow
@@ -229,9 +252,17 @@ def test_hand_fitness_on_mjx_at_full_length(experiment):
 @pytest.mark.parametrize('kind', ['modular', 'nonmodular'])
 def test_experiment_trains_from_one_command(experiment, kind, tmp_path):
   from mjxevo import loop
-  cfg = compose(f'experiment={experiment}', f'controller={kind}', 'preset=quick',
-                'evolution.population=4', 'evolution.generations=2', 'sim.episode_s=0.5',
-                'run.generations_per_call=1', 'run.progress=false')
+
+  cfg = compose(
+    f'experiment={experiment}',
+    f'controller={kind}',
+    'preset=quick',
+    'evolution.population=4',
+    'evolution.generations=2',
+    'sim.episode_s=0.5',
+    'run.generations_per_call=1',
+    'run.progress=false',
+  )
   summary = loop.run(cfg, tmp_path, log=lambda *a: None)
   assert summary['generations'] == 2
   assert all(np.isfinite(summary['champion_fitness']))
@@ -290,9 +321,9 @@ def rotation_module(layout, w=2.0):
     o = j * per_out
     w1 = np.zeros((H, I), np.float32)
     w1[0, src], w1[1, src] = sign * w, -sign * w  # own leg: input block 0
-    g[o:o + H * I] = w1.ravel()
-    g[o + H * I + H:o + H * I + 2 * H] = 1.0
-    g[o + H * I + 2 * H:o + H * I + 3 * H] = (w, -w)
+    g[o : o + H * I] = w1.ravel()
+    g[o + H * I + H : o + H * I + 2 * H] = 1.0
+    g[o + H * I + 2 * H : o + H * I + 3 * H] = (w, -w)
     g[o + per_out - 1] = 1.0
   return g[None]
 
@@ -303,8 +334,13 @@ def test_a_leg_cycle_at_the_papers_initial_weights_needs_range_inputs():
   mapped onto (−π, π] like a hinge's, the same genome swings every joint through its range."""
   moved = {}
   for scale in ('raw', 'range'):
-    cfg = compose('experiment=universal', f'++controller.input_scale={scale}',
-                  'sim.backend=mujoco', 'sim.episode_s=5.0', 'sim.threads=1')
+    cfg = compose(
+      'experiment=universal',
+      f'++controller.input_scale={scale}',
+      'sim.backend=mujoco',
+      'sim.episode_s=5.0',
+      'sim.threads=1',
+    )
     exp = train.make_experiment(cfg)
     traj = mujoco_cpu.record(exp.sim, rotation_module(exp.controller.layout), every=10)
     a = traj.angles[0, 25:]  # the last 2.5 s: (T, legs, joints)

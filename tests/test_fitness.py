@@ -1,11 +1,12 @@
 """Fitness (§3.5, §4.1): Chebyshev distance on scripted body motions, the init/update/final
 protocol both simulators share, and a user's own fitness added as one class."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import small_config
+
 from mjxevo import config, fitness, train
 from mjxevo.config import ConfigError
 from mjxevo.sim import mujoco_cpu
@@ -64,8 +65,13 @@ def test_chebyshev_fitnesses_under_jit_and_vmap_match_a_batch_in_numpy():
   paths = rng.normal(size=(5, 7, 2))  # 5 robots, 7 states each
   for name in ('final', 'max'):
     fit = fitness.get(name)
-    batch = _run(fit, [fitness.Observation(np.concatenate([p, np.zeros((5, 1))], -1),
-                                           np.zeros((5, 3))) for p in paths.swapaxes(0, 1)])
+    batch = _run(
+      fit,
+      [
+        fitness.Observation(np.concatenate([p, np.zeros((5, 1))], -1), np.zeros((5, 3)))
+        for p in paths.swapaxes(0, 1)
+      ],
+    )
     one = jax.jit(jax.vmap(lambda p: _run(fit, _walk(jnp, p))))(jnp.asarray(paths, jnp.float32))
     np.testing.assert_allclose(np.asarray(one), batch, rtol=1e-6)
     chebyshev = np.abs(paths - paths[:, :1]).max(-1)  # (5, 7)
@@ -117,8 +123,9 @@ def test_a_new_fitness_is_one_class_and_a_config_value(x_distance):
   engine)."""
   out = {}
   for backend in ('mjx', 'mujoco'):
-    exp = train.make_experiment(small_config(
-        sim={'backend': backend, 'fitness': 'x_distance', 'episode_s': 0.3}))
+    exp = train.make_experiment(
+      small_config(sim={'backend': backend, 'fitness': 'x_distance', 'episode_s': 0.3})
+    )
     assert isinstance(exp.sim.episode.fitness, XDistance)
     genomes = np.array(exp.controller.init(jax.random.PRNGKey(3), 4))
     genomes[2] = np.nan  # diverges at once

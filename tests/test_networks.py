@@ -1,4 +1,5 @@
 """Genome layout and the symmetry-tied builder (§3.3–3.4, Figure 5, eq. 1)."""
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -61,8 +62,9 @@ def test_modular_network_is_equivariant(g):
     k1, k2, key = jax.random.split(key, 3)
     genome = jax.random.normal(k1, (lay.genome_size,)) * 2
     x = jax.random.uniform(k2, (4, 1), minval=-np.pi, maxval=np.pi)
-    np.testing.assert_allclose(f(genome, permute_legs(x, g)), permute_legs(f(genome, x), g),
-                               rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+      f(genome, permute_legs(x, g)), permute_legs(f(genome, x), g), rtol=1e-6, atol=1e-6
+    )
 
 
 def test_nonmodular_network_is_not_equivariant_in_general():
@@ -100,8 +102,14 @@ def test_module_is_a_two_layer_sigmoid_network():
   lay = layout(True)
   genome = np.asarray(jax.random.normal(jax.random.PRNGKey(5), (16,)))
   x = np.array([0.3, -1.2, 2.0, 0.7], np.float32)[:, None]
-  W, b1, s1, w2, b2, s2 = genome[:8].reshape(2, 4), genome[8:10], genome[10:12], \
-      genome[12:14], genome[14], genome[15]
+  W, b1, s1, w2, b2, s2 = (
+    genome[:8].reshape(2, 4),
+    genome[8:10],
+    genome[10:12],
+    genome[12:14],
+    genome[14],
+    genome[15],
+  )
   sig = lambda z: 1 / (1 + np.exp(-z))  # noqa: E731
   h = sig(s1 * (W @ x[:, 0] + b1))  # cell 1 reads (x1, x2, x3, x4) in order
   expected = sig(s2 * (w2 @ h + b2))
@@ -127,8 +135,9 @@ RANGES = ((-np.radians(30), np.radians(30)), (0.0, np.radians(45)))
 def test_joint_ranges_map_onto_the_hinges_input_chart():
   lay = networks.make_layout(SYSTEM, LEGS, 2, 2, True, RANGES)
   np.testing.assert_allclose(lay.input_offset, [0.0, np.radians(22.5)])
-  np.testing.assert_allclose(lay.input_scale, [2 * np.pi / np.radians(60),
-                                               2 * np.pi / np.radians(45)])
+  np.testing.assert_allclose(
+    lay.input_scale, [2 * np.pi / np.radians(60), 2 * np.pi / np.radians(45)]
+  )
   # Each range's ends go to ∓π: a limited joint's input spans what a hinge's does.
   for (lo, hi), c, k in zip(RANGES, lay.input_offset, lay.input_scale):
     np.testing.assert_allclose(k * (np.array([lo, hi]) - c), [-np.pi, np.pi], rtol=1e-12)

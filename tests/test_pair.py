@@ -6,14 +6,15 @@ is an ordinary run folder. The pair is checked against the two controllers run a
 the bit where the batch is cut as theirs is), its halves' crash and resume, and pair
 folders written before batches (no batch record) against the same folders written now.
 """
+
 import dataclasses
 
 import numpy as np
 import pytest
+from conftest import memoise_compiles, small_config
 
 from mjxevo import batch, checkpoint, config, evaluate, loop, runio, train
 from mjxevo.runio import RunError
-from conftest import memoise_compiles, small_config
 
 SIZES = dict(evolution={'generations': 4, 'population': 4}, sim={'episode_s': 1.0})
 RUN = {'generations_per_call': 2, 'checkpoint_every': 2, 'keep_checkpoints': 1}
@@ -72,11 +73,11 @@ def test_pair_writes_one_ordinary_run_folder_per_controller(reference):
     assert cfg == batch.mark([want, want])[0] and cfg.run.eval_chunks == 1  # half the pair's
     assert cfg.controller.kind == half and cfg.controller.paired
     assert member.index == config.PAIR.index(half) and member.root == '..'
-    assert [(m.dir, m.controller, m.seeds, m.population, m.eval_chunks)
-            for m in member.members] == [(k, k, 2, 4, 1) for k in config.PAIR]
+    assert [
+      (m.dir, m.controller, m.seeds, m.population, m.eval_chunks) for m in member.members
+    ] == [(k, k, 2, 4, 1) for k in config.PAIR]
     got = runio.read_metrics(d)
-    assert [(r['generation'], r['seed']) for r in got] == [(g, s) for g in range(4)
-                                                          for s in (0, 1)]
+    assert [(r['generation'], r['seed']) for r in got] == [(g, s) for g in range(4) for s in (0, 1)]
     assert all(np.isfinite(r['best']) and r['best'] > 0 and r['diverged'] == 0 for r in got)
     champs = runio.load_champions(d, sizes[half])
     assert champs['genomes'].shape == (2, sizes[half])
@@ -124,10 +125,10 @@ def killed(monkeypatch, crash: str, run_dir):
   monkeypatch.undo()
 
 
-@pytest.mark.parametrize('crash', ['checkpoint.saved@1', 'checkpoint.saved@3',
-                                   'metrics.append@3'])
-def test_killed_between_the_halves_then_resumed_equals_uninterrupted(reference, tmp_path,
-                                                                     monkeypatch, crash):
+@pytest.mark.parametrize('crash', ['checkpoint.saved@1', 'checkpoint.saved@3', 'metrics.append@3'])
+def test_killed_between_the_halves_then_resumed_equals_uninterrupted(
+  reference, tmp_path, monkeypatch, crash
+):
   """@1: the modular half checkpointed at generation 2, the other not yet, so both start
   over; @3: modular at 4, non-modular at 2, so modular goes back to 2; metrics.append@3: the
   second call's modular rows half written."""
@@ -136,14 +137,12 @@ def test_killed_between_the_halves_then_resumed_equals_uninterrupted(reference, 
   saved = [checkpoint.generations(tmp_path / 'run' / k) for k in config.PAIR]
   assert saved[0] != saved[1] or crash.startswith('metrics')
   summary = run(PAIR, tmp_path / 'run', resume=True)
-  assert [s['resumed_from'] for s in summary['runs']] == [min(g[-1] if g else 0
-                                                              for g in saved)] * 2
+  assert [s['resumed_from'] for s in summary['runs']] == [min(g[-1] if g else 0 for g in saved)] * 2
   for k in config.PAIR:
     assert_same_half(root / k, tmp_path / 'run' / k)
 
 
-def test_a_refused_pair_resume_leaves_both_halves_as_they_were(reference, tmp_path,
-                                                               monkeypatch):
+def test_a_refused_pair_resume_leaves_both_halves_as_they_were(reference, tmp_path, monkeypatch):
   """modular saved at 4, non-modular at 2, then non-modular's log edited: the resume is
   refused before modular's newer checkpoint is discarded or its log cut."""
   run_dir = tmp_path / 'run'
@@ -160,13 +159,18 @@ def test_a_refused_pair_resume_leaves_both_halves_as_they_were(reference, tmp_pa
 def test_a_half_resumes_only_with_its_pair(reference, tmp_path):
   root, _ = reference
   half = runio.read_config(root / 'modular')
-  with pytest.raises(RunError, match=r'modular is run 1 of a batch of 2 trained together; '
-                                     r'resume the batch: mjxevo resume .*reference$'):
+  with pytest.raises(
+    RunError,
+    match=r'modular is run 1 of a batch of 2 trained together; '
+    r'resume the batch: mjxevo resume .*reference$',
+  ):
     run(half, root / 'modular', resume=True)
   alone = half.replace(controller=dataclasses.replace(half.controller, paired=False))
   with pytest.raises(RunError, match=r'modular is run 1 of a batch of 2 trained together'):
-    loop.run_batch([(alone.replace(run=dataclasses.replace(alone.run, resume=True)),
-                     root / 'modular')], log=quiet)
+    loop.run_batch(
+      [(alone.replace(run=dataclasses.replace(alone.run, resume=True)), root / 'modular')],
+      log=quiet,
+    )
 
 
 def test_folders_of_the_other_kind_are_refused_untouched(reference, tmp_path):
@@ -178,16 +182,24 @@ def test_folders_of_the_other_kind_are_refused_untouched(reference, tmp_path):
   assert sorted(p for p in root.rglob('*')) == before
   (tmp_path / 'one').mkdir()
   (tmp_path / 'one' / 'config.json').write_text('{}')
-  with pytest.raises(RunError, match='holds a run of its own \\(config.json\\); a batch of '
-                                     'runs needs a folder of its own'):
+  with pytest.raises(
+    RunError,
+    match='holds a run of its own \\(config.json\\); a batch of runs needs a folder of its own',
+  ):
     run(PAIR, tmp_path / 'one')
 
 
-@pytest.mark.parametrize('section, kw, match', [
-    ('sim', {'backend': 'mujoco'}, "controller=pair evaluates both populations in one MJX "
-                                   "batch: needs 'mjx'"),
+@pytest.mark.parametrize(
+  'section, kw, match',
+  [
+    (
+      'sim',
+      {'backend': 'mujoco'},
+      "controller=pair evaluates both populations in one MJX batch: needs 'mjx'",
+    ),
     ('run', {'devices': 'all'}, "controller=pair runs on one device: needs 'one'"),
-])
+  ],
+)
 def test_pair_settings_it_cannot_run_are_refused_in_one_line(section, kw, match):
   raw = {'controller': {'kind': 'pair'}, section: kw}
   with pytest.raises(config.ConfigError, match=match) as e:
@@ -208,15 +220,20 @@ def test_paired_is_not_set_by_hand_and_a_pair_is_not_evaluated(tmp_path):
 
 def test_analysis_takes_the_pair_folder_for_its_halves(reference):
   root, _ = reference
-  assert runio.run_folders([root, root / 'modular']) == [root / 'modular', root / 'nonmodular',
-                                                        root / 'modular']
-  with pytest.raises(RunError, match='holds a batch of 2 runs trained together: name one, '
-                                     '.*modular or .*nonmodular$'):
+  assert runio.run_folders([root, root / 'modular']) == [
+    root / 'modular',
+    root / 'nonmodular',
+    root / 'modular',
+  ]
+  with pytest.raises(
+    RunError, match='holds a batch of 2 runs trained together: name one, .*modular or .*nonmodular$'
+  ):
     runio.read_config(root)
 
 
 def test_controller_pair_composes_from_configs():
   from mjxevo import cli
+
   cfg = cli.compose(['controller=pair', 'experiment=hexapod'])
   assert cfg.controller.kind == 'pair' and not cfg.controller.paired
   runs, root = batch.expand(cfg, 'r')
@@ -247,10 +264,13 @@ def test_a_halfs_recording_lane_is_where_the_pair_always_scored_it(monkeypatch, 
   folders of then record the episodes they scored; against evaluate_population with its
   episodes replaced by one reporting each robot's batch size and lane (no simulation)."""
   import jax
+
   from mjxevo.analysis import record
   from mjxevo.sim import mjx_rollout
-  pair = small_config(controller={'kind': 'pair'}, run={'eval_chunks': chunks},
-                      evolution={'population': 4})
+
+  pair = small_config(
+    controller={'kind': 'pair'}, run={'eval_chunks': chunks}, evolution={'population': 4}
+  )
   runs, root = batch.expand(pair, 'pair')
   cfgs = batch.mark([c for c, _ in runs])
   members = batch.memberships(cfgs, [d for _, d in runs], root)
@@ -262,14 +282,16 @@ def test_a_halfs_recording_lane_is_where_the_pair_always_scored_it(monkeypatch, 
 
   monkeypatch.setattr(mjx_rollout, 'evaluate', report)
   robots = np.zeros((4, 4, 1), np.float32)  # 2 halves × 2 seeds, as the pair stacked them
-  out = jax.tree.map(np.asarray, train.evaluate_population(
-      train.Experiment(then, None, None, None), robots))
+  out = jax.tree.map(
+    np.asarray, train.evaluate_population(train.Experiment(then, None, None, None), robots)
+  )
   for h, (half, member) in enumerate(zip(cfgs, members)):
     for row in (0, 1):
       for robot in (0, 3):
         cfg, b, lane = record.training_lane(half, member, row, robot)
         assert cfg.controller.kind == 'nonmodular' and b == out.diverged[0, 0] == 16 // (
-            chunks or 1)
+          chunks or 1
+        )
         assert lane == out.final_xy[2 * h + row, robot]
 
 
@@ -277,12 +299,18 @@ def test_a_single_controller_resume_in_a_pair_folder_is_refused_untouched(refere
   root, _ = reference
   before = {p: p.read_bytes() for p in root.rglob('*') if p.is_file()}
   single = small_config(controller={'kind': 'modular'}, run=RUN, **SIZES)
-  with pytest.raises(RunError, match='cannot resume .* as a modular run: it holds a '
-                                     r'batch of runs \(modular/config.json\); resume them '
-                                     'together: mjxevo resume .*reference$'):
+  with pytest.raises(
+    RunError,
+    match='cannot resume .* as a modular run: it holds a '
+    r'batch of runs \(modular/config.json\); resume them '
+    'together: mjxevo resume .*reference$',
+  ):
     run(single, root, resume=True)
-  with pytest.raises(RunError, match=r'reference/modular already holds a run \(config.json\); '
-                                     r'continue it with resume=true \(mjxevo resume .*reference\)'):
+  with pytest.raises(
+    RunError,
+    match=r'reference/modular already holds a run \(config.json\); '
+    r'continue it with resume=true \(mjxevo resume .*reference\)',
+  ):
     run(PAIR, root)
   assert {p: p.read_bytes() for p in root.rglob('*') if p.is_file()} == before
 
@@ -291,7 +319,9 @@ def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
   """Without Hydra's record the pair is read back from its halves (runio.batches_at); a
   half alone is refused with the command that resumes it."""
   import shutil
+
   from mjxevo import cli
+
   root, _ = reference
   copy = tmp_path / 'copy'
   shutil.copytree(root, copy)
@@ -302,8 +332,13 @@ def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
     cli.main(['resume', str(copy / 'nonmodular'), 'generations=6'])
   assert e.value.code == 2
   err = capsys.readouterr().err.strip()
-  assert err.endswith(f'nonmodular is run 2 of a batch of 2 trained together; resume the '
-                      f'batch: mjxevo resume {copy.absolute()}') and '\n' not in err
+  assert (
+    err.endswith(
+      f'nonmodular is run 2 of a batch of 2 trained together; resume the '
+      f'batch: mjxevo resume {copy.absolute()}'
+    )
+    and '\n' not in err
+  )
 
 
 def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp_path):
@@ -312,20 +347,27 @@ def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp
   lines = []
   cfg = PAIR.replace(run=dataclasses.replace(PAIR.run, tensorboard=True))
   summary = loop.run(cfg, tmp_path / 'run', log=lines.append)
-  assert ('flat / a batch of 2 runs (modular: genome 16 floats, nonmodular: genome 64 '
-          'floats), 16 robots in all, 100 steps') in lines[0]
-  assert any(line.startswith('mjxevo: generation 4/4: champion modular ') and ', nonmodular '
-             in line for line in lines)
+  assert (
+    'flat / a batch of 2 runs (modular: genome 16 floats, nonmodular: genome 64 '
+    'floats), 16 robots in all, 100 steps'
+  ) in lines[0]
+  assert any(
+    line.startswith('mjxevo: generation 4/4: champion modular ') and ', nonmodular ' in line
+    for line in lines
+  )
   assert [line.split(':')[1] for line in lines if 'done:' in line] == [' done'] * 2
   for k in config.PAIR:
     assert any((tmp_path / 'run' / k / 'tensorboard').iterdir())
     assert rows(tmp_path / 'run' / k) == rows(root / k)  # TensorBoard changes no number
-  assert summary['runs'][0]['champion_fitness'] == runio.load_champions(
-      root / 'modular')['fitness'].tolist()
+  assert (
+    summary['runs'][0]['champion_fitness']
+    == runio.load_champions(root / 'modular')['fitness'].tolist()
+  )
 
 
 def test_report_names_keep_the_pair_folder(tmp_path):
   from mjxevo.analysis import plots
+
   a, b = tmp_path / 'runs' / '0-flat-pair', tmp_path / 'runs' / '1-bumps-pair'
   names = plots.run_names([a / 'modular', a / 'nonmodular', b / 'modular'])
   assert names == ['0-flat-pair/modular', '0-flat-pair/nonmodular', '1-bumps-pair/modular']
@@ -361,6 +403,7 @@ def test_a_pair_folder_from_before_batches_reads_and_resumes_as_its_batch(refere
   config, its place in the pair's batch) is what they read of the same half written now,
   and the old pair resumes (here extended to generation 6) exactly as the new one does."""
   import shutil
+
   root, _ = reference
   old, new = tmp_path / 'old', tmp_path / 'new'
   shutil.copytree(root, old)
@@ -378,23 +421,30 @@ def test_a_pair_folder_from_before_batches_reads_and_resumes_as_its_batch(refere
     assert runio.read_run(old / k) == runio.read_run(new / k)  # now with its batch record
 
 
-def test_a_pair_folder_a_batch_cannot_lay_out_is_refused_in_one_line(reference, tmp_path,
-                                                                     capsys):
+def test_a_pair_folder_a_batch_cannot_lay_out_is_refused_in_one_line(reference, tmp_path, capsys):
   """Before batches, controller=pair with run.eval_chunks=3 cut its batch across both halves
   (no batch does): such a half is refused by eval, resume and report alike."""
   import shutil
+
   from mjxevo import cli
+
   root, _ = reference
   old = tmp_path / 'old'
   shutil.copytree(root, old)
   for k in config.PAIR:
     as_before_batches(old / k, 3)
-  with pytest.raises(RunError, match=r'config.json: a controller=pair half this mjxevo cannot '
-                                     r'read \(its pair was evaluated in run.eval_chunks=3 chunks '
-                                     r'across both halves'):
+  with pytest.raises(
+    RunError,
+    match=r'config.json: a controller=pair half this mjxevo cannot '
+    r'read \(its pair was evaluated in run.eval_chunks=3 chunks '
+    r'across both halves',
+  ):
     runio.read_config(old / 'modular')
-  for argv in (['eval', str(old / 'modular')], ['resume', str(old)],
-               ['report', str(old), '--out', str(tmp_path / 'report')]):
+  for argv in (
+    ['eval', str(old / 'modular')],
+    ['resume', str(old)],
+    ['report', str(old), '--out', str(tmp_path / 'report')],
+  ):
     with pytest.raises(SystemExit) as e:
       cli.main(argv)
     err = capsys.readouterr().err.strip()

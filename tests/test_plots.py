@@ -3,16 +3,16 @@
 Pure numpy and matplotlib on synthetic series and hand-written run folders: nothing here
 simulates.
 """
-import math
+
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
+from test_report import BOUND, TROT, fake_run
 
 from mjxevo import runio
 from mjxevo.analysis import gait, plots
-from test_report import BOUND, TROT, fake_run
 
 DT = 0.01
 
@@ -76,8 +76,9 @@ def test_leg_angles_figure_shows_the_switch(switch):
 
 def test_leg_angles_png_is_written_and_titled(switch, tmp_path):
   t, angles, report = switch
-  out = plots.leg_angles(t, angles, tmp_path / 'a' / 'angles.png', report=report,
-                         title='run-x seed 3')
+  out = plots.leg_angles(
+    t, angles, tmp_path / 'a' / 'angles.png', report=report, title='run-x seed 3'
+  )
   assert out.stat().st_size > 10_000
   title = png_text(out)['Title']
   assert title.startswith('run-x seed 3 — ') and 'bound->trot at 12.' in title
@@ -107,11 +108,12 @@ def test_run_names_are_the_shortest_unique_suffixes(tmp_path):
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory):
   root = tmp_path_factory.mktemp('curves')
-  return [fake_run(root / 'mod-a', 'modular', seeds=(0, 1), generations=5),
-          fake_run(root / 'mod-b', 'modular', seeds=(0,), generations=4),
-          fake_run(root / 'nonmod', 'nonmodular', seeds=(0, 1, 2), generations=5,
-                   curve_scale=0.5),
-          fake_run(root / 'bumps-mod', 'modular', experiment='bumps', generations=5)]
+  return [
+    fake_run(root / 'mod-a', 'modular', seeds=(0, 1), generations=5),
+    fake_run(root / 'mod-b', 'modular', seeds=(0,), generations=4),
+    fake_run(root / 'nonmod', 'nonmodular', seeds=(0, 1, 2), generations=5, curve_scale=0.5),
+    fake_run(root / 'bumps-mod', 'modular', experiment='bumps', generations=5),
+  ]
 
 
 def test_curves_pool_seeds_by_experiment_and_controller(runs):
@@ -132,10 +134,14 @@ def test_learning_curves_name_the_runs_and_draw_the_hand_line(runs, tmp_path):
   by_title = {ax.get_title(): ax for ax in fig.axes if ax.get_visible()}
   assert sorted(by_title) == ['bumps', 'flat']  # one panel per experiment (Fig. 6a, b)
   legend = [x.get_text() for x in by_title['flat'].get_legend().get_texts()]
-  assert legend == ['modular (3 seeds: mod-a, mod-b)', 'non-modular (3 seeds: nonmod)',
-                    'hand-designed (3.20)']
+  assert legend == [
+    'modular (3 seeds: mod-a, mod-b)',
+    'non-modular (3 seeds: nonmod)',
+    'hand-designed (3.20)',
+  ]
   assert [x.get_text() for x in by_title['bumps'].get_legend().get_texts()] == [
-      'modular (2 seeds: bumps-mod)']  # no hand fitness given for bumps
+    'modular (2 seeds: bumps-mod)'
+  ]  # no hand fitness given for bumps
   hand = [ln for ln in by_title['flat'].get_lines() if ln.get_linestyle() == '--']
   np.testing.assert_allclose(hand[0].get_ydata(), [3.2, 3.2])
   assert len(by_title['flat'].collections) == 2  # one shaded ± std band per controller

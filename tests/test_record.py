@@ -12,6 +12,7 @@ at robot 0's lane: where eval and the recordings once re-simulated every champio
 the recording of a *trained* champion reproduces its saved fitness is checked end to end in
 test_report (slow).
 """
+
 import dataclasses
 import json
 import shutil
@@ -25,9 +26,13 @@ from mjxevo.analysis import gait, record
 
 EVERY = 2
 GENERATION = 2
-CFG = config.from_dict({'evolution': {'population': 16, 'generations': 2},
-                        'sim': {'episode_s': 3.0},
-                        'run': {'seeds': [0, 1], 'progress': False, 'eval_chunks': 2}})
+CFG = config.from_dict(
+  {
+    'evolution': {'population': 16, 'generations': 2},
+    'sim': {'episode_s': 3.0},
+    'run': {'seeds': [0, 1], 'progress': False, 'eval_chunks': 2},
+  }
+)
 LANES = (11, 3)  # where each seed's champion scored its saved fitness (champions.npz)
 
 
@@ -57,6 +62,7 @@ def copy(run_dir, recs, tmp_path):
 def no_simulation(monkeypatch):
   def refuse(*a, **k):
     raise AssertionError('should not simulate: the recordings are fresh')
+
   monkeypatch.setattr(record, 'simulate', refuse)
 
 
@@ -81,6 +87,7 @@ def test_recording_samples_the_episode_at_the_chosen_rate(recs, run_dir):
 def test_recorded_fitness_is_the_distance_of_the_recorded_path(recs, run_dir):
   """§4.1: Chebyshev distance from the start to the last recorded pose."""
   import mujoco
+
   xy0 = mujoco.MjModel.from_xml_string((run_dir / 'model.xml').read_text()).qpos0[:2]
   for rec in recs.values():
     np.testing.assert_allclose(rec.final_xy, rec.qpos[-1, :2], atol=1e-6)
@@ -98,6 +105,7 @@ def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, 
   steps the lane it is given is test_rollout.test_record_agrees_with_episode's, with
   distinct genomes, where the lane matters by construction."""
   from mjxevo import evaluate
+
   # The recorder's experiment (its model built once), with the run's chunks.
   exp = dataclasses.replace(record._experiment(record._sim_config(CFG)), cfg=CFG)
   genomes = runio.load_champions(run_dir)['genomes']
@@ -110,9 +118,13 @@ def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, 
 
   def scored(cfg, membership, e, champions):  # in_training_batch, as compiled above
     assert membership is None and np.array_equal(champions, genomes)  # a run alone
-    return {'backend': 'mjx', 'seconds': 0.0, 'fitness': out.fitness.reshape(-1).tolist(),
-            'diverged': out.diverged.reshape(-1).tolist(),
-            'final_xy': out.final_xy.reshape(-1, 2).tolist()}
+    return {
+      'backend': 'mjx',
+      'seconds': 0.0,
+      'fitness': out.fitness.reshape(-1).tolist(),
+      'diverged': out.diverged.reshape(-1).tolist(),
+      'final_xy': out.final_xy.reshape(-1, 2).tolist(),
+    }
 
   monkeypatch.setattr(train, 'make_experiment', lambda cfg: exp)
   monkeypatch.setattr(evaluate, 'in_training_batch', scored)
@@ -129,8 +141,13 @@ def test_champion_lanes_are_where_training_evaluates_those_robots(monkeypatch, s
   """train.champion_lanes against evaluate_population itself, its episodes replaced by one
   that reports each robot's lane and batch size: no simulation."""
   from mjxevo.sim import mjx_rollout
-  cfg = config.from_dict({'evolution': {'population': 8},
-                          'run': {'seeds': [0, 1, 2], 'shard': shard, 'eval_chunks': chunks}})
+
+  cfg = config.from_dict(
+    {
+      'evolution': {'population': 8},
+      'run': {'seeds': [0, 1, 2], 'shard': shard, 'eval_chunks': chunks},
+    }
+  )
 
   def report(sim, x):  # in Outcome's fields: each robot's index (x[:, 0]), batch size, lane
     n = x.shape[0]
@@ -198,15 +215,17 @@ def test_stale_corrupt_or_missing_recordings_are_redone(copy, recs, run_dir, mon
   shutil.copytree(run_dir / 'recordings', copy / 'recordings', dirs_exist_ok=True)
   champs = runio.load_champions(copy)  # the run went on: a newer champion for seed 1
   champs['genomes'][1] += 0.1
-  runio.save_champions(copy, champs['seeds'], champs['genomes'], champs['fitness'],
-                       GENERATION + 1, champs['lanes'])
+  runio.save_champions(
+    copy, champs['seeds'], champs['genomes'], champs['fitness'], GENERATION + 1, champs['lanes']
+  )
   record.run_recordings(copy, progress=False)
   assert calls == [([1], 1)]
   calls.clear()
   shutil.copytree(run_dir / 'recordings', copy / 'recordings', dirs_exist_ok=True)
   champs = runio.load_champions(run_dir)  # the elite's copy beat seed 0's score at robot 0
-  runio.save_champions(copy, champs['seeds'], champs['genomes'], champs['fitness'] + 1,
-                       GENERATION + 1, [0, LANES[1]])
+  runio.save_champions(
+    copy, champs['seeds'], champs['genomes'], champs['fitness'] + 1, GENERATION + 1, [0, LANES[1]]
+  )
   record.run_recordings(copy, progress=False)
   assert calls == [([0], 1)]
 
@@ -215,16 +234,24 @@ def test_cli_eval_record_saves_every_champion(copy, capsys, monkeypatch):
   """`eval RUN --record`: evaluation as before (stubbed here: its compile is tested
   elsewhere), then each champion recorded."""
   from mjxevo import evaluate
-  stub = {'experiment': 'flat', 'controller': 'modular', 'seeds': [0, 1],
-          'saved_fitness': [0.0, 0.0], 'fitness': [1.0, 2.0], 'diverged': [False, False]}
+
+  stub = {
+    'experiment': 'flat',
+    'controller': 'modular',
+    'seeds': [0, 1],
+    'saved_fitness': [0.0, 0.0],
+    'fitness': [1.0, 2.0],
+    'diverged': [False, False],
+  }
   monkeypatch.setattr(evaluate, 'evaluate_run', lambda run_dir: dict(stub))
   shutil.rmtree(copy / 'recordings')
   cli.main(['eval', str(copy), '--record', '--every', str(EVERY)])
   paths = [copy / 'recordings' / f'seed{s}.npz' for s in (0, 1)]
   assert capsys.readouterr().out.splitlines() == [
-      'flat / modular seed 0: fitness 1.0000 (saved 0.0000)',
-      'flat / modular seed 1: fitness 2.0000 (saved 0.0000)',
-      *[f'recorded {p}' for p in paths]]
+    'flat / modular seed 0: fitness 1.0000 (saved 0.0000)',
+    'flat / modular seed 1: fitness 2.0000 (saved 0.0000)',
+    *[f'recorded {p}' for p in paths],
+  ]
   assert all(record.load(p).every == EVERY for p in paths)
   cli.main(['eval', str(copy), '--json', '--record', f'--every={EVERY}'])
   result = json.loads(capsys.readouterr().out)
@@ -246,7 +273,9 @@ def test_cli_gait_json_and_text(copy, capsys, no_simulation):
   rows = json.loads(capsys.readouterr().out)
   recs = {s: record.load(record.path_for(copy, s)) for s in (0, 1)}
   assert [(r['run'], r['seed'], r['controller']) for r in rows] == [
-      ('flat-modular', 0, 'modular'), ('flat-modular', 1, 'modular')]
+    ('flat-modular', 0, 'modular'),
+    ('flat-modular', 1, 'modular'),
+  ]
   for r in rows:
     assert r['fitness'] == pytest.approx(recs[r['seed']].fitness)
     assert r['label'] in (*gait.QUADRUPED_PATTERNS, gait.IRREGULAR)
@@ -257,7 +286,9 @@ def test_cli_gait_json_and_text(copy, capsys, no_simulation):
   assert len(out) == 2 and out[1].startswith('  seed 1: fitness ')
 
 
-@pytest.mark.parametrize('argv, message', [
+@pytest.mark.parametrize(
+  'argv, message',
+  [
     (['gait', '{missing}'], 'no such run folder'),
     (['gait', '{nochamps}'], 'no champions.npz'),
     (['gait', '{run}', '--seed', '9'], 'seed 9: not a seed of this run; seeds: 0, 1'),
@@ -269,7 +300,8 @@ def test_cli_gait_json_and_text(copy, capsys, no_simulation):
     (['eval', '{run}', '--record', '--every', 'x'], "--every 'x': expected a positive integer"),
     (['eval', 'controller=hand', '--record'], '--record saves the champions of a run folder'),
     (['eval', '{missing}', '--record'], 'no such run folder'),
-])
+  ],
+)
 def test_cli_mistakes_are_one_line(run_dir, recs, tmp_path, capsys, argv, message):
   nochamps = tmp_path / 'nochamps'
   nochamps.mkdir()
@@ -301,6 +333,7 @@ def test_run_trained_on_cpu_mujoco_is_recorded_on_cpu_mujoco(tmp_path):
   float32 episodes part from it: benchmarks/NOTES.md §1), so its recording reproduces the
   saved fitness to the bit and its path is the one that fitness measures."""
   from mjxevo.sim import mujoco_cpu
+
   cfg = CFG.replace(sim=dataclasses.replace(CFG.sim, backend='mujoco'))
   d = tmp_path / 'flat-modular-cpu'
   d.mkdir()

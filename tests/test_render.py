@@ -5,6 +5,7 @@ that renders takes conftest's `gl` fixture, which skips it with the reason only 
 OSMesa library is not installed. Frames and pages are made from recorded qpos, so these
 tests need no simulation; recordings are planted (test_report.fake_recording).
 """
+
 import html.parser
 import json
 import os
@@ -13,12 +14,12 @@ os.environ.setdefault('MUJOCO_GL', 'osmesa')
 
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import render_checks  # noqa: E402
+from test_report import fake_config, fake_recording, fake_run  # noqa: E402
 
 from mjxevo import cli, config, runio  # noqa: E402
 from mjxevo.analysis import record, render, viewer  # noqa: E402
 from mjxevo.robots import table  # noqa: E402
-import render_checks  # noqa: E402
-from test_report import fake_config, fake_recording, fake_run  # noqa: E402
 
 XML = table.build(config.RobotConfig()).xml
 
@@ -42,7 +43,7 @@ def test_frame_shows_the_robot():
   rows, cols = np.nonzero(mask)
   assert 0.2 < cols.mean() / 320 < 0.8 and 0.2 < rows.mean() / 240 < 0.8  # near the centre
   # The torso (rgba 0.3 0.5 0.8) is the bluest thing drawn: blue over red, inside the mask.
-  blue = (shown[..., 2].astype(int) - shown[..., 0] > 80)
+  blue = shown[..., 2].astype(int) - shown[..., 0] > 80
   assert (blue & mask).sum() > 0.3 * blue.sum()
   assert hidden.std() > 5  # the floor's checker is still there without the robot
 
@@ -59,6 +60,7 @@ def test_tracking_camera_follows_the_robot():
 
 def mujoco_qpos0():
   import mujoco
+
   return mujoco.MjModel.from_xml_string(XML).qpos0.copy()
 
 
@@ -73,8 +75,16 @@ def test_frame_indices_sample_the_recording_at_the_video_rate():
 
 @pytest.mark.usefixtures('gl')
 def test_mp4_holds_the_rendered_frames(rec, tmp_path):
-  out = render.render_recording(XML, rec, tmp_path / 'v' / 'walk.mp4', fps=10, seconds=1.5,
-                                width=320, height=240, progress=False)
+  out = render.render_recording(
+    XML,
+    rec,
+    tmp_path / 'v' / 'walk.mp4',
+    fps=10,
+    seconds=1.5,
+    width=320,
+    height=240,
+    progress=False,
+  )
   frames = render.read_mp4(out)
   assert len(frames) == 15 and frames[0].shape == (240, 320, 3)
   idx = render.frame_indices(len(rec.time), rec.dt, 10, 1.5)
@@ -91,17 +101,22 @@ def test_headless_default_works_even_after_mujoco_was_imported(tmp_path):
   """No MUJOCO_GL and no display: OSMesa is chosen, also when mujoco came first (GLFW)."""
   import subprocess
   import sys
-  env = {k: v for k, v in os.environ.items() if k not in ('MUJOCO_GL', 'DISPLAY',
-                                                          'WAYLAND_DISPLAY')}
-  code = ('import mujoco\n'
-          'from mjxevo import config\n'
-          'from mjxevo.robots import table\n'
-          f'import sys; sys.path.insert(0, {os.path.dirname(__file__)!r})\n'
-          'import render_checks\n'
-          'shown, hidden = render_checks.robot_pixels(table.build(config.RobotConfig()).xml)\n'
-          'import os; print(os.environ["MUJOCO_GL"], int((shown != hidden).any(-1).sum()))\n')
-  out = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
-                       timeout=120, cwd=tmp_path)
+
+  env = {
+    k: v for k, v in os.environ.items() if k not in ('MUJOCO_GL', 'DISPLAY', 'WAYLAND_DISPLAY')
+  }
+  code = (
+    'import mujoco\n'
+    'from mjxevo import config\n'
+    'from mjxevo.robots import table\n'
+    f'import sys; sys.path.insert(0, {os.path.dirname(__file__)!r})\n'
+    'import render_checks\n'
+    'shown, hidden = render_checks.robot_pixels(table.build(config.RobotConfig()).xml)\n'
+    'import os; print(os.environ["MUJOCO_GL"], int((shown != hidden).any(-1).sum()))\n'
+  )
+  out = subprocess.run(
+    [sys.executable, '-c', code], env=env, capture_output=True, text=True, timeout=120, cwd=tmp_path
+  )
   assert out.returncode == 0, out.stderr[-2000:]
   backend, changed = out.stdout.split()
   assert backend == 'osmesa' and int(changed) > 1000
@@ -141,8 +156,9 @@ class _Balanced(html.parser.HTMLParser):
 
 
 def test_viewer_page_is_well_formed_and_holds_the_rollout(rec, tmp_path):
-  path = viewer.save_page(tmp_path / 'walk.html', XML, rec, fps=10, seconds=4.0,
-                          title='fake <run> seed 0')
+  path = viewer.save_page(
+    tmp_path / 'walk.html', XML, rec, fps=10, seconds=4.0, title='fake <run> seed 0'
+  )
   text = path.read_text()
   parser = _Balanced()
   parser.feed(text)
@@ -165,6 +181,7 @@ def test_viewer_page_is_well_formed_and_holds_the_rollout(rec, tmp_path):
 
 def test_body_poses_agree_with_mujoco_forward_kinematics(rec):
   import mujoco
+
   m = mujoco.MjModel.from_xml_string(XML)
   pos, rot = viewer.body_poses(m, rec.qpos[:3])
   d = mujoco.MjData(m)
@@ -178,9 +195,11 @@ def test_body_poses_agree_with_mujoco_forward_kinematics(rec):
 def run(tmp_path, monkeypatch):
   def refuse(*a, **k):
     raise AssertionError('should not simulate: the recordings are fresh')
+
   monkeypatch.setattr(record, 'simulate', refuse)
-  return fake_run(tmp_path / 'flat-modular', seeds=(0, 1),
-                  gaits={0: {'speed': 0.5}, 1: {'speed': 0.7}})
+  return fake_run(
+    tmp_path / 'flat-modular', seeds=(0, 1), gaits={0: {'speed': 0.5}, 1: {'speed': 0.7}}
+  )
 
 
 @pytest.mark.usefixtures('gl')
@@ -194,19 +213,35 @@ def test_cli_render_writes_mp4_and_page_of_the_best_champion(run, capsys):
 
 @pytest.mark.usefixtures('gl')
 def test_cli_render_seed_and_out(run, tmp_path, capsys):
-  cli.main(['render', str(run), '--seed', '0', '--out', str(tmp_path / 'a.mp4'),
-            '--seconds', '0.5', '--fps', '4', '--no-html'])
+  cli.main(
+    [
+      'render',
+      str(run),
+      '--seed',
+      '0',
+      '--out',
+      str(tmp_path / 'a.mp4'),
+      '--seconds',
+      '0.5',
+      '--fps',
+      '4',
+      '--no-html',
+    ]
+  )
   assert capsys.readouterr().out.split() == [str(tmp_path / 'a.mp4')]
   assert len(render.read_mp4(tmp_path / 'a.mp4')) == 2
 
 
-@pytest.mark.parametrize('argv, message', [
+@pytest.mark.parametrize(
+  'argv, message',
+  [
     (['render', '{run}', '--seed', '7'], 'seed 7: not a seed of this run; seeds: 0, 1'),
     (['render', '{run}', '--seconds', '-1'], "argument --seconds: '-1': expected a positive"),
     (['render', '{run}', '--out', '{run}/v.gif'], 'expected a path ending in .mp4'),
     (['render', '{run}/missing'], 'missing: no such run folder'),
     (['render', '{nochamps}'], 'no champions.npz'),
-])
+  ],
+)
 def test_cli_render_mistakes_are_one_line(run, tmp_path, capsys, argv, message):
   nochamps = tmp_path / 'nochamps'
   nochamps.mkdir()
@@ -221,6 +256,7 @@ def test_cli_render_mistakes_are_one_line(run, tmp_path, capsys, argv, message):
 
 def test_cli_render_without_gl_is_one_line(run, capsys, monkeypatch):
   import mujoco
+
   monkeypatch.setattr(mujoco, 'Renderer', lambda *a, **k: 1 / 0)
   with pytest.raises(SystemExit) as e:
     cli.main(['render', str(run), '--seconds', '0.5'])
@@ -241,7 +277,9 @@ def test_viewer_page_draws_the_robot_offline_in_headless_chromium(rec, tmp_path)
   import shutil
   import subprocess
   from importlib import resources
+
   from PIL import Image
+
   template = resources.files('brax').joinpath('visualizer', 'index.html').read_text()
   for pinned in ('three@0.150.1/', 'lil-gui@0.18.0/', 'pako@2.1.0/'):
     assert pinned in template, f'brax names other script versions than mjxevo ships: {pinned}'
@@ -252,11 +290,22 @@ def test_viewer_page_draws_the_robot_offline_in_headless_chromium(rec, tmp_path)
   text = path.read_text()
   assert ' src=' not in text and '<link' not in text and 'unpkg' not in text
   shot = tmp_path / 'shot.png'
-  cmd = [chromium, '--headless', '--no-sandbox', '--disable-gpu', '--enable-unsafe-swiftshader',
-         '--host-resolver-rules=MAP * ~NOTFOUND', '--disable-background-networking',
-         '--disable-component-update', '--no-first-run', f'--user-data-dir={tmp_path / "profile"}',
-         '--window-size=800,600', '--virtual-time-budget=3000', f'--screenshot={shot}',
-         path.as_uri()]
+  cmd = [
+    chromium,
+    '--headless',
+    '--no-sandbox',
+    '--disable-gpu',
+    '--enable-unsafe-swiftshader',
+    '--host-resolver-rules=MAP * ~NOTFOUND',
+    '--disable-background-networking',
+    '--disable-component-update',
+    '--no-first-run',
+    f'--user-data-dir={tmp_path / "profile"}',
+    '--window-size=800,600',
+    '--virtual-time-budget=3000',
+    f'--screenshot={shot}',
+    path.as_uri(),
+  ]
   out = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
   assert shot.is_file(), out.stderr[-3000:]
   img = np.asarray(Image.open(shot).convert('RGB')).astype(int)

@@ -4,6 +4,7 @@ Fast tests use run folders written by hand (`fake_run`): a real config, model an
 champions.npz, metrics with known champion curves, and recordings of planted gaits, so the
 report is built without simulating. One slow test goes end to end from a real tiny run.
 """
+
 import json
 import math
 import os
@@ -14,7 +15,7 @@ import numpy as np
 import pytest
 
 from mjxevo import cli, config, runio
-from mjxevo.analysis import gait, record, report
+from mjxevo.analysis import record, report
 from mjxevo.robots import table
 
 DT = 0.02
@@ -23,9 +24,15 @@ BOUND = (0.0, 0.0, 0.5, 0.5)
 
 
 def fake_config(controller='modular', experiment='flat', seeds=(0, 1), episode_s=8.0):
-  return config.from_dict({'experiment': experiment, 'controller': {'kind': controller},
-                           'evolution': {'population': 4, 'generations': 3},
-                           'sim': {'episode_s': episode_s}, 'run': {'seeds': list(seeds)}})
+  return config.from_dict(
+    {
+      'experiment': experiment,
+      'controller': {'kind': controller},
+      'evolution': {'population': 4, 'generations': 3},
+      'sim': {'episode_s': episode_s},
+      'run': {'seeds': list(seeds)},
+    }
+  )
 
 
 GENOME = np.zeros(3, np.float32)  # the fake champions' genome (never simulated)
@@ -45,15 +52,36 @@ def fake_recording(cfg, seed, generation, phases=TROT, period=1.0, locked=(), sp
   qpos[:, 3] = 1.0
   qpos[:, 7:] = angles
   return record.Recording(
-      seed=seed, time=t, qpos=qpos, angles=angles[:, :, None], ctrl=np.zeros_like(angles),
-      dt=DT, every=int(round(DT / cfg.sim.dt)), fitness=float(speed * t[-1]), diverged=False,
-      final_xy=qpos[-1, :2], leg_names=spec.leg_names, joint_names=spec.joint_names,
-      controller=cfg.controller.kind, experiment=cfg.experiment, generation=generation,
-      results_hash=cfg.results_hash(), genome=GENOME, champion_lane=0)
+    seed=seed,
+    time=t,
+    qpos=qpos,
+    angles=angles[:, :, None],
+    ctrl=np.zeros_like(angles),
+    dt=DT,
+    every=int(round(DT / cfg.sim.dt)),
+    fitness=float(speed * t[-1]),
+    diverged=False,
+    final_xy=qpos[-1, :2],
+    leg_names=spec.leg_names,
+    joint_names=spec.joint_names,
+    controller=cfg.controller.kind,
+    experiment=cfg.experiment,
+    generation=generation,
+    results_hash=cfg.results_hash(),
+    genome=GENOME,
+    champion_lane=0,
+  )
 
 
-def fake_run(run_dir: Path, controller='modular', experiment='flat', seeds=(0, 1),
-             generations=3, gaits=None, curve_scale=1.0):
+def fake_run(
+  run_dir: Path,
+  controller='modular',
+  experiment='flat',
+  seeds=(0, 1),
+  generations=3,
+  gaits=None,
+  curve_scale=1.0,
+):
   """A run folder as loop.run leaves it, plus fresh recordings; nothing simulated.
 
   Champion fitness of seed s at generation g is curve_scale·(g + 1)·(1 + s/10).
@@ -62,15 +90,30 @@ def fake_run(run_dir: Path, controller='modular', experiment='flat', seeds=(0, 1
   spec = table.build(cfg.robot, cfg.terrain)
   run_dir.mkdir(parents=True, exist_ok=True)
   runio.write_config(run_dir, cfg, spec.xml)
-  rows = [{'generation': g, 'seed': s, 'best': 0.0, 'mean': 0.0, 'std': 0.0, 'diverged': 0,
-           'champion': curve_scale * (g + 1) * (1 + s / 10)}
-          for g in range(generations) for s in seeds]
+  rows = [
+    {
+      'generation': g,
+      'seed': s,
+      'best': 0.0,
+      'mean': 0.0,
+      'std': 0.0,
+      'diverged': 0,
+      'champion': curve_scale * (g + 1) * (1 + s / 10),
+    }
+    for g in range(generations)
+    for s in seeds
+  ]
   runio.append_metrics(run_dir, rows)
   gaits = gaits or {s: {} for s in seeds}
   recs = {s: fake_recording(cfg, s, generations, **gaits[s]) for s in seeds}
-  runio.save_champions(run_dir, seeds, np.tile(GENOME, (len(seeds), 1)),
-                       np.array([recs[s].fitness for s in seeds]), generations,
-                       np.zeros(len(seeds), int))
+  runio.save_champions(
+    run_dir,
+    seeds,
+    np.tile(GENOME, (len(seeds), 1)),
+    np.array([recs[s].fitness for s in seeds]),
+    generations,
+    np.zeros(len(seeds), int),
+  )
   for s, rec in recs.items():
     record.save(record.path_for(run_dir, s), rec)
   return run_dir
@@ -79,18 +122,27 @@ def fake_run(run_dir: Path, controller='modular', experiment='flat', seeds=(0, 1
 @pytest.fixture
 def no_simulation(monkeypatch):
   """Fails a test that would simulate (each MJX compile costs 10-20 s)."""
+
   def refuse(*a, **k):
     raise AssertionError('the report should not simulate here')
+
   monkeypatch.setattr(record, 'simulate', refuse)
 
 
 @pytest.fixture(scope='module')
 def runs(tmp_path_factory):
   root = tmp_path_factory.mktemp('runs')
-  modular = fake_run(root / 'flat-modular', 'modular',
-                     gaits={0: {'phases': TROT}, 1: {'phases': BOUND, 'period': 0.8, 'speed': 0.6}})
-  nonmodular = fake_run(root / 'flat-nonmodular', 'nonmodular', curve_scale=0.5,
-                        gaits={0: {'locked': (1,), 'speed': 0.2}, 1: {'speed': 0.3}})
+  modular = fake_run(
+    root / 'flat-modular',
+    'modular',
+    gaits={0: {'phases': TROT}, 1: {'phases': BOUND, 'period': 0.8, 'speed': 0.6}},
+  )
+  nonmodular = fake_run(
+    root / 'flat-nonmodular',
+    'nonmodular',
+    curve_scale=0.5,
+    gaits={0: {'locked': (1,), 'speed': 0.2}, 1: {'speed': 0.3}},
+  )
   return modular, nonmodular
 
 
@@ -105,8 +157,9 @@ def built(gl, runs, tmp_path_factory):
 
   record.simulate = refuse
   try:
-    index = report.build(runs, out, hand=2.5, videos='best', video_seconds=1.0, fps=10,
-                         progress=False)
+    index = report.build(
+      runs, out, hand=2.5, videos='best', video_seconds=1.0, fps=10, progress=False
+    )
   finally:
     record.simulate = saved
   return out, index
@@ -137,8 +190,11 @@ def test_html_is_well_formed_and_names_every_run_and_champion(built, runs):
   rows = root.findall('.//table')[1].findall('tr')[1:]  # the gait table, header dropped
   cells = [[td.text for td in r.findall('td')] for r in rows]
   assert [(c[0], c[1], c[2]) for c in cells] == [
-      ('flat-modular', '0', 'modular'), ('flat-modular', '1', 'modular'),
-      ('flat-nonmodular', '0', 'nonmodular'), ('flat-nonmodular', '1', 'nonmodular')]
+    ('flat-modular', '0', 'modular'),
+    ('flat-modular', '1', 'modular'),
+    ('flat-nonmodular', '0', 'nonmodular'),
+    ('flat-nonmodular', '1', 'nonmodular'),
+  ]
   assert [c[4] for c in cells] == ['trot', 'bound', 'irregular', 'trot']
   assert cells[2][8] == 'RF'  # the locked leg of the non-modular champion
   assert float(cells[1][5]) == pytest.approx(0.8, abs=0.01)  # period of the bound
@@ -158,6 +214,7 @@ def test_every_image_and_video_of_the_page_exists(built):
   for src in imgs + videos + viewers:
     assert (out / src).stat().st_size > 1000, src
   from mjxevo.analysis import render
+
   assert len(render.read_mp4(out / videos[0])) == 10  # 1 s at 10 fps
 
 
@@ -166,10 +223,13 @@ def test_markdown_and_json_hold_the_same_table(built, runs):
   md = (out / 'index.md').read_text()
   rows = json.loads((out / 'gaits.json').read_text())
   assert [(r['run'], r['seed'], r['label']) for r in rows] == [
-      ('flat-modular', 0, 'trot'), ('flat-modular', 1, 'bound'),
-      ('flat-nonmodular', 0, 'irregular'), ('flat-nonmodular', 1, 'trot')]
+    ('flat-modular', 0, 'trot'),
+    ('flat-modular', 1, 'bound'),
+    ('flat-nonmodular', 0, 'irregular'),
+    ('flat-nonmodular', 1, 'trot'),
+  ]
   for r in rows:
-    assert f"| {r['run']} | {r['seed']} | {r['controller']} | {r['fitness']:.3f} |" in md
+    assert f'| {r["run"]} | {r["seed"]} | {r["controller"]} | {r["fitness"]:.3f} |' in md
   assert '![champion fitness per generation](learning_curves.png)' in md
   assert md.count('<video ') == 2
   for run in runs:
@@ -211,20 +271,24 @@ def test_report_without_gl_leaves_videos_out_with_a_note(runs, tmp_path, monkeyp
 
 
 def test_cli_report(runs, tmp_path, capsys, no_simulation):
-  cli.main(['report', *map(str, runs), '--out', str(tmp_path / 'r'), '--no-hand',
-            '--videos', 'none'])
+  cli.main(
+    ['report', *map(str, runs), '--out', str(tmp_path / 'r'), '--no-hand', '--videos', 'none']
+  )
   index = Path(capsys.readouterr().out.strip())
   assert index == tmp_path / 'r' / 'index.html' and index.is_file()
   assert not list(_xml(index).iter('video'))
 
 
-@pytest.mark.parametrize('argv, message', [
+@pytest.mark.parametrize(
+  'argv, message',
+  [
     (['report', '{run}'], 'the following arguments are required: --out'),
     (['report', '/nonexistent/run', '--out', '{tmp}'], '/nonexistent/run: no such run folder'),
     (['report', '{empty}', '--out', '{tmp}'], 'not a run folder (no config.json)'),
     (['report', '{run}', '--out', '{tmp}', '--videos', 'some'], "invalid choice: 'some'"),
     (['report', '{run}', '--out', '{tmp}', '--hand', '2', '--no-hand'], 'not allowed with'),
-])
+  ],
+)
 def test_cli_report_mistakes_are_one_line(runs, tmp_path, capsys, argv, message):
   (tmp_path / 'empty').mkdir()
   argv = [a.format(run=runs[0], tmp=tmp_path / 'out', empty=tmp_path / 'empty') for a in argv]
@@ -244,9 +308,14 @@ def test_report_end_to_end_from_a_real_run(tmp_path, capsys):
   than lanes 0-7 on this CPU), and a champion scored at a lane other than 0 is the case
   that eval and the recordings once missed: both give each saved fitness to the bit."""
   from mjxevo import evaluate, loop
-  cfg = config.from_dict({'evolution': {'population': 16, 'generations': 3},
-                          'sim': {'episode_s': 3.0},
-                          'run': {'seeds': [0, 1], 'progress': False, 'eval_chunks': 2}})
+
+  cfg = config.from_dict(
+    {
+      'evolution': {'population': 16, 'generations': 3},
+      'sim': {'episode_s': 3.0},
+      'run': {'seeds': [0, 1], 'progress': False, 'eval_chunks': 2},
+    }
+  )
   run_dir = tmp_path / 'flat-modular'
   loop.run(cfg, run_dir, log=lambda *a: None)
   cli.main(['report', str(run_dir), '--out', str(tmp_path / 'r'), '--video-seconds', '1'])

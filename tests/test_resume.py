@@ -7,6 +7,7 @@ champions, checkpoints and metrics.jsonl (less its wall-clock fields) must equal
 an uninterrupted run. On MJX the loop is driven in-process, with the experiment and the
 compiled step shared by the whole module, and a crash is an exception at the same points.
 """
+
 import dataclasses
 import os
 import shutil
@@ -19,11 +20,11 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
+from conftest import memoise_compiles
 from mujoco import mjx
 
 from mjxevo import checkpoint, config, loop, runio
 from mjxevo.runio import RunError, WriteError
-from conftest import memoise_compiles
 
 CLOCK = ('seconds', 'steps_per_s')
 MJXEVO = [sys.executable, '-m', 'mjxevo.cli']
@@ -56,15 +57,27 @@ def assert_same_run(a, b):
 
 def tree(run_dir):
   """Every file of a run folder (but Hydra's log) with its bytes."""
-  return {str(p.relative_to(run_dir)): p.read_bytes() for p in Path(run_dir).rglob('*')
-          if p.is_file() and p.suffix != '.log'}
+  return {
+    str(p.relative_to(run_dir)): p.read_bytes()
+    for p in Path(run_dir).rglob('*')
+    if p.is_file() and p.suffix != '.log'
+  }
 
 
 # ---------------------------------------------------------------------------- subprocesses
 
-CPU_ARGS = ['population=6', 'generations=8', 'seeds=[0,1]', 'sim.episode_s=1',
-            'sim.backend=mujoco', 'sim.threads=1', 'run.generations_per_call=2',
-            'run.checkpoint_every=2', 'run.keep_checkpoints=2', 'run.progress=false']
+CPU_ARGS = [
+  'population=6',
+  'generations=8',
+  'seeds=[0,1]',
+  'sim.episode_s=1',
+  'sim.backend=mujoco',
+  'sim.threads=1',
+  'run.generations_per_call=2',
+  'run.checkpoint_every=2',
+  'run.keep_checkpoints=2',
+  'run.progress=false',
+]
 
 
 def env(crash=None, **extra):
@@ -76,8 +89,14 @@ def env(crash=None, **extra):
 
 
 def mjxevo(*args, crash=None, timeout=600, **environ):
-  p = subprocess.run([*MJXEVO, *args], env=env(crash, **environ), capture_output=True,
-                     text=True, timeout=timeout, cwd=Path(__file__).parent.parent)
+  p = subprocess.run(
+    [*MJXEVO, *args],
+    env=env(crash, **environ),
+    capture_output=True,
+    text=True,
+    timeout=timeout,
+    cwd=Path(__file__).parent.parent,
+  )
   return p
 
 
@@ -87,9 +106,13 @@ def train_args(run_dir, *extra, args=CPU_ARGS):
 
 def kill_after_first_checkpoint(run_dir, *extra, args=CPU_ARGS, **environ):
   """Starts a run and SIGKILLs it from outside once its first checkpoint is published."""
-  p = subprocess.Popen([*MJXEVO, *train_args(run_dir, *extra, args=args)],
-                       env=env(**environ), stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, cwd=Path(__file__).parent.parent)
+  p = subprocess.Popen(
+    [*MJXEVO, *train_args(run_dir, *extra, args=args)],
+    env=env(**environ),
+    stdout=subprocess.DEVNULL,
+    stderr=subprocess.DEVNULL,
+    cwd=Path(__file__).parent.parent,
+  )
   deadline = time.monotonic() + 300
   while time.monotonic() < deadline and p.poll() is None:
     if list((run_dir / 'checkpoints').glob('gen_*')):
@@ -108,8 +131,7 @@ def cpu_reference(tmp_path_factory):
   return run_dir
 
 
-def test_sigkill_then_crashes_mid_write_then_resume_equals_uninterrupted(
-    cpu_reference, tmp_path):
+def test_sigkill_then_crashes_mid_write_then_resume_equals_uninterrupted(cpu_reference, tmp_path):
   run_dir = tmp_path / 'run'
   assert kill_after_first_checkpoint(run_dir) == -signal.SIGKILL
   assert len(runio.read_metrics(run_dir)) < 16
@@ -147,10 +169,18 @@ def test_resume_refuses_a_changed_config_and_touches_nothing(cpu_reference, tmp_
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize('crash', [
-    'metrics.append@1', 'write:champions.npz@2', 'checkpoint.commit@1',
-    'checkpoint.rename@2', 'checkpoint.prune@1', 'checkpoint.saved@3',
-    'write:config.json@1'])
+@pytest.mark.parametrize(
+  'crash',
+  [
+    'metrics.append@1',
+    'write:champions.npz@2',
+    'checkpoint.commit@1',
+    'checkpoint.rename@2',
+    'checkpoint.prune@1',
+    'checkpoint.saved@3',
+    'write:config.json@1',
+  ],
+)
 def test_crash_at_each_point_then_resume(cpu_reference, tmp_path, crash):
   run_dir = tmp_path / 'run'
   p = mjxevo(*train_args(run_dir), crash=crash)
@@ -165,8 +195,12 @@ def test_crash_at_each_point_then_resume(cpu_reference, tmp_path, crash):
 def test_sigkill_at_random_moments_then_resume(cpu_reference, tmp_path, delay):
   run_dir = tmp_path / 'run'
   for _ in range(3):  # killed up to three times, each `delay` s after it started
-    p = subprocess.Popen([*MJXEVO, *train_args(run_dir, 'resume=true')], env=env(),
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+      [*MJXEVO, *train_args(run_dir, 'resume=true')],
+      env=env(),
+      stdout=subprocess.DEVNULL,
+      stderr=subprocess.DEVNULL,
+    )
     try:
       p.wait(timeout=delay)
     except subprocess.TimeoutExpired:
@@ -177,8 +211,15 @@ def test_sigkill_at_random_moments_then_resume(cpu_reference, tmp_path, delay):
   assert_same_run(cpu_reference, run_dir)
 
 
-MJX_ARGS = ['population=4', 'generations=6', 'seeds=[0,1]', 'sim.episode_s=2',
-            'run.generations_per_call=2', 'run.checkpoint_every=2', 'run.progress=false']
+MJX_ARGS = [
+  'population=4',
+  'generations=6',
+  'seeds=[0,1]',
+  'sim.episode_s=2',
+  'run.generations_per_call=2',
+  'run.checkpoint_every=2',
+  'run.progress=false',
+]
 
 
 @pytest.mark.slow
@@ -197,12 +238,20 @@ def test_mjx_subprocess_sigkill_then_resume(tmp_path):
 
 # ---------------------------------------------------------------------------- MJX in-process
 
-MJX = config.from_dict({
-    'population': 4, 'generations': 4, 'seeds': [0, 1],
+MJX = config.from_dict(
+  {
+    'population': 4,
+    'generations': 4,
+    'seeds': [0, 1],
     'sim': {'episode_s': 1.0},
-    'run': {'generations_per_call': 2, 'checkpoint_every': 2, 'keep_checkpoints': 2,
-            'progress': False},
-})
+    'run': {
+      'generations_per_call': 2,
+      'checkpoint_every': 2,
+      'keep_checkpoints': 2,
+      'progress': False,
+    },
+  }
+)
 
 
 class SimulatedCrash(BaseException):
@@ -219,8 +268,9 @@ def shared_compiles():
 
 
 def run(cfg, run_dir, **run_kw):
-  return loop.run(cfg.replace(run=dataclasses.replace(cfg.run, **run_kw)), run_dir,
-                  log=lambda *_: None)
+  return loop.run(
+    cfg.replace(run=dataclasses.replace(cfg.run, **run_kw)), run_dir, log=lambda *_: None
+  )
 
 
 def changed(cfg, section, **kw):
@@ -254,8 +304,7 @@ def test_mjx_same_config_same_bits(mjx_reference, tmp_path):
   run(MJX, tmp_path / 'again')
   assert_same_run(mjx_reference, tmp_path / 'again')
   rows = runio.read_metrics(mjx_reference)
-  assert [(r['generation'], r['seed']) for r in rows] == [(g, s) for g in range(4)
-                                                          for s in (0, 1)]
+  assert [(r['generation'], r['seed']) for r in rows] == [(g, s) for g in range(4) for s in (0, 1)]
   assert all(np.isfinite(r['best']) and r['best'] > 0 for r in rows)
   # the champion only improves, and equals the best seen so far
   for s in (0, 1):
@@ -263,10 +312,10 @@ def test_mjx_same_config_same_bits(mjx_reference, tmp_path):
     np.testing.assert_array_equal([r['champion'] for r in rows if r['seed'] == s], best)
 
 
-@pytest.mark.parametrize('target', ['checkpoint.saved@1', 'metrics.append@2',
-                                    'checkpoint.rename@2'])
-def test_mjx_crash_then_resume_equals_uninterrupted(mjx_reference, tmp_path, monkeypatch,
-                                                    target):
+@pytest.mark.parametrize(
+  'target', ['checkpoint.saved@1', 'metrics.append@2', 'checkpoint.rename@2']
+)
+def test_mjx_crash_then_resume_equals_uninterrupted(mjx_reference, tmp_path, monkeypatch, target):
   run_dir = tmp_path / 'run'
   crash_at(monkeypatch, target)
   with pytest.raises(SimulatedCrash):
@@ -295,12 +344,13 @@ def test_mjx_refused_resumes_leave_the_folder_as_it_was(mjx_reference, tmp_path)
   shutil.copytree(mjx_reference, run_dir)
   before = tree(run_dir)
   cases = [
-      (changed(MJX, 'sim', diverge_speed=50.0),
-       'differs in sim.diverge_speed (sim.diverge_speed 100.0 → 50.0)'),
-      (changed(MJX, 'run', generations_per_call=1), 'differs in run.generations_per_call'),
-      (changed(MJX, 'run', seeds=(0, 2)), 'differs in run.seeds'),
-      (changed(MJX, 'evolution', generations=3),
-       'checkpoint is at generation 4, past generations=3'),
+    (
+      changed(MJX, 'sim', diverge_speed=50.0),
+      'differs in sim.diverge_speed (sim.diverge_speed 100.0 → 50.0)',
+    ),
+    (changed(MJX, 'run', generations_per_call=1), 'differs in run.generations_per_call'),
+    (changed(MJX, 'run', seeds=(0, 2)), 'differs in run.seeds'),
+    (changed(MJX, 'evolution', generations=3), 'checkpoint is at generation 4, past generations=3'),
   ]
   for cfg, needle in cases:
     with pytest.raises(RunError) as e:
@@ -340,6 +390,7 @@ def test_mjx_resume_of_a_checkpoint_from_before_champion_lanes(mjx_reference, tm
   """A run checkpointed before EvoState.champion_lane resumes (checkpoint.ADDED) and
   computes the same numbers; its champions count as scored at robot 0 until beaten."""
   import collections
+
   run_dir = tmp_path / 'run'
   shutil.copytree(mjx_reference, run_dir)
   shutil.rmtree(run_dir / 'checkpoints' / 'gen_00000004')
@@ -347,10 +398,17 @@ def test_mjx_resume_of_a_checkpoint_from_before_champion_lanes(mjx_reference, tm
   with np.load(ck.path / 'state.npz') as z:
     arrays = dict(z)
   # Then there was no strategy state either (EvoState.strategy, checkpoint.UNREAD).
-  before = collections.namedtuple('EvoState', [k for k in arrays if k != 'champion_lane'
-                                               and not k.startswith('strategy.')])
-  checkpoint.save(run_dir, before(**{k: arrays[k] for k in before._fields}), generation=2,
-                  config_doc=ck.meta['run'], metrics=ck.meta['metrics'], keep=2)
+  before = collections.namedtuple(
+    'EvoState', [k for k in arrays if k != 'champion_lane' and not k.startswith('strategy.')]
+  )
+  checkpoint.save(
+    run_dir,
+    before(**{k: arrays[k] for k in before._fields}),
+    generation=2,
+    config_doc=ck.meta['run'],
+    metrics=ck.meta['metrics'],
+    keep=2,
+  )
   champs = runio.load_champions(run_dir)
   np.savez(run_dir / 'champions.npz', **{k: champs[k] for k in runio.CHAMPION_KEYS})
   lines = []

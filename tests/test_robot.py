@@ -5,6 +5,7 @@ Stability is checked on CPU MuJoCo (``sim.backend=mujoco``, mujoco.batch) with t
 model, solver settings and divergence rule as MJX, since thousands of robots there take
 seconds where MJX on a 2-core CPU takes minutes; the 10,000-genome check is marked slow.
 """
+
 import math
 
 import jax
@@ -50,11 +51,14 @@ def leg_length_of(m, name):
 # ---------------------------------------------------------------------------- geometry
 
 
-@pytest.mark.parametrize('experiment,legs,joints', [
+@pytest.mark.parametrize(
+  'experiment,legs,joints',
+  [
     ('flat', ('LF', 'RF', 'LR', 'RR'), ('hip',)),
     ('hexapod', ('LF', 'RF', 'LM', 'RM', 'LR', 'RR'), ('hip',)),
     ('universal', ('LF', 'RF', 'LR', 'RR'), ('pitch', 'roll')),
-])
+  ],
+)
 def test_robot_layout(experiment, legs, joints):
   cfg, spec, m = model_of(experiment)
   assert spec.leg_names == legs and spec.joint_names == joints
@@ -62,8 +66,9 @@ def test_robot_layout(experiment, legs, joints):
   assert leg_length_of(m, legs[0]) == pytest.approx(cfg.robot.leg_length)
   # §4.4: rows equally spaced along the body, front to rear.
   xs = sorted({round(float(m.body(n).pos[0]), 6) for n in legs}, reverse=True)
-  np.testing.assert_allclose(xs, np.linspace(cfg.robot.body_length / 2, -cfg.robot.body_length / 2,
-                                             len(legs) // 2))
+  np.testing.assert_allclose(
+    xs, np.linspace(cfg.robot.body_length / 2, -cfg.robot.body_length / 2, len(legs) // 2)
+  )
   assert m.body_mass[m.body('torso').id] == pytest.approx(cfg.robot.body_mass)
 
 
@@ -152,8 +157,9 @@ def test_bumps_are_five_concentric_squares():
     area = 4 * size[mine, 0] * size[mine, 1]
     assert area.sum() == pytest.approx(8 * d * t.bump_width)
     lo, hi = pos[mine, :2] - size[mine, :2], pos[mine, :2] + size[mine, :2]
-    overlap = np.clip(np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None]),
-                      0, None).prod(-1)
+    overlap = np.clip(
+      np.minimum(hi[:, None], hi[None]) - np.maximum(lo[:, None], lo[None]), 0, None
+    ).prod(-1)
     np.fill_diagonal(overlap, 0)
     assert overlap.max() < 1e-9
     outer = np.maximum(np.abs(lo), np.abs(hi)).max(1)
@@ -181,8 +187,9 @@ def test_mjx_culling_keeps_every_pair_that_can_touch(robot):
   assert spec.n_legs * legs_near.max() <= k
 
 
-@pytest.mark.parametrize('robot, per_leg, slots', [
-    ('quadruped', None, 16), ('hexapod', None, 20), ('quadruped', 6, 32)])
+@pytest.mark.parametrize(
+  'robot, per_leg, slots', [('quadruped', None, 16), ('hexapod', None, 20), ('quadruped', 6, 32)]
+)
 def test_bumps_contact_slots(robot, per_leg, slots):
   """terrain.contacts_per_leg × legs + 8 contacts are kept on the bumps (6: the count before
   the key existed)."""
@@ -206,8 +213,9 @@ def test_only_legs_and_body_touch_the_bumps():
   _, spec, m = model_of('bumps')
 
   def collide(a, b):
-    return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or
-                (m.geom_contype[b] & m.geom_conaffinity[a]))
+    return bool(
+      (m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a])
+    )
 
   world = [g for g in range(m.ngeom) if m.geom_bodyid[g] == 0]
   robot = [g for g in range(m.ngeom) if m.geom_bodyid[g] != 0]
@@ -223,8 +231,9 @@ def test_sphere_feet_touch_the_floor_and_the_legs_only_the_bumps():
   _, spec, m = model_of('bumps', 'robot.foot=sphere')
 
   def collide(a, b):
-    return bool((m.geom_contype[a] & m.geom_conaffinity[b]) or
-                (m.geom_contype[b] & m.geom_conaffinity[a]))
+    return bool(
+      (m.geom_contype[a] & m.geom_conaffinity[b]) or (m.geom_contype[b] & m.geom_conaffinity[a])
+    )
 
   name = lambda g: m.geom(g).name
   floor = m.geom('floor').id
@@ -276,12 +285,17 @@ def wide_genomes(key, layout, n):
 
 def divergence(experiment, kind, n, episode_s, seed=0):
   """Diverged robots among n random genomes, half from §4.1's initial distribution."""
-  cfg = compose(f'experiment={experiment}', f'controller={kind}', 'sim.backend=mujoco',
-                f'sim.episode_s={episode_s}')
+  cfg = compose(
+    f'experiment={experiment}',
+    f'controller={kind}',
+    'sim.backend=mujoco',
+    f'sim.episode_s={episode_s}',
+  )
   exp = train.make_experiment(cfg)
   k_init, k_wide = jax.random.split(jax.random.PRNGKey(seed))
-  genomes = jnp.concatenate([exp.controller.init(k_init, n // 2),
-                             wide_genomes(k_wide, exp.controller.layout, n - n // 2)])
+  genomes = jnp.concatenate(
+    [exp.controller.init(k_init, n // 2), wide_genomes(k_wide, exp.controller.layout, n - n // 2)]
+  )
   out = mujoco_cpu.evaluate(exp.sim, np.asarray(genomes))
   return int(out.diverged.sum()), out
 
@@ -298,8 +312,9 @@ def test_random_controllers_do_not_diverge(experiment):
 @pytest.mark.parametrize('experiment', EXPERIMENTS)
 def test_fewer_than_one_in_a_thousand_random_genomes_diverge(experiment):
   # 10,000 genomes per robot (5,000 per controller kind), 10 s each on CPU MuJoCo.
-  total = sum(divergence(experiment, kind, 5000, 10.0, seed=1)[0]
-              for kind in ('modular', 'nonmodular'))
+  total = sum(
+    divergence(experiment, kind, 5000, 10.0, seed=1)[0] for kind in ('modular', 'nonmodular')
+  )
   assert total < 10, f'{experiment}: {total} of 10,000 diverged'
 
 
@@ -307,6 +322,7 @@ def test_universal_joints_stay_in_their_ranges_under_random_controllers():
   """§4.5's ranges hold: MuJoCo's limits are soft (time constant 2·dt at dt 0.01), so a leg
   swung into a stop at full speed overshoots for a step or two, then settles within 1°."""
   import mujoco.batch
+
   cfg = compose('experiment=universal', 'controller=nonmodular', 'sim.backend=mujoco')
   exp = train.make_experiment(cfg)
   genomes = np.asarray(wide_genomes(jax.random.PRNGKey(3), exp.controller.layout, 16))

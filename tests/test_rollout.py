@@ -1,12 +1,13 @@
 """MJX episodes (mjxevo.sim.mjx_rollout): divergence, freezing, determinism, recording."""
+
 import dataclasses
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import small_config
+
 from mjxevo import train
 from mjxevo.sim import mjx_rollout
 
@@ -46,9 +47,15 @@ def test_lean_freeze_matches_whole_data_freeze(genomes):
   float64: 2e-15)."""
   with jax.enable_x64(True):
     exp = train.make_experiment(small_config(sim={'episode_s': STEPS * 0.01}))
-    out = {fr: jax.tree.map(np.asarray, jax.jit(
-        lambda g, fr=fr: mjx_rollout.evaluate(exp.sim, g, fr))(jnp.asarray(genomes, jnp.float64)))
-           for fr in ('state', 'all')}
+    out = {
+      fr: jax.tree.map(
+        np.asarray,
+        jax.jit(lambda g, fr=fr: mjx_rollout.evaluate(exp.sim, g, fr))(
+          jnp.asarray(genomes, jnp.float64)
+        ),
+      )
+      for fr in ('state', 'all')
+    }
   a, b = out['state'], out['all']
   assert a.fitness.dtype == np.float64
   np.testing.assert_array_equal(a.diverged, b.diverged)

@@ -3,6 +3,7 @@
 Against brute force and numpy here; against the C engine (one step to float64 round-off, the
 hand-designed controllers' fitness) in tests/test_backends.py, which runs the default step.
 """
+
 import sys
 from pathlib import Path
 
@@ -22,7 +23,7 @@ from test_backends import _sliding_state  # noqa: E402
 def _cost(alpha, jaref, jv, d, always, g1, g2):
   x = jaref[None, :] + alpha[:, None] * jv[None, :]
   act = (x < 0) | always[None, :]
-  return g1 * alpha + g2 * alpha ** 2 + 0.5 * np.sum(np.where(act, d * x * x, 0.0), axis=1)
+  return g1 * alpha + g2 * alpha**2 + 0.5 * np.sum(np.where(act, d * x * x, 0.0), axis=1)
 
 
 @pytest.mark.parametrize('seed', range(6))
@@ -84,8 +85,10 @@ def test_converged_solves_agree_with_mjx_s():
   with jax.enable_x64(True):
     mx, dx = mjx.put_model(m), mjx.put_data(m, d)
     # block3 (nv = 10: blocks of 3, 3, 3, 1) also solves M⁻¹·qfrc_smooth itself.
-    out = {ls: np.asarray(jax.jit(mjx_rollout.make_step(m, *ls.split('-')))(mx, dx).qvel)
-           for ls in ('exact', 'mjx', 'exact-block3')}
+    out = {
+      ls: np.asarray(jax.jit(mjx_rollout.make_step(m, *ls.split('-')))(mx, dx).qvel)
+      for ls in ('exact', 'mjx', 'exact-block3')
+    }
   assert np.max(np.abs(out['exact'] - out['mjx'])) < 1e-10
   assert np.max(np.abs(out['exact'] - ref.qvel)) < 1e-10  # measured 4.5e-14
   assert np.max(np.abs(out['exact-block3'] - ref.qvel)) < 1e-10

@@ -3,6 +3,7 @@
 The pinned digests were recorded from runs of the hard-wired GA (commit c792c99) before it
 became a strategy: the refactor must reproduce today's runs bit for bit on the CPU.
 """
+
 import hashlib
 import json
 
@@ -18,74 +19,73 @@ from mjxevo.strategies import champion, paper_ga
 
 # Short trainings whose metrics, champions and final populations are pinned.
 RUNS = {
-    'flat-modular': ['experiment=flat', 'controller=modular'],
-    'flat-nonmodular': ['experiment=flat', 'controller=nonmodular'],
-    'flat-pair': ['experiment=flat', 'controller=pair'],
-    'bumps-modular': ['experiment=bumps', 'controller=modular'],
-    'hexapod-modular': ['experiment=hexapod', 'controller=modular'],
-    'universal-modular': ['experiment=universal', 'controller=modular'],
+  'flat-modular': ['experiment=flat', 'controller=modular'],
+  'flat-nonmodular': ['experiment=flat', 'controller=nonmodular'],
+  'flat-pair': ['experiment=flat', 'controller=pair'],
+  'bumps-modular': ['experiment=bumps', 'controller=modular'],
+  'hexapod-modular': ['experiment=hexapod', 'controller=modular'],
+  'universal-modular': ['experiment=universal', 'controller=modular'],
 }
-SMALL = ['seeds=[0,1]', 'population=8', 'generations=3', 'sim.episode_s=0.3',
-         'run.progress=false']
+SMALL = ['seeds=[0,1]', 'population=8', 'generations=3', 'sim.episode_s=0.3', 'run.progress=false']
 DEFAULT = ('flat-modular',)  # the rest are marked slow (the pair's bits: tests/test_pair.py)
 # The run state's leaves before EvoState.strategy, which the digest of a checkpoint covers.
 OLD_LEAVES = ('key', 'population', 'generation', 'champion', 'champion_fitness', 'champion_lane')
 
 PINNED = {  # recorded at c792c99 (`python tests/test_strategies.py`), before strategies/
-    'flat-modular': {
-        '.': {
-            'results_hash': '0eed3af17fe88ef0',
-            'metrics': 'e447d5665a81db2c230d49643a08a50b3cc6431e9f50884834b537a4a4e74db4',
-            'champions': '11e409014924ad4f49fd7713beed8de5aaa9775f078e69ef41192574c50b01b4',
-            'state': '9937a8604f3da1f64a842c1e2a6fb7517f498c9fbca323c871088f5596793a5f',
-        },
+  'flat-modular': {
+    '.': {
+      'results_hash': '0eed3af17fe88ef0',
+      'metrics': 'e447d5665a81db2c230d49643a08a50b3cc6431e9f50884834b537a4a4e74db4',
+      'champions': '11e409014924ad4f49fd7713beed8de5aaa9775f078e69ef41192574c50b01b4',
+      'state': '9937a8604f3da1f64a842c1e2a6fb7517f498c9fbca323c871088f5596793a5f',
     },
-    'flat-nonmodular': {
-        '.': {
-            'results_hash': '06e8ef0dd55a9096',
-            'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
-            'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
-            'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
-        },
+  },
+  'flat-nonmodular': {
+    '.': {
+      'results_hash': '06e8ef0dd55a9096',
+      'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
+      'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
+      'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
     },
-    'flat-pair': {
-        'modular': {
-            'results_hash': '2fb0b8e51032fda7',
-            'metrics': 'd073e5bd17229b349140ba0ffcb0cef11468b906f464b2fcbab3d33c072c38b5',
-            'champions': '7b631f5f4af08c7c08da9fb14bd5ee814d3d796ad7e27ce3ccbc49f7c6d625fd',
-            'state': '7ec101a79ba051671b58be84658af5d7afcdbee46fad3c418090264535e88fa0',
-        },
-        'nonmodular': {
-            'results_hash': '04ecef3af1abc772',
-            'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
-            'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
-            'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
-        },
+  },
+  'flat-pair': {
+    'modular': {
+      'results_hash': '2fb0b8e51032fda7',
+      'metrics': 'd073e5bd17229b349140ba0ffcb0cef11468b906f464b2fcbab3d33c072c38b5',
+      'champions': '7b631f5f4af08c7c08da9fb14bd5ee814d3d796ad7e27ce3ccbc49f7c6d625fd',
+      'state': '7ec101a79ba051671b58be84658af5d7afcdbee46fad3c418090264535e88fa0',
     },
-    'bumps-modular': {
-        '.': {
-            'results_hash': '0e1a43eed0d695f2',
-            'metrics': '6dded2eba7241c7c9152869a5c655f29bf807a736f223ca7fa7cf7a899cf937b',
-            'champions': '5971e4f6c2b1566273971372d6af25ccc55c4d73c2b592db592f2ecd2d41aedc',
-            'state': 'f26cdc55f48b8a668c5677ac3e20d8d6a0931e9b13085ea861df928bd3f15a84',
-        },
+    'nonmodular': {
+      'results_hash': '04ecef3af1abc772',
+      'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
+      'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
+      'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
     },
-    'hexapod-modular': {
-        '.': {
-            'results_hash': '2952dbefcaa4cad8',
-            'metrics': 'f0b40d4b806a3fb1690fa1166c678e1556a9cf0c548e3eb526d91cabc84ff65d',
-            'champions': 'f4f3188d1b3c7c81bd5d4e87eb64115d7861361524caaa94295a8c730dfc094e',
-            'state': '077d84d9af137acfb21c5faef27d58f28840595c2f538536577c51b7e8e50598',
-        },
+  },
+  'bumps-modular': {
+    '.': {
+      'results_hash': '0e1a43eed0d695f2',
+      'metrics': '6dded2eba7241c7c9152869a5c655f29bf807a736f223ca7fa7cf7a899cf937b',
+      'champions': '5971e4f6c2b1566273971372d6af25ccc55c4d73c2b592db592f2ecd2d41aedc',
+      'state': 'f26cdc55f48b8a668c5677ac3e20d8d6a0931e9b13085ea861df928bd3f15a84',
     },
-    'universal-modular': {
-        '.': {
-            'results_hash': '4985cf8abf6e5c6b',
-            'metrics': '10e4d352e527fc745e09500841d4d1e4e48e79301bf0a06e34f0c986e68c523b',
-            'champions': 'c1f465b4ea4440b0c93262545348f050d387377e0648b4b32b7e376be9386cf1',
-            'state': 'ddeabf6ddf51124fc3099a14c6fee61cef432209b1ca6c8945f23df92d700bc5',
-        },
+  },
+  'hexapod-modular': {
+    '.': {
+      'results_hash': '2952dbefcaa4cad8',
+      'metrics': 'f0b40d4b806a3fb1690fa1166c678e1556a9cf0c548e3eb526d91cabc84ff65d',
+      'champions': 'f4f3188d1b3c7c81bd5d4e87eb64115d7861361524caaa94295a8c730dfc094e',
+      'state': '077d84d9af137acfb21c5faef27d58f28840595c2f538536577c51b7e8e50598',
     },
+  },
+  'universal-modular': {
+    '.': {
+      'results_hash': '4985cf8abf6e5c6b',
+      'metrics': '10e4d352e527fc745e09500841d4d1e4e48e79301bf0a06e34f0c986e68c523b',
+      'champions': 'c1f465b4ea4440b0c93262545348f050d387377e0648b4b32b7e376be9386cf1',
+      'state': 'ddeabf6ddf51124fc3099a14c6fee61cef432209b1ca6c8945f23df92d700bc5',
+    },
+  },
 }
 
 
@@ -105,23 +105,27 @@ def _digest(run_dir) -> dict:
   with np.load(ckpts[-1] / 'state.npz') as z:
     state = {k: z[k] for k in sorted(z.files)}
   return {
-      'results_hash': doc['results_hash'],
-      'metrics': _sha(json.dumps(rows, sort_keys=True).encode()),
-      'champions': _sha(b''.join(champs[k].tobytes() for k in champs)),
-      'state': _sha(b''.join(state[k].tobytes() for k in OLD_LEAVES)),
+    'results_hash': doc['results_hash'],
+    'metrics': _sha(json.dumps(rows, sort_keys=True).encode()),
+    'champions': _sha(b''.join(champs[k].tobytes() for k in champs)),
+    'state': _sha(b''.join(state[k].tobytes() for k in OLD_LEAVES)),
   }
 
 
 def digests(name: str, tmp_path) -> dict:
   cfg = cli.compose(RUNS[name] + SMALL)
   loop.run(cfg, tmp_path, log=lambda *a, **k: None)
-  folders = [tmp_path] if cfg.controller.kind != 'pair' else sorted(
-      p for p in tmp_path.iterdir() if (p / 'config.json').exists())
+  folders = (
+    [tmp_path]
+    if cfg.controller.kind != 'pair'
+    else sorted(p for p in tmp_path.iterdir() if (p / 'config.json').exists())
+  )
   return {p.name if p != tmp_path else '.': _digest(p) for p in folders}
 
 
-@pytest.mark.parametrize('name', [pytest.param(n, marks=() if n in DEFAULT else pytest.mark.slow)
-                                  for n in RUNS])
+@pytest.mark.parametrize(
+  'name', [pytest.param(n, marks=() if n in DEFAULT else pytest.mark.slow) for n in RUNS]
+)
 def test_paper_ga_reproduces_the_runs_recorded_before_the_strategy_protocol(name, tmp_path):
   assert digests(name, tmp_path) == PINNED[name]
 
@@ -185,7 +189,8 @@ def test_paper_ga_ask_after_tell_is_next_population_and_tell_forgets(layout):
   want = evolution.next_population(k, genomes, fit, types, params)
   # Compiled, noise may be fused otherwise than op by op (1 ulp): compared compiled alike.
   jitted = jax.jit(lambda k, g, f: evolution.next_population(k, g, f, types, params))(
-      k, genomes, fit)
+    k, genomes, fit
+  )
   for state in (a, b):
     np.testing.assert_array_equal(ga.ask(k, state), want)
     np.testing.assert_array_equal(jax.jit(ga.ask)(k, state), jitted)
@@ -209,6 +214,7 @@ if __name__ == '__main__':  # records PINNED (run on the commit whose numbers ar
   import sys
   import tempfile
   from pathlib import Path
+
   out = {}
   for name in sys.argv[1:] or RUNS:
     with tempfile.TemporaryDirectory() as d:

@@ -1,4 +1,5 @@
 """mjxevo study (study.py): settings, the folder, and the toy study killed, resumed, reported."""
+
 from __future__ import annotations
 
 import json
@@ -30,6 +31,7 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
   """benchmarks/reproduction/study (hand-designed baselines only, written before jobs were
   batches) is a study of today's settings: the same command continues it."""
   import shutil
+
   src = Path(__file__).parents[1] / 'benchmarks' / 'reproduction' / 'study'
   shutil.copytree(src, tmp_path / 'study')
   s = study.from_dict({})
@@ -38,14 +40,17 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
   assert all(study.hand_path(tmp_path / 'study', e).is_file() for e in s.experiments)
 
 
-@pytest.mark.parametrize('raw, key', [
+@pytest.mark.parametrize(
+  'raw, key',
+  [
     ({'seeds': []}, 'study.seeds'),
     ({'generations': 0}, 'study.generations'),
     ({'robust_eps': -1}, 'study.robust_eps'),
     ({'experiments': ['flat', 'flat']}, 'study.experiments'),
     ({'budget_s': 50, 'reserve_s': 60}, 'study.reserve_s'),
     ({'genrations': 5}, 'study.genrations'),
-])
+  ],
+)
 def test_bad_settings_are_one_line_errors(raw, key):
   with pytest.raises(ConfigError) as e:
     study.from_dict(raw)
@@ -55,8 +60,9 @@ def test_bad_settings_are_one_line_errors(raw, key):
 def test_a_study_folder_refuses_other_results_settings(tmp_path):
   s = study.from_dict({'seeds': [0, 1], 'generations': 4})
   study.open_study(s, tmp_path / 'st')
-  study.open_study(study.from_dict({'seeds': [0, 1], 'generations': 8,
-                                    'budget_s': 100}), tmp_path / 'st')  # may grow
+  study.open_study(
+    study.from_dict({'seeds': [0, 1], 'generations': 8, 'budget_s': 100}), tmp_path / 'st'
+  )  # may grow
   with pytest.raises(RunError, match='study.population was 200, now 100'):
     study.open_study(study.from_dict({'seeds': [0, 1], 'population': 100}), tmp_path / 'st')
   (tmp_path / 'other').mkdir()
@@ -67,13 +73,20 @@ def test_a_study_folder_refuses_other_results_settings(tmp_path):
 
 def test_cli_takes_any_study_key_and_refuses_unknown_ones(tmp_path):
   def study_cli(*args):
-    return subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'study', *args], cwd=tmp_path,
-                          capture_output=True, text=True, timeout=300,
-                          env={**os.environ, 'JAX_PLATFORMS': 'cpu'})
+    return subprocess.run(
+      [sys.executable, '-m', 'mjxevo.cli', 'study', *args],
+      cwd=tmp_path,
+      capture_output=True,
+      text=True,
+      timeout=300,
+      env={**os.environ, 'JAX_PLATFORMS': 'cpu'},
+    )
+
   # figure6.yaml names no budget: the key is added; 0 is refused before anything runs
   bad = study_cli('study.budget_s=0', f'study.dir={tmp_path / "st"}')
   assert bad.returncode == 2 and bad.stderr.strip() == (
-      'mjxevo: error: study.budget_s=0: a number > 0')
+    'mjxevo: error: study.budget_s=0: a number > 0'
+  )
   typo = study_cli('study.budgett_s=10')
   assert typo.returncode == 2 and 'study.budgett_s: no such key' in typo.stderr
   assert not (tmp_path / 'st').exists()
@@ -87,18 +100,22 @@ def test_starts_are_fixed_and_start_zero_is_unperturbed():
 
 
 def _study(args, env, cwd):
-  return subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'study', *args], env=env, cwd=cwd,
-                        capture_output=True, text=True, timeout=900)
+  return subprocess.run(
+    [sys.executable, '-m', 'mjxevo.cli', 'study', *args],
+    env=env,
+    cwd=cwd,
+    capture_output=True,
+    text=True,
+    timeout=900,
+  )
 
 
 # (experiments, the checkpoint.saved hit to kill at: each run's checkpoint is one hit, so
 # the kill lands between flat's two runs' checkpoints of generation 2)
-TOYS = {'flat': (('flat',), 3),
-        'flat+bumps': (('flat', 'bumps'), 5)}
+TOYS = {'flat': (('flat',), 3), 'flat+bumps': (('flat', 'bumps'), 5)}
 
 
-@pytest.mark.parametrize('toy', [
-    'flat', pytest.param('flat+bumps', marks=pytest.mark.slow)])
+@pytest.mark.parametrize('toy', ['flat', pytest.param('flat+bumps', marks=pytest.mark.slow)])
 def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   """The whole study at toy size (configs/study/toy.yaml: 2 seeds, 2 generations of 8 robots,
   0.2 s episodes; the default run takes its flat experiment alone, ~6 compiles fewer, and
@@ -106,13 +123,21 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   of flat's second generation, continued by the same command, then reported."""
   experiments, kill_at = TOYS[toy]
   root = tmp_path / 'toy'
-  env = {**os.environ, 'JAX_PLATFORMS': 'cpu', 'PYTHONPATH': str(Path(__file__).parents[1]),
-         # one cache for both processes: the resumed one compiles nothing again
-         'JAX_COMPILATION_CACHE_DIR': str(tmp_path / 'cache'),
-         'JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS': '0'}
+  env = {
+    **os.environ,
+    'JAX_PLATFORMS': 'cpu',
+    'PYTHONPATH': str(Path(__file__).parents[1]),
+    # one cache for both processes: the resumed one compiles nothing again
+    'JAX_COMPILATION_CACHE_DIR': str(tmp_path / 'cache'),
+    'JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS': '0',
+  }
   # the kill, not the budget, stops the first piece
-  args = ['study=toy', f'study.dir={root}', 'study.budget_s=3000',
-          f'study.experiments=[{",".join(experiments)}]']
+  args = [
+    'study=toy',
+    f'study.dir={root}',
+    'study.budget_s=3000',
+    f'study.experiments=[{",".join(experiments)}]',
+  ]
   killed = _study(args, {**env, 'MJXEVO_CRASH_AT': f'checkpoint.saved@{kill_at}'}, tmp_path)
   assert killed.returncode == -9, killed.stdout[-2000:] + killed.stderr[-2000:]
   assert study.reached_generation(root, 'flat') == 1
@@ -129,25 +154,44 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
     for c in study.CONTROLLERS:
       rows = read_metrics(root / 'jobs' / e / c)
       assert sorted((r['generation'], r['seed']) for r in rows) == [
-          (g, s) for g in (0, 1) for s in (0, 1)]  # nothing lost, nothing doubled
+        (g, s) for g in (0, 1) for s in (0, 1)
+      ]  # nothing lost, nothing doubled
     for g in (1, 2):
       with np.load(study.robust_path(root, e, g)) as z:
         assert z['fitness'].shape == (4, 4) and list(z['controllers']) == [
-            'modular', 'modular', 'nonmodular', 'nonmodular']
+          'modular',
+          'modular',
+          'nonmodular',
+          'nonmodular',
+        ]
         assert z['angles'].shape[:2] == (4, 10) and z['xy'].shape == (4, 10, 2)
         assert int(z['generation']) == g
         # start 0 is the unperturbed episode; the perturbed ones stay within round-off of
         # it over 20 steps, far from the spread of 60 s
-        np.testing.assert_allclose(z['fitness'], z['fitness'][:, :1].repeat(4, 1),
-                                   rtol=1e-3, atol=1e-5)
+        np.testing.assert_allclose(
+          z['fitness'], z['fitness'][:, :1].repeat(4, 1), rtol=1e-3, atol=1e-5
+        )
       with np.load(study.history_path(root, e, 'modular', g)) as h:
         assert int(h['generation']) == g
     with np.load(study.hand_path(root, e)) as z:
       assert z['fitness'].shape == (4,) and not z['diverged'].any()
 
-  report = subprocess.run([sys.executable, '-m', 'mjxevo.cli', 'study-report', str(root),
-                           '--out', str(tmp_path / 'report')], env=env, cwd=tmp_path,
-                          capture_output=True, text=True, timeout=600)
+  report = subprocess.run(
+    [
+      sys.executable,
+      '-m',
+      'mjxevo.cli',
+      'study-report',
+      str(root),
+      '--out',
+      str(tmp_path / 'report'),
+    ],
+    env=env,
+    cwd=tmp_path,
+    capture_output=True,
+    text=True,
+    timeout=600,
+  )
   assert report.returncode == 0, report.stderr[-2000:]
   assert (tmp_path / 'report' / 'REPORT.md').is_file()
   assert (tmp_path / 'report' / 'index.html').is_file()

@@ -7,6 +7,7 @@ above non-modular and hand (reproduced); bumps: the reverse (reversed), and thre
 modular champions switch from bound to trot at the first wall (§4.3, Fig. 8). Modular
 champions trot, non-modular ones have a locked leg (§4.2).
 """
+
 import json
 import math
 import shutil
@@ -27,10 +28,10 @@ DURATION = 20.0
 TROT = (0.0, 0.5, 0.5, 0.0)
 BOUND = (0.0, 0.0, 0.5, 0.5)
 LEVELS = {  # robust fitness of each seed's champion, m
-    ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0],
-    ('flat', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
-    ('bumps', 'modular'): [2.0, 3.0, 4.0, 5.0],
-    ('bumps', 'nonmodular'): [10.0, 11.0, 12.0, 13.0],
+  ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0],
+  ('flat', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
+  ('bumps', 'modular'): [2.0, 3.0, 4.0, 5.0],
+  ('bumps', 'nonmodular'): [10.0, 11.0, 12.0, 13.0],
 }
 HAND = {'flat': 6.5, 'bumps': 12.0}
 REACHED = {'flat': 4, 'bumps': 3}  # generations completed; the study plans 6
@@ -72,10 +73,14 @@ def gait_angles(experiment, controller, seed, t):
 
 
 def _arrays(angles):
-  return dict(dt_record=np.float64(DT_REC), leg_names=np.array(LEG_NAMES[angles.shape[-2]]),
-              joint_names=np.array(['pitch', 'roll'] if angles.shape[-1] == 2 else ['hip']),
-              hip=np.array('universal' if angles.shape[-1] == 2 else 'hinge'),
-              starts=np.int64(STARTS), eps=np.float64(1e-6))
+  return dict(
+    dt_record=np.float64(DT_REC),
+    leg_names=np.array(LEG_NAMES[angles.shape[-2]]),
+    joint_names=np.array(['pitch', 'roll'] if angles.shape[-1] == 2 else ['hip']),
+    hip=np.array('universal' if angles.shape[-1] == 2 else 'hinge'),
+    starts=np.int64(STARTS),
+    eps=np.float64(1e-6),
+  )
 
 
 def robust_file(path, experiment, generation, levels=LEVELS):
@@ -85,50 +90,111 @@ def robust_file(path, experiment, generation, levels=LEVELS):
   fit = np.array([levels[experiment, c][s] + spread for c, s in rows], np.float32)
   xy = np.stack([t, 0 * t], axis=1)
   angles = np.stack([gait_angles(experiment, c, s, t) for c, s in rows]).astype(np.float32)
-  np.savez(path, generation=np.int64(generation),
-           controllers=np.array([c for c, _ in rows]), seeds=np.array([s for _, s in rows]),
-           saved=fit.max(axis=1) + 3.0, fitness=fit, diverged=np.zeros(fit.shape, bool),
-           final_xy=np.zeros((len(rows), STARTS, 2), np.float32), time=t.astype(np.float32),
-           angles=angles, xy=np.stack([xy] * len(rows)).astype(np.float32), **_arrays(angles))
+  np.savez(
+    path,
+    generation=np.int64(generation),
+    controllers=np.array([c for c, _ in rows]),
+    seeds=np.array([s for _, s in rows]),
+    saved=fit.max(axis=1) + 3.0,
+    fitness=fit,
+    diverged=np.zeros(fit.shape, bool),
+    final_xy=np.zeros((len(rows), STARTS, 2), np.float32),
+    time=t.astype(np.float32),
+    angles=angles,
+    xy=np.stack([xy] * len(rows)).astype(np.float32),
+    **_arrays(angles),
+  )
 
 
 def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
-  spec = {'name': 'synthetic', 'experiments': list(reached),
-          'controllers': ['modular', 'nonmodular'], 'seeds': SEEDS, 'generations': 6,
-          'population': 8, 'episode_s': DURATION, 'dt': 0.01, 'milestones': [2, 4, 6],
-          'robust_every': 2, 'robust_starts': STARTS, 'robust_eps': 1e-6, 'record_every': 5,
-          'overrides': [], 'format': 1}
+  spec = {
+    'name': 'synthetic',
+    'experiments': list(reached),
+    'controllers': ['modular', 'nonmodular'],
+    'seeds': SEEDS,
+    'generations': 6,
+    'population': 8,
+    'episode_s': DURATION,
+    'dt': 0.01,
+    'milestones': [2, 4, 6],
+    'robust_every': 2,
+    'robust_starts': STARTS,
+    'robust_eps': 1e-6,
+    'record_every': 5,
+    'overrides': [],
+    'format': 1,
+  }
   root.mkdir(parents=True)
   (root / 'study.json').write_text(json.dumps(spec))
-  piece = {'started': '2026-12-17T10:00:00Z', 'ended': '2026-12-17T10:09:00Z',
-           'budget_s': 540, 'wall_s': 530.0, 'device': 'cpu', 'backend': 'cpu',
-           'jax': '0.10.2', 'mujoco': '3.3', 'mujoco_mjx': '3.3', 'revision': 'abc123',
-           'host': 'testhost', 'stopped': 'budget',
-           'jobs': [{'experiment': e, 'from': 0, 'to': reached[e], 'seconds': 100.0,
-                     'compile_s': 20.0, 'robust': [2] + [4] * (reached[e] >= 4)}
-                    for e in spec['experiments']]}
+  piece = {
+    'started': '2026-12-17T10:00:00Z',
+    'ended': '2026-12-17T10:09:00Z',
+    'budget_s': 540,
+    'wall_s': 530.0,
+    'device': 'cpu',
+    'backend': 'cpu',
+    'jax': '0.10.2',
+    'mujoco': '3.3',
+    'mujoco_mjx': '3.3',
+    'revision': 'abc123',
+    'host': 'testhost',
+    'stopped': 'budget',
+    'jobs': [
+      {
+        'experiment': e,
+        'from': 0,
+        'to': reached[e],
+        'seconds': 100.0,
+        'compile_s': 20.0,
+        'robust': [2] + [4] * (reached[e] >= 4),
+      }
+      for e in spec['experiments']
+    ],
+  }
   (root / 'pieces.jsonl').write_text(json.dumps(piece) + '\n')
   for e in spec['experiments']:
-    cfg = config.from_dict({'experiment': e, 'terrain': {'kind': 'bumps' if e == 'bumps'
-                                                         else 'flat'}})
+    cfg = config.from_dict(
+      {'experiment': e, 'terrain': {'kind': 'bumps' if e == 'bumps' else 'flat'}}
+    )
     for c in spec['controllers']:
       run_dir = root / 'jobs' / e / c
       run_dir.mkdir(parents=True)
       runio.write_config(run_dir, cfg, '<mujoco/>')
       level = levels[e, c]
-      runio.append_metrics(run_dir, [
-          {'generation': g, 'seed': s, 'best': level[s], 'champion': level[s] * (g + 1) / 4,
-           'mean': 1.0, 'std': 0.5, 'diverged': 0, 'seconds': 1.0, 'steps_per_s': 1e3}
-          for g in range(reached[e]) for s in SEEDS])
+      runio.append_metrics(
+        run_dir,
+        [
+          {
+            'generation': g,
+            'seed': s,
+            'best': level[s],
+            'champion': level[s] * (g + 1) / 4,
+            'mean': 1.0,
+            'std': 0.5,
+            'diverged': 0,
+            'seconds': 1.0,
+            'steps_per_s': 1e3,
+          }
+          for g in range(reached[e])
+          for s in SEEDS
+        ],
+      )
     (root / 'robust' / e).mkdir(parents=True)
     for g in range(2, reached[e] + 1, 2):
       robust_file(root / 'robust' / e / f'g{g:04d}.npz', e, g, levels)
     (root / 'hand').mkdir(exist_ok=True)
     t = np.arange(int(DURATION / DT_REC)) * DT_REC
     angles = gait_angles(e, 'modular', len(SEEDS), t)[None]
-    np.savez(root / 'hand' / f'{e}.npz', fitness=hand[e] + np.linspace(-0.4, 0.4, STARTS),
-             diverged=np.zeros(STARTS, bool), final_xy=np.tile([hand[e], 0.5], (STARTS, 1)),
-             time=t, angles=angles, xy=np.zeros((1, t.size, 2)), **_arrays(angles))
+    np.savez(
+      root / 'hand' / f'{e}.npz',
+      fitness=hand[e] + np.linspace(-0.4, 0.4, STARTS),
+      diverged=np.zeros(STARTS, bool),
+      final_xy=np.tile([hand[e], 0.5], (STARTS, 1)),
+      time=t,
+      angles=angles,
+      xy=np.zeros((1, t.size, 2)),
+      **_arrays(angles),
+    )
   return root
 
 
@@ -152,8 +218,12 @@ def claims(study):
 
 
 def test_reached_and_robust_figures(study):
-  assert study.reached == {('flat', 'modular'): 4, ('flat', 'nonmodular'): 4,
-                           ('bumps', 'modular'): 3, ('bumps', 'nonmodular'): 3}
+  assert study.reached == {
+    ('flat', 'modular'): 4,
+    ('flat', 'nonmodular'): 4,
+    ('bumps', 'modular'): 3,
+    ('bumps', 'nonmodular'): 3,
+  }
   assert sorted(study.robust['flat']) == [2, 4] and sorted(study.robust['bumps']) == [2]
   ch = sc.champions(study.robust['flat'][4], 'modular')
   np.testing.assert_allclose(ch.median, LEVELS['flat', 'modular'], atol=1e-5)
@@ -164,11 +234,16 @@ def test_reached_and_robust_figures(study):
 def test_claims_verdicts_from_numbers(claims):
   c1 = claims['1']  # flat, modular > non-modular through all generations
   assert [c1['cells'][g]['verdict'] for g in ('2', '4', '6')] == [
-      'reproduced', 'reproduced', 'not measured']
+    'reproduced',
+    'reproduced',
+    'not measured',
+  ]
   assert c1['verdict'] == 'reproduced' and c1['judged_at'] == [2, 4] and not c1['complete']
   assert c1['cells']['4']['p'] == pytest.approx(2 / 70)  # 4 vs 4, separated: exact MWU
-  assert c1['cells']['4']['values'] == {'modular': pytest.approx(11.5),
-                                        'nonmodular': pytest.approx(3.5)}
+  assert c1['cells']['4']['values'] == {
+    'modular': pytest.approx(11.5),
+    'nonmodular': pytest.approx(3.5),
+  }
   assert claims['2']['verdict'] == 'reproduced'  # flat modular 11.5 > hand 6.5
   assert claims['3a']['cells']['2']['verdict'] == 'reversed'
   assert claims['3a']['cells']['4']['verdict'] == 'not measured'
@@ -182,7 +257,10 @@ def test_claims_verdicts_from_numbers(claims):
   assert claims['7']['cells']['hand']['values']['limit_m'] == 20.0
   assert claims['7']['cells']['hand']['values']['passed_share'] == 0.0
   assert claims['8a']['cells']['2']['values'] == {
-      'modular': 1.0, 'nonmodular': 0.0, 'experiments': ['flat', 'bumps']}
+    'modular': 1.0,
+    'nonmodular': 0.0,
+    'experiments': ['flat', 'bumps'],
+  }
   assert claims['8a']['cells']['2']['verdict'] == 'reproduced'
   assert claims['8a']['cells']['4']['p'] == pytest.approx(2 / 70)  # flat only: 4/4 vs 0/4
   assert claims['8b']['verdict'] == 'reproduced'
@@ -201,30 +279,38 @@ def test_hand_stall_needs_the_first_wall(study):
   def at(x):
     hand = {**study.hand['bumps'], 'final_xy': np.tile([x, 0.0], (STARTS, 1))}
     return sc._stall(study._replace(hand={**study.hand, 'bumps': hand})).verdict
+
   assert at(12.0) == 'reproduced'  # between the first wall and the third
   assert at(0.5) == 'not reproduced'  # never reached a bump: it did not stall at one
   assert at(26.0) == 'reversed'  # past the third wall
 
 
 FOUR = {  # ratio of medians modular/non-modular: flat 1.7, bumps 6.6, hexapod 6.1, universal 4.1
-    ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0], ('flat', 'nonmodular'): [6.0, 6.5, 7.0, 7.5],
-    ('bumps', 'modular'): [10.0, 11.0, 12.0, 13.0], ('bumps', 'nonmodular'): [1.0, 1.5, 2.0, 2.5],
-    ('hexapod', 'modular'): [20.0, 21.0, 22.0, 23.0],
-    ('hexapod', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
-    ('universal', 'modular'): [12.0, 13.0, 14.0, 15.0],
-    ('universal', 'nonmodular'): [3.0, 3.2, 3.4, 3.6]}
+  ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0],
+  ('flat', 'nonmodular'): [6.0, 6.5, 7.0, 7.5],
+  ('bumps', 'modular'): [10.0, 11.0, 12.0, 13.0],
+  ('bumps', 'nonmodular'): [1.0, 1.5, 2.0, 2.5],
+  ('hexapod', 'modular'): [20.0, 21.0, 22.0, 23.0],
+  ('hexapod', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
+  ('universal', 'modular'): [12.0, 13.0, 14.0, 15.0],
+  ('universal', 'nonmodular'): [3.0, 3.2, 3.4, 3.6],
+}
 
 
 def test_all_four_experiments(tmp_path):
-  root = make_study(tmp_path / 'study', levels=FOUR,
-                    hand={'flat': 6.5, 'bumps': 12.0, 'hexapod': 3.5, 'universal': 12.5},
-                    reached={'flat': 2, 'bumps': 2, 'hexapod': 2, 'universal': 2})
+  root = make_study(
+    tmp_path / 'study',
+    levels=FOUR,
+    hand={'flat': 6.5, 'bumps': 12.0, 'hexapod': 3.5, 'universal': 12.5},
+    reached={'flat': 2, 'bumps': 2, 'hexapod': 2, 'universal': 2},
+  )
   study = sc.load_study(root)
   claims = {c['id']: c for c in sc.evaluate_claims(study)}
   cell = {k: claims[k]['cells']['2'] for k in ('4', '5', '6a', '6b', '10', '11')}
   assert cell['4']['verdict'] == 'reproduced', cell['4']['text']
   assert cell['4']['values']['ratio'] == pytest.approx(
-      {'flat': 11.5 / 6.75, 'bumps': 11.5 / 1.75, 'hexapod': 21.5 / 3.5, 'universal': 13.5 / 3.3})
+    {'flat': 11.5 / 6.75, 'bumps': 11.5 / 1.75, 'hexapod': 21.5 / 3.5, 'universal': 13.5 / 3.3}
+  )
   assert cell['5']['verdict'] == 'reproduced' and cell['5']['p'] > 0.05  # 3.5 against 3.5
   assert cell['5']['values']['relative_difference'] == pytest.approx(0.0, abs=1e-6)
   assert cell['6a']['verdict'] == 'reproduced'  # 4.1 within [3, 5]
@@ -262,8 +348,7 @@ def test_gait_census(study):
   assert non['fixed_joint'] == 4
   bumps = sg.census([r for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'])
   assert bumps['gaits']['switch'] == 3 and bumps['gaits']['trot'] == 1
-  labels = {r.seed: r.label for r in sc.study_gaits(study, 'bumps', 2)
-            if r.controller == 'modular'}
+  labels = {r.seed: r.label for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'}
   assert labels == {0: 'bound→trot', 1: 'bound→trot', 2: 'bound→trot', 3: 'trot'}
 
 
@@ -307,17 +392,30 @@ def test_report_files(report_dir):
   data = json.loads((out / 'claims.json').read_text())
   verdicts = {c['id']: c['verdict'] for c in data['claims']}
   assert verdicts['1'] == 'reproduced' and verdicts['3a'] == 'reversed'
-  assert data['jobs'][0] == {'experiment': 'flat', 'controller': 'modular', 'reached': 4,
-                             'planned': 6, 'seeds': 4, 'robust': [2, 4], 'seconds': 100.0,
-                             'pieces': 1}
+  assert data['jobs'][0] == {
+    'experiment': 'flat',
+    'controller': 'modular',
+    'reached': 4,
+    'planned': 6,
+    'seeds': 4,
+    'robust': [2, 4],
+    'seconds': 100.0,
+    'pieces': 1,
+  }
   census = {(r['experiment'], r['controller']): r for r in data['census']}
   assert census['bumps', 'modular']['gaits']['switch'] == 3
   assert census['flat', 'hand']['gaits']['trot'] == 1
   md = (out / 'REPORT.md').read_text()
   assert 'INCOMPLETE' in md and 'flat/modular 4' in md and 'bumps/non-modular 3' in md
   assert md.count('not measured') >= 10 and 'abc123' in md
-  for section in ('1. Figure 6', '2. Robust', '3. The claims', '4. Gait census',
-                  '5. Gait switching', '6. Jobs and pieces'):
+  for section in (
+    '1. Figure 6',
+    '2. Robust',
+    '3. The claims',
+    '4. Gait census',
+    '5. Gait switching',
+    '6. Jobs and pieces',
+  ):
     assert f'## {section}' in md
   page = index.read_text()
   assert 'src="figure6.png"' in page and 'src="switch_bumps.png"' in page
@@ -327,7 +425,7 @@ def test_report_files(report_dir):
 def test_page_renders_in_chromium(report_dir, tmp_path):
   check_page = pytest.importorskip('benchmarks.check_page')
   if check_page.find_chromium() is None:
-    pytest.skip('no chromium on PATH (CI installs Debian\'s chromium)')
+    pytest.skip("no chromium on PATH (CI installs Debian's chromium)")
   result = check_page.check_page(report_dir / 'index.html', tmp_path / 'shots')
   assert result.ok, result.problems
   assert result.images == 2 and len(result.sections) == 6

@@ -1,5 +1,6 @@
 """Coupled cell systems as data (§2.2, eq. 1, Figure 2, Table 1; §4.4): groups, phase
 tables and the one-line errors of malformed systems. Plain numpy: no MJX here."""
+
 import itertools
 from pathlib import Path
 
@@ -55,7 +56,10 @@ def test_quadruped_group_is_e_rho_tau_taurho(quad):
   assert set(quad.symmetry_group()) == {E4, RHO, TAU, tau_rho}
   assert quad.symmetry_group()[0] == E4
   assert [symmetry.cycle_notation(g) for g in (RHO, TAU, tau_rho)] == [
-      '(1 2)(3 4)', '(1 3)(2 4)', '(1 4)(2 3)']
+    '(1 2)(3 4)',
+    '(1 3)(2 4)',
+    '(1 4)(2 3)',
+  ]
   # §2.2: ρ and τ are involutions that commute: the Klein four-group.
   assert symmetry.order(RHO) == symmetry.order(TAU) == 2
   assert symmetry.compose(RHO, TAU) == tau_rho
@@ -92,11 +96,15 @@ def test_group_search_matches_brute_force_on_random_systems(seed):
   n, k = int(rng.integers(2, 7)), int(rng.integers(1, 4))
   cells = [f'c{i}' for i in range(n)]
   # Random maps (not permutations) for half of the types, so in-degrees vary too.
-  arrows = {f't{j}': [cells[int(v)] for v in (rng.permutation(n) if j % 2 else
-                                               rng.integers(0, n, n))] for j in range(k)}
-  s = symmetry.from_config(config.CellSystemConfig('random', tuple(cells),
-                                                   tuple((t, tuple(v)) for t, v in arrows.items()),
-                                                   tuple(cells), ()))
+  arrows = {
+    f't{j}': [cells[int(v)] for v in (rng.permutation(n) if j % 2 else rng.integers(0, n, n))]
+    for j in range(k)
+  }
+  s = symmetry.from_config(
+    config.CellSystemConfig(
+      'random', tuple(cells), tuple((t, tuple(v)) for t, v in arrows.items()), tuple(cells), ()
+    )
+  )
   assert sorted(s.symmetry_group()) == brute_force_group(s)
 
 
@@ -110,7 +118,11 @@ def test_group_search_matches_brute_force_on_shipped_systems(quad, hexa):
 
 def test_table1_is_reproduced(quad):
   assert symmetry.table1(quad) == {
-      (0.0, 0.0): 'pronk', (0.5, 0.0): 'pace', (0.0, 0.5): 'bound', (0.5, 0.5): 'trot'}
+    (0.0, 0.0): 'pronk',
+    (0.5, 0.0): 'pace',
+    (0.0, 0.5): 'bound',
+    (0.5, 0.5): 'trot',
+  }
 
 
 def test_bound_follows_from_the_papers_derivation():
@@ -122,8 +134,9 @@ def test_bound_follows_from_the_papers_derivation():
 
 def test_contradictory_shifts_have_no_pattern():
   # τρ is determined by ρ and τ: with both at T/2 it must carry 0, not T/2.
-  assert symmetry.implied_phases(4, [(RHO, .5), (TAU, .5), (symmetry.compose(TAU, RHO), .5)]
-                                 ) is None
+  assert (
+    symmetry.implied_phases(4, [(RHO, 0.5), (TAU, 0.5), (symmetry.compose(TAU, RHO), 0.5)]) is None
+  )
   # An involution cannot carry a third of a period: x = ρ²x would be x(t + 2T/3).
   assert symmetry.implied_phases(4, [(RHO, 1 / 3)]) is None
 
@@ -132,9 +145,13 @@ def test_hexapod_phase_table_gives_pronk_pace_and_the_four_waves(hexa):
   rows = symmetry.phase_table(hexa)
   got = {r.shifts: r.pattern for r in rows}
   assert got == {
-      (0.0, 0.0): 'pronk', (0.0, 1 / 3): 'wave', (0.0, 2 / 3): 'wave-reverse',
-      (0.5, 0.0): 'pace', (0.5, 1 / 3): 'wave-antiphase',
-      (0.5, 2 / 3): 'wave-antiphase-reverse'}
+    (0.0, 0.0): 'pronk',
+    (0.0, 1 / 3): 'wave',
+    (0.0, 2 / 3): 'wave-reverse',
+    (0.5, 0.0): 'pace',
+    (0.5, 1 / 3): 'wave-antiphase',
+    (0.5, 2 / 3): 'wave-antiphase-reverse',
+  }
   wave = next(r for r in rows if r.pattern == 'wave')
   np.testing.assert_allclose(wave.phases, [0, 0, 1 / 3, 1 / 3, 2 / 3, 2 / 3])
   # The hand-designed tripod (§4.4) is no pattern of this group: 3 · T/2 ≢ 0.
@@ -143,10 +160,12 @@ def test_hexapod_phase_table_gives_pronk_pace_and_the_four_waves(hexa):
 
 def test_phase_table_agrees_with_the_gait_analysis_names(quad, hexa):
   from mjxevo.analysis import gait
+
   for system, table in ((quad, gait.QUADRUPED_PATTERNS), (hexa, gait.HEXAPOD_PATTERNS)):
     for row in symmetry.phase_table(system):
-      np.testing.assert_allclose(symmetry.circular_distance(row.phases, table[row.pattern]), 0,
-                                 atol=1e-9)
+      np.testing.assert_allclose(
+        symmetry.circular_distance(row.phases, table[row.pattern]), 0, atol=1e-9
+      )
 
 
 def test_match_pattern_ignores_a_common_shift(quad):
@@ -167,8 +186,10 @@ def test_format_table_writes_shifts_as_fractions_of_t(quad):
 
 def test_describe_names_the_group_and_its_generators(hexa):
   lines = symmetry.describe(hexa).splitlines()
-  assert lines[1] == ('symmetry group, order 6: e, (1 2)(3 4)(5 6), (1 3 5)(2 4 6), '
-                      '(1 4 5 2 3 6), (1 5 3)(2 6 4), (1 6 3 2 5 4)')
+  assert lines[1] == (
+    'symmetry group, order 6: e, (1 2)(3 4)(5 6), (1 3 5)(2 4 6), '
+    '(1 4 5 2 3 6), (1 5 3)(2 6 4), (1 6 3 2 5 4)'
+  )
   assert lines[2] == 'generators: lateral = (LF RF)(LM RM)(LR RR), next = (LF LM LR)(RF RM RR)'
   assert len(lines) == 3 + 6
 
@@ -180,12 +201,13 @@ def test_a_user_system_in_a_config_file_is_selected_by_name(tmp_path):
   # The quadruped with its cells listed in another order: the same system, relabelled.
   (tmp_path / 'cell_system').mkdir()
   (tmp_path / 'cell_system' / 'mine.yaml').write_text(
-      'name: mine\ncells: [RR, LR, RF, LF]\n'
-      'arrows:\n  lateral: [LR, RR, LF, RF]\n  longitudinal: [RF, LF, RR, LR]\n'
-      '  diagonal: [LF, RF, LR, RR]\n'
-      'legs: [RR, LR, RF, LF]\npatterns:\n  trot: [0.0, 0.5, 0.5, 0.0]\n'
-      '  pace: [0.0, 0.5, 0.0, 0.5]\n  bound: [0.0, 0.0, 0.5, 0.5]\n'
-      '  pronk: [0, 0, 0, 0]\n')
+    'name: mine\ncells: [RR, LR, RF, LF]\n'
+    'arrows:\n  lateral: [LR, RR, LF, RF]\n  longitudinal: [RF, LF, RR, LR]\n'
+    '  diagonal: [LF, RF, LR, RR]\n'
+    'legs: [RR, LR, RF, LF]\npatterns:\n  trot: [0.0, 0.5, 0.5, 0.0]\n'
+    '  pace: [0.0, 0.5, 0.0, 0.5]\n  bound: [0.0, 0.0, 0.5, 0.5]\n'
+    '  pronk: [0, 0, 0, 0]\n'
+  )
   cfg = cli.compose([f'hydra.searchpath=[file://{tmp_path}]', 'cell_system=mine'])
   s = symmetry.from_config(cfg.cell_system, leg_names(4))
   assert s.name == 'mine' and s.cells == ('RR', 'LR', 'RF', 'LF')
@@ -204,28 +226,51 @@ def broken(**change):
 
 
 MALFORMED = {
-    'arrow to a missing cell': (
-        broken(arrows={'lateral': ['RF', 'LF', 'RR', 'LX'], 'longitudinal': ['LR', 'RR', 'LF', 'RF'],
-                       'diagonal': ['RR', 'LR', 'RF', 'LF']}),
-        "arrow 'lateral' into cell 'RR' comes from 'LX', which is not a cell"),
-    'missing arrow into a cell': (
-        broken(arrows={'lateral': ['RF', 'LF', 'RR'], 'longitudinal': ['LR', 'RR', 'LF', 'RF'],
-                       'diagonal': ['RR', 'LR', 'RF', 'LF']}),
-        "arrow type 'lateral' gives 3 sources for 4 cells"),
-    'no arrow types': (broken(arrows={}), 'has no arrow types'),
-    'leg without a cell': (
-        broken(cells=['LF', 'RF', 'LR'], legs=['LF', 'RF', 'LR'],
-               arrows={'lateral': ['RF', 'LF', 'LR']}, patterns={}),
-        'does not fit the robot (no cell for leg RR)'),
-    'cell without a leg': (broken(legs=['LF', 'RF', 'LR']), 'assigns 3 legs'),
-    'system for another robot': (
-        raw_system('hexapod'), 'does not fit the robot (the robot has no leg LM, RM)'),
-    'two cells on one leg': (broken(legs=['LF', 'RF', 'LR', 'LF']), "two cells control leg 'LF'"),
-    'repeated cell': (broken(cells=['LF', 'RF', 'LR', 'LF']), "cell names repeat: 'LF'"),
-    'one cell': (broken(cells=['LF'], legs=['LF'], arrows={'self': ['LF']}, patterns={}),
-                 'needs at least two cells'),
-    'pattern of the wrong length': (broken(patterns={'trot': [0, 0.5, 0.5]}),
-                                    "pattern 'trot' has 3 phases for 4 cells"),
+  'arrow to a missing cell': (
+    broken(
+      arrows={
+        'lateral': ['RF', 'LF', 'RR', 'LX'],
+        'longitudinal': ['LR', 'RR', 'LF', 'RF'],
+        'diagonal': ['RR', 'LR', 'RF', 'LF'],
+      }
+    ),
+    "arrow 'lateral' into cell 'RR' comes from 'LX', which is not a cell",
+  ),
+  'missing arrow into a cell': (
+    broken(
+      arrows={
+        'lateral': ['RF', 'LF', 'RR'],
+        'longitudinal': ['LR', 'RR', 'LF', 'RF'],
+        'diagonal': ['RR', 'LR', 'RF', 'LF'],
+      }
+    ),
+    "arrow type 'lateral' gives 3 sources for 4 cells",
+  ),
+  'no arrow types': (broken(arrows={}), 'has no arrow types'),
+  'leg without a cell': (
+    broken(
+      cells=['LF', 'RF', 'LR'],
+      legs=['LF', 'RF', 'LR'],
+      arrows={'lateral': ['RF', 'LF', 'LR']},
+      patterns={},
+    ),
+    'does not fit the robot (no cell for leg RR)',
+  ),
+  'cell without a leg': (broken(legs=['LF', 'RF', 'LR']), 'assigns 3 legs'),
+  'system for another robot': (
+    raw_system('hexapod'),
+    'does not fit the robot (the robot has no leg LM, RM)',
+  ),
+  'two cells on one leg': (broken(legs=['LF', 'RF', 'LR', 'LF']), "two cells control leg 'LF'"),
+  'repeated cell': (broken(cells=['LF', 'RF', 'LR', 'LF']), "cell names repeat: 'LF'"),
+  'one cell': (
+    broken(cells=['LF'], legs=['LF'], arrows={'self': ['LF']}, patterns={}),
+    'needs at least two cells',
+  ),
+  'pattern of the wrong length': (
+    broken(patterns={'trot': [0, 0.5, 0.5]}),
+    "pattern 'trot' has 3 phases for 4 cells",
+  ),
 }
 
 
@@ -242,16 +287,23 @@ def test_malformed_system_gives_one_line(case):
 
 def test_repeated_arrow_type_gives_one_line():
   cfg = system_config(raw_system('quadruped'))
-  cfg = config.CellSystemConfig(cfg.name, cfg.cells, cfg.arrows + cfg.arrows[:1], cfg.legs,
-                                cfg.patterns)
-  with pytest.raises(ConfigError, match=r"^cell_system 'quadruped': arrow type 'lateral' is "
-                                        r"given twice$"):
+  cfg = config.CellSystemConfig(
+    cfg.name, cfg.cells, cfg.arrows + cfg.arrows[:1], cfg.legs, cfg.patterns
+  )
+  with pytest.raises(
+    ConfigError,
+    match=r"^cell_system 'quadruped': arrow type 'lateral' is "
+    r'given twice$',
+  ):
     symmetry.from_config(cfg)
 
 
 def test_unknown_hand_pattern_lists_the_allowed_ones(hexa):
-  with pytest.raises(ConfigError, match=r"^controller.hand_pattern='trot': not a pattern of cell "
-                                        r"system 'hexapod'; allowed: pronk, pace, bound, tripod"):
+  with pytest.raises(
+    ConfigError,
+    match=r"^controller.hand_pattern='trot': not a pattern of cell "
+    r"system 'hexapod'; allowed: pronk, pace, bound, tripod",
+  ):
     hexa.pattern('trot')
 
 
@@ -260,15 +312,20 @@ def test_a_mismatched_system_stops_the_cli_with_one_line(capsys):
     cli.main(['eval', 'experiment=flat', 'robot=hexapod', 'controller=hand'])
   assert e.value.code == cli.EXIT_USER
   err = capsys.readouterr().err.strip()
-  assert err.startswith("mjxevo: error: cell_system 'quadruped' does not fit the robot "
-                        '(no cell for leg LM, RM)')
+  assert err.startswith(
+    "mjxevo: error: cell_system 'quadruped' does not fit the robot (no cell for leg LM, RM)"
+  )
   assert '\n' not in err
 
 
 def test_a_user_system_inherits_nothing_from_the_quadruped():
   from mjxevo import config as config_lib
-  ring = {'name': 'ring', 'cells': ['LF', 'RF', 'RR', 'LR'],
-          'arrows': {'next': ['RF', 'RR', 'LR', 'LF'], 'previous': ['LR', 'LF', 'RF', 'RR']}}
+
+  ring = {
+    'name': 'ring',
+    'cells': ['LF', 'RF', 'RR', 'LR'],
+    'arrows': {'next': ['RF', 'RR', 'LR', 'LF'], 'previous': ['LR', 'LF', 'RF', 'RR']},
+  }
   cfg = config_lib.from_dict({'cell_system': ring})
   assert cfg.cell_system.legs == ('LF', 'RF', 'RR', 'LR') and cfg.cell_system.patterns == ()
   system = symmetry.from_config(cfg.cell_system, ('LF', 'RF', 'LR', 'RR'))

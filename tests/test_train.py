@@ -1,10 +1,11 @@
 """The compiled generation (§4.1) end to end on MJX, at test sizes."""
+
 import jax
 import numpy as np
 import pytest
+from conftest import small_config
 
 from mjxevo import checkpoint, config, evaluate, loop, runio, train
-from conftest import small_config
 
 
 @pytest.fixture(scope='module')
@@ -38,8 +39,7 @@ def test_same_seeds_give_identical_metrics(exp, step, result):
   again = train.run_call(step, train.init_states(exp))
   for k, v in result.metrics.items():
     np.testing.assert_array_equal(v, again.metrics[k], err_msg=k)
-  np.testing.assert_array_equal(np.asarray(result.state.champion),
-                                np.asarray(again.state.champion))
+  np.testing.assert_array_equal(np.asarray(result.state.champion), np.asarray(again.state.champion))
 
 
 def test_seeds_evolve_differently(result):
@@ -92,22 +92,28 @@ def test_advance_keeps_the_lane_where_the_champion_scored(exp):
   np.testing.assert_array_equal(beaten.champion, kept.population[0])
 
 
-def test_eval_of_a_trained_run_reproduces_its_saved_fitness(exp, result, tmp_path,
-                                                           monkeypatch):
+def test_eval_of_a_trained_run_reproduces_its_saved_fitness(exp, result, tmp_path, monkeypatch):
   """`mjxevo eval` reads each champion at its own lane of a batch shaped as in training:
   the saved fitness to the bit (the lane spread is round-off, reported beside it)."""
   st = result.state
   runio.write_config(tmp_path, exp.cfg, exp.spec.xml)
-  runio.save_champions(tmp_path, exp.cfg.run.seeds, np.asarray(st.champion),
-                       np.asarray(st.champion_fitness), exp.cfg.evolution.generations,
-                       np.asarray(st.champion_lane))
+  runio.save_champions(
+    tmp_path,
+    exp.cfg.run.seeds,
+    np.asarray(st.champion),
+    np.asarray(st.champion_fitness),
+    exp.cfg.evolution.generations,
+    np.asarray(st.champion_lane),
+  )
   monkeypatch.setattr(train, 'make_experiment', lambda cfg: exp if cfg == exp.cfg else None)
   res = evaluate.evaluate_run(tmp_path)
   assert res['champion_lane'] == np.asarray(st.champion_lane).tolist()
   assert res['fitness'] == np.asarray(st.champion_fitness).tolist()
   assert res['lanes'] == exp.cfg.evolution.population
-  assert all(lo <= f <= hi for lo, f, hi in zip(res['lane_fitness_min'], res['fitness'],
-                                                res['lane_fitness_max']))
+  assert all(
+    lo <= f <= hi
+    for lo, f, hi in zip(res['lane_fitness_min'], res['fitness'], res['lane_fitness_max'])
+  )
 
 
 def test_hand_designed_trot_moves_forward():
@@ -125,8 +131,16 @@ def test_run_loop_writes_the_run_folder(tmp_path):
   rows = runio.read_metrics(tmp_path)
   assert len(rows) == 2 * 2  # generations × seeds
   for r in rows:
-    assert {'generation', 'seed', 'best', 'mean', 'std', 'diverged', 'seconds',
-            'steps_per_s'} <= set(r)
+    assert {
+      'generation',
+      'seed',
+      'best',
+      'mean',
+      'std',
+      'diverged',
+      'seconds',
+      'steps_per_s',
+    } <= set(r)
   assert [r['generation'] for r in rows] == [0, 0, 1, 1]
   champs = runio.load_champions(tmp_path, 16)
   assert champs['genomes'].shape == (2, 16)

@@ -7,6 +7,7 @@ to round-off; in float32 MJX's box–box manifold may repeat one of its clipped 
 another at round-off-level ties (the same points, other duplicates), and a capsule–box
 normal near an edge moves by ~1e-4, since the two programs fuse and round differently.
 """
+
 import dataclasses
 
 import jax
@@ -14,8 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from mujoco import mjx
-from mujoco.mjx._src import collision_driver
-from mujoco.mjx._src import smooth
+from mujoco.mjx._src import collision_driver, smooth
 
 from mjxevo import cli, config
 from mjxevo.robots import table
@@ -78,8 +78,12 @@ def _active(c, i):
 
 
 def _close(a, b, tol):
-  return (a[0] == b[0] and abs(a[1] - b[1]) < tol and np.abs(a[2] - b[2]).max() < tol
-          and np.abs(a[3] - b[3]).max() < tol)
+  return (
+    a[0] == b[0]
+    and abs(a[1] - b[1]) < tol
+    and np.abs(a[2] - b[2]).max() < tol
+    and np.abs(a[3] - b[3]).max() < tol
+  )
 
 
 def _one_to_one(a, b, tol) -> bool:
@@ -93,8 +97,9 @@ def _one_to_one(a, b, tol) -> bool:
 
 
 def _same_points(a, b, tol) -> bool:
-  return (all(any(_close(x, y, tol) for y in b) for x in a)
-          and all(any(_close(x, y, tol) for x in a) for y in b))
+  return all(any(_close(x, y, tol) for y in b) for x in a) and all(
+    any(_close(x, y, tol) for x in a) for y in b
+  )
 
 
 def _assert_layout(mine, theirs, allocated):
@@ -140,13 +145,15 @@ def test_flat_ground_keeps_mjx_collision():
   assert walls.make_collide(m) is None and mjx_rollout.collider(m, 'walls') is None
 
 
-@pytest.mark.parametrize('terrain, robot, what', [
+@pytest.mark.parametrize(
+  'terrain, robot, what',
+  [
     (dataclasses.replace(BUMPS, bump_spacing=1.2), 'quadruped', 'within one geom reach'),
     (dataclasses.replace(BUMPS, bump_spacing=1.6), 'hexapod', 'within one geom reach'),
     (dataclasses.replace(BUMPS, bump_first=0.6), 'quadruped', 'of both sides'),
-    (dataclasses.replace(BUMPS, bump_first=1.0, bump_count=1), 'quadruped',
-     'is shorter than'),
-])
+    (dataclasses.replace(BUMPS, bump_first=1.0, bump_count=1), 'quadruped', 'is shorter than'),
+  ],
+)
 def test_layouts_outside_the_proof_are_refused_in_one_line(terrain, robot, what):
   with pytest.raises(ValueError) as e:
     walls.make_collide(model(robot, terrain=terrain))

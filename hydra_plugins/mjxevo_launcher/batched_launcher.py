@@ -15,6 +15,7 @@ Hydra finds the class here by scanning the ``hydra_plugins`` namespace package, 
 configs/hydra/launcher/batched.yaml names it. This module is imported by every Hydra app at
 start-up, so it imports nothing of mjxevo until a sweep is launched.
 """
+
 from __future__ import annotations
 
 import logging
@@ -43,8 +44,9 @@ class BatchedLauncher(Launcher):
     self.task_function: Optional[TaskFunction] = None
     self.hydra_context: Optional[HydraContext] = None
 
-  def setup(self, *, hydra_context: HydraContext, task_function: TaskFunction,
-            config: DictConfig) -> None:
+  def setup(
+    self, *, hydra_context: HydraContext, task_function: TaskFunction, config: DictConfig
+  ) -> None:
     self.config, self.hydra_context, self.task_function = config, hydra_context, task_function
 
   def _job(self, overrides: Sequence[str], idx: int) -> DictConfig:
@@ -55,14 +57,21 @@ class BatchedLauncher(Launcher):
     return sweep_config
 
   def _run(self, sweep_config: DictConfig, task: TaskFunction) -> JobReturn:
-    ret = run_job(hydra_context=self.hydra_context, task_function=task, config=sweep_config,
-                  job_dir_key='hydra.sweep.dir', job_subdir_key='hydra.sweep.subdir')
+    ret = run_job(
+      hydra_context=self.hydra_context,
+      task_function=task,
+      config=sweep_config,
+      job_dir_key='hydra.sweep.dir',
+      job_subdir_key='hydra.sweep.subdir',
+    )
     configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
     return ret
 
-  def launch(self, job_overrides: Sequence[Sequence[str]],
-             initial_job_idx: int) -> Sequence[JobReturn]:
+  def launch(
+    self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int
+  ) -> Sequence[JobReturn]:
     from mjxevo import batch, cli, distributed
+
     setup_globals()
     configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
     sweep_dir = Path(os.path.abspath(str(self.config.hydra.sweep.dir)))
@@ -71,13 +80,16 @@ class BatchedLauncher(Launcher):
     try:
       cfgs = [cli.to_config(_task(j)) for j in jobs]
       # A job of several processes (distributed.py) runs alone, as its launch needs.
-      why = [None if distributed.plan(c.run) is None else 'run.distributed: several processes'
-             for c in cfgs]
+      why = [
+        None if distributed.plan(c.run) is None else 'run.distributed: several processes'
+        for c in cfgs
+      ]
     except cli._user_errors() as e:
       cli.fail(str(e))
     groups, notes = batch.group(cfgs, why)
-    log.info(f'Batched launcher: {len(jobs)} jobs in {len(groups)} batch'
-             f'{"es" if len(groups) > 1 else ""}')
+    log.info(
+      f'Batched launcher: {len(jobs)} jobs in {len(groups)} batch{"es" if len(groups) > 1 else ""}'
+    )
     for i, overrides in enumerate(job_overrides):
       log.info(f'\t#{initial_job_idx + i} : {" ".join(filter_overrides(overrides))}')
     for note in notes:
@@ -95,12 +107,14 @@ class BatchedLauncher(Launcher):
     """The jobs' run folders made (and their .hydra/ records written) by Hydra, then trained
     as one batch rooted at the sweep's folder; a refused batch puts back the records."""
     from mjxevo import cli, loop, runio
+
     logging.raiseExceptions = False  # a log file on a full disk: no traceback per record
     record = {}
     for j in jobs:
       HydraConfig.instance().set_config(j)
       folder = Path(str(OmegaConf.select(j, 'hydra.sweep.dir'))) / str(
-          OmegaConf.select(j, 'hydra.sweep.subdir'))
+        OmegaConf.select(j, 'hydra.sweep.subdir')
+      )
       hydra_dir = folder / str(j.hydra.output_subdir or '.hydra')
       if hydra_dir.is_dir():
         record.update({p: p.read_bytes() for p in hydra_dir.glob('*.yaml')})

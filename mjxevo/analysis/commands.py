@@ -10,6 +10,7 @@ Each records the champions first where no recording (RUN_DIR/recordings/) of the
 champions exists. `Parser` is the argparse of every subcommand: `--help` prints its usage
 and exits 0; a user's mistake ends with one line `mjxevo: error: ...` and exit 2.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -21,6 +22,7 @@ from pathlib import Path
 
 def _fail(msg: str):
   from mjxevo.cli import fail
+
   fail(msg)
 
 
@@ -28,6 +30,7 @@ def _user_errors():
   from mjxevo.analysis.render import GLUnavailable
   from mjxevo.config import ConfigError
   from mjxevo.runio import RunError
+
   return (ConfigError, RunError, GLUnavailable)
 
 
@@ -75,6 +78,7 @@ def _run_dirs(texts: list[str]) -> list[Path]:
   """RUN_DIR arguments; a batch's root folder (a sweep's, controller=pair's) stands for its
   runs (batch.py)."""
   from mjxevo import runio
+
   try:
     return runio.run_folders([_run_dir(t) for t in texts])
   except runio.RunError as e:  # a run of a batch that cannot be read
@@ -86,9 +90,10 @@ def check_every(run_dir: Path, every: int | None) -> int | None:
   if every is None:
     return None
   from mjxevo import runio
+
   steps = runio.read_config(run_dir).sim.steps
   if every > steps:
-    _fail(f'--every {every}: more than the episode\'s {steps} control steps')
+    _fail(f"--every {every}: more than the episode's {steps} control steps")
   return every
 
 
@@ -117,6 +122,7 @@ def record_every(value: str | None, record: bool) -> int | None:
 def record_for_eval(run_dir: Path, every: int | None) -> list[str]:
   """`mjxevo eval RUN_DIR --record`: records every champion; the paths, by seed."""
   from mjxevo.analysis import record
+
   every = check_every(Path(run_dir), every) or 1
   recs = record.record_run(Path(run_dir), every)
   return [str(record.path_for(run_dir, s)) for s in recs]
@@ -129,11 +135,16 @@ def cmd_gait(argv: list[str]):
   p = Parser(prog='mjxevo gait', description="Gait summary of each run's champions.")
   p.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
   p.add_argument('--seed', type=int, action='append', help='only this seed (repeatable)')
-  p.add_argument('--every', type=_positive_int, default=None,
-                 help='sampling rate (control steps) for champions that must be recorded')
+  p.add_argument(
+    '--every',
+    type=_positive_int,
+    default=None,
+    help='sampling rate (control steps) for champions that must be recorded',
+  )
   p.add_argument('--json', action='store_true', help='one JSON list on stdout')
   args = p.parse_args(argv)
   from mjxevo.analysis import plots, report
+
   run_dirs = _run_dirs(args.run_dirs)
   try:
     rows = []
@@ -156,21 +167,32 @@ def cmd_gait(argv: list[str]):
 
 
 def cmd_render(argv: list[str]):
-  p = Parser(prog='mjxevo render',
-             description="mp4 and interactive 3D page of a champion's episode.")
+  p = Parser(
+    prog='mjxevo render', description="mp4 and interactive 3D page of a champion's episode."
+  )
   p.add_argument('run_dir', metavar='RUN_DIR')
   p.add_argument('--seed', type=int, default=None, help='default: the best champion')
-  p.add_argument('--out', type=Path, default=None,
-                 help='mp4 path (default RUN_DIR/videos/seed{S}.mp4); the page goes beside it')
-  p.add_argument('--seconds', type=_positive_float, default=None,
-                 help='render the first T seconds (default: the whole episode)')
+  p.add_argument(
+    '--out',
+    type=Path,
+    default=None,
+    help='mp4 path (default RUN_DIR/videos/seed{S}.mp4); the page goes beside it',
+  )
+  p.add_argument(
+    '--seconds',
+    type=_positive_float,
+    default=None,
+    help='render the first T seconds (default: the whole episode)',
+  )
   p.add_argument('--fps', type=_positive_float, default=30.0)
   p.add_argument('--no-html', action='store_true', help='skip the 3D viewer page')
   args = p.parse_args(argv)
   from mjxevo.analysis import render
+
   render.setup_gl()  # before anything imports mujoco
   from mjxevo import runio
   from mjxevo.analysis import record, viewer
+
   run_dir = _run_dir(args.run_dir)
   try:
     champs = runio.load_champions(run_dir)
@@ -185,8 +207,14 @@ def cmd_render(argv: list[str]):
     render.render_recording(xml, rec, out, args.fps, args.seconds, desc=f'render seed {seed}')
     print(out)
     if not args.no_html:
-      page = viewer.save_page(out.with_suffix('.html'), xml, rec, args.fps, args.seconds,
-                              title=f'{run_dir.name} seed {seed}')
+      page = viewer.save_page(
+        out.with_suffix('.html'),
+        xml,
+        rec,
+        args.fps,
+        args.seconds,
+        title=f'{run_dir.name} seed {seed}',
+      )
       print(page)
   except _user_errors() as e:
     _fail(str(e))
@@ -197,29 +225,44 @@ def cmd_render(argv: list[str]):
 
 def cmd_report(argv: list[str]):
   from mjxevo.analysis.report import VIDEO_CHOICES
-  p = Parser(prog='mjxevo report',
-             description='One folder (index.html, index.md) showing a set of runs.')
+
+  p = Parser(
+    prog='mjxevo report', description='One folder (index.html, index.md) showing a set of runs.'
+  )
   p.add_argument('run_dirs', nargs='+', metavar='RUN_DIR')
   p.add_argument('--out', type=Path, required=True, metavar='DIR')
   hand = p.add_mutually_exclusive_group()
-  hand.add_argument('--hand', type=float, default=None, metavar='FITNESS',
-                    help='hand-designed fitness line (default: evaluate it on each '
-                         "experiment's config)")
+  hand.add_argument(
+    '--hand',
+    type=float,
+    default=None,
+    metavar='FITNESS',
+    help="hand-designed fitness line (default: evaluate it on each experiment's config)",
+  )
   hand.add_argument('--no-hand', action='store_true', help='no hand-designed line')
-  p.add_argument('--videos', choices=VIDEO_CHOICES, default='best',
-                 help='champions to film: best of each run (default), all, none')
-  p.add_argument('--video-seconds', type=_positive_float, default=None,
-                 help='length of each video (default: the whole episode)')
+  p.add_argument(
+    '--videos',
+    choices=VIDEO_CHOICES,
+    default='best',
+    help='champions to film: best of each run (default), all, none',
+  )
+  p.add_argument(
+    '--video-seconds',
+    type=_positive_float,
+    default=None,
+    help='length of each video (default: the whole episode)',
+  )
   p.add_argument('--fps', type=_positive_float, default=30.0)
   args = p.parse_args(argv)
   from mjxevo.analysis import render
+
   render.setup_gl()
   from mjxevo.analysis import report
+
   run_dirs = _run_dirs(args.run_dirs)
   hand_arg = None if args.no_hand else ('auto' if args.hand is None else args.hand)
   try:
-    index = report.build(run_dirs, args.out, hand_arg, args.videos, args.video_seconds,
-                         args.fps)
+    index = report.build(run_dirs, args.out, hand_arg, args.videos, args.video_seconds, args.fps)
   except _user_errors() as e:
     _fail(str(e))
   print(index)

@@ -4,6 +4,7 @@ All or nothing through runio.atomic_write_bytes (temporary file, fsync, rename),
 parent folders made first: outputs go into folders (recordings/, angles/, videos/) that a
 run folder does not have yet.
 """
+
 from __future__ import annotations
 
 from pathlib import Path

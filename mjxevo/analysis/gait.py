@@ -17,6 +17,7 @@ as the angle of the fundamental Fourier coefficient at the common frequency. Sig
 Switches (§4.3, Fig. 8) are found by labelling sliding windows, then placed by a change-point fit
 of the per-instant pattern costs over the windows around each change (`_refine_switch`).
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -31,14 +32,14 @@ IRREGULAR = 'irregular'
 
 # §2.2, Table 1 (ρ swaps left and right legs, τ swaps front and rear pairs) and §1, Fig. 1.
 QUADRUPED_PATTERNS = {
-    'pronk': (0.0, 0.0, 0.0, 0.0),  # θ_ρ = 0,   θ_τ = 0
-    'pace': (0.0, 0.5, 0.0, 0.5),  # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
-    'bound': (0.0, 0.0, 0.5, 0.5),  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
-    'trot': (0.0, 0.5, 0.5, 0.0),  # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
-    # Not in Table 1 (legs a quarter period apart need a symmetry of order 4): the four-beat
-    # walk, legs LR, RF, RR, LF in turn with three feet always down, which crosses the bumps
-    # of §4.3 (configs/terrain/bumps.yaml). Same phases as configs/cell_system/quadruped.yaml.
-    'walk': (0.0, 0.5, 0.75, 0.25),
+  'pronk': (0.0, 0.0, 0.0, 0.0),  # θ_ρ = 0,   θ_τ = 0
+  'pace': (0.0, 0.5, 0.0, 0.5),  # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
+  'bound': (0.0, 0.0, 0.5, 0.5),  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
+  'trot': (0.0, 0.5, 0.5, 0.0),  # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
+  # Not in Table 1 (legs a quarter period apart need a symmetry of order 4): the four-beat
+  # walk, legs LR, RF, RR, LF in turn with three feet always down, which crosses the bumps
+  # of §4.3 (configs/terrain/bumps.yaml). Same phases as configs/cell_system/quadruped.yaml.
+  'walk': (0.0, 0.5, 0.75, 0.25),
 }
 # §4.4: symmetries of the hexapod are left-right swap and cycling the three rows (LF RF / LM RM /
 # LR RR). 'tripod' is the hand-designed gait; 'wave' is the longitudinal wave of evolved modular
@@ -47,14 +48,14 @@ QUADRUPED_PATTERNS = {
 # front to rear, '-antiphase' puts same-row legs half a period apart. 'pace' and 'bound' are the
 # quadruped gaits with three rows: sides half a period apart, or adjacent rows half a period apart.
 HEXAPOD_PATTERNS = {
-    'pronk': (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-    'pace': (0.0, 0.5, 0.0, 0.5, 0.0, 0.5),
-    'bound': (0.0, 0.0, 0.5, 0.5, 0.0, 0.0),
-    'tripod': (0.0, 0.5, 0.5, 0.0, 0.0, 0.5),
-    'wave': (0.0, 0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3),
-    'wave-antiphase': (0.0, 0.5, 1 / 3, 5 / 6, 2 / 3, 1 / 6),
-    'wave-reverse': (0.0, 0.0, 2 / 3, 2 / 3, 1 / 3, 1 / 3),
-    'wave-antiphase-reverse': (0.0, 0.5, 2 / 3, 1 / 6, 1 / 3, 5 / 6),
+  'pronk': (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+  'pace': (0.0, 0.5, 0.0, 0.5, 0.0, 0.5),
+  'bound': (0.0, 0.0, 0.5, 0.5, 0.0, 0.0),
+  'tripod': (0.0, 0.5, 0.5, 0.0, 0.0, 0.5),
+  'wave': (0.0, 0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3),
+  'wave-antiphase': (0.0, 0.5, 1 / 3, 5 / 6, 2 / 3, 1 / 6),
+  'wave-reverse': (0.0, 0.0, 2 / 3, 2 / 3, 1 / 3, 1 / 3),
+  'wave-antiphase-reverse': (0.0, 0.5, 2 / 3, 1 / 6, 1 / 3, 5 / 6),
 }
 
 PHASE_TOL = 0.1  # max circular phase error (fraction of a period) to carry a pattern's name
@@ -119,14 +120,22 @@ class GaitReport:
     """Plain floats, lists and strings (NaN as None), ready for json.dumps."""
     nums = lambda xs: [_num(x) for x in xs]  # noqa: E731
     return {
-        'label': self.label, 'period': _num(self.period), 'phases': nums(self.phases),
-        'amplitudes': nums(self.amplitudes), 'locked': list(self.locked),
-        'regularity': _num(self.regularity), 'leg_names': list(self.leg_names),
-        'periods': nums(self.periods), 'rotating': [bool(r) for r in self.rotating],
-        'nearest': self.nearest, 'mismatch': _num(self.mismatch),
-        'windows': [{k: v if isinstance(v, str) else _num(v) for k, v in w._asdict().items()}
-                    for w in self.windows],
-        'changes': [{**c._asdict(), 'time': _num(c.time)} for c in self.changes],
+      'label': self.label,
+      'period': _num(self.period),
+      'phases': nums(self.phases),
+      'amplitudes': nums(self.amplitudes),
+      'locked': list(self.locked),
+      'regularity': _num(self.regularity),
+      'leg_names': list(self.leg_names),
+      'periods': nums(self.periods),
+      'rotating': [bool(r) for r in self.rotating],
+      'nearest': self.nearest,
+      'mismatch': _num(self.mismatch),
+      'windows': [
+        {k: v if isinstance(v, str) else _num(v) for k, v in w._asdict().items()}
+        for w in self.windows
+      ],
+      'changes': [{**c._asdict(), 'time': _num(c.time)} for c in self.changes],
     }
 
   def summary(self) -> str:
@@ -198,8 +207,8 @@ def _peak(power, df, lo, hi):
   """Frequency of the highest spectral peak in [lo, hi], refined by a log-parabola."""
   k0 = max(1, int(math.ceil(lo / df)))
   k1 = min(power.size - 2, int(hi / df))
-  k = k0 + int(np.argmax(power[k0:k1 + 1]))
-  a, b, c = np.log(power[k - 1:k + 2] + _TINY)
+  k = k0 + int(np.argmax(power[k0 : k1 + 1]))
+  a, b, c = np.log(power[k - 1 : k + 2] + _TINY)
   denom = a - 2 * b + c
   delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
   return (k + float(np.clip(delta, -0.5, 0.5))) * df
@@ -224,7 +233,7 @@ def _harmonic_fit(signals, f, dt):
   d = ks[None, :] - ks[:, None]
   z = np.exp(1j * step * d)
   with np.errstate(invalid='ignore', divide='ignore'):
-    gram = np.where(d == 0, n, (1 - z ** n) / (1 - z))
+    gram = np.where(d == 0, n, (1 - z**n) / (1 - z))
   rhs = np.einsum('nk,nl->kl', basis.conj(), signals)
   coef = np.linalg.solve(gram, rhs)
   resid = np.sum(np.abs(signals) ** 2, axis=0) - np.einsum('kl,kl->l', rhs.conj(), coef).real
@@ -251,7 +260,7 @@ def _segment(x, dt, patterns, tol):
   own_f = np.array([_peak(p, df, 0.5 / dur, hi) for p in powers])
   amps, own_r2 = np.zeros(n_legs), np.zeros(n_legs)
   for j in range(n_legs):
-    ks, coef, r2 = _harmonic_fit(sigs[:, j:j + 1], own_f[j], dt)
+    ks, coef, r2 = _harmonic_fit(sigs[:, j : j + 1], own_f[j], dt)
     amps[j] = 2 * math.pi if rotating[j] else _ptp(ks, coef[:, 0])
     own_r2[j] = r2[0]
   moving = amps >= MIN_AMPLITUDE
@@ -259,8 +268,19 @@ def _segment(x, dt, patterns, tol):
   active = moving & ~slow & (own_r2 >= MIN_CONCENTRATION)
   nan = np.full(n_legs, np.nan)
   if not active.any():
-    return _Segment(IRREGULAR, math.nan, nan, amps, nan, rotating, active, 0.0,
-                    IRREGULAR, math.nan, bool(slow.any()))
+    return _Segment(
+      IRREGULAR,
+      math.nan,
+      nan,
+      amps,
+      nan,
+      rotating,
+      active,
+      0.0,
+      IRREGULAR,
+      math.nan,
+      bool(slow.any()),
+    )
   # Common frequency: peak of the legs' spectra, each normalised so every leg counts alike.
   total = sum(powers[j] / powers[j].sum() for j in np.flatnonzero(active))
   f_c = _peak(total, df, MIN_CYCLES / dur, hi)
@@ -275,9 +295,19 @@ def _segment(x, dt, patterns, tol):
   if active.all():
     nearest, mismatch = _match(phases, patterns)
   named = active.all() and shared.all() and mismatch <= tol
-  return _Segment(nearest if named else IRREGULAR, 1.0 / f_c, phases, amps,
-                  np.where(active, 1.0 / own_f, np.nan), rotating, active, regularity,
-                  nearest, mismatch, False)
+  return _Segment(
+    nearest if named else IRREGULAR,
+    1.0 / f_c,
+    phases,
+    amps,
+    np.where(active, 1.0 / own_f, np.nan),
+    rotating,
+    active,
+    regularity,
+    nearest,
+    mismatch,
+    False,
+  )
 
 
 def _windows(x, dt, window_s, step_s, patterns, tol, whole):
@@ -290,9 +320,8 @@ def _windows(x, dt, window_s, step_s, patterns, tol, whole):
     return [whole_window], whole.active
   out, active = [], np.zeros_like(whole.active)
   for i0 in range(0, n - n_win + 1, n_step):
-    seg = _segment(x[i0:i0 + n_win], dt, patterns, tol)
-    out.append(GaitWindow(i0 * dt, (i0 + n_win) * dt, seg.label, seg.period,
-                          seg.regularity))
+    seg = _segment(x[i0 : i0 + n_win], dt, patterns, tol)
+    out.append(GaitWindow(i0 * dt, (i0 + n_win) * dt, seg.label, seg.period, seg.regularity))
     active |= seg.active
   return out, active
 
@@ -408,10 +437,17 @@ def _positive(name, value):
   return float(value)
 
 
-def analyze(angles, dt, leg_names: Sequence[str] | None = None, window_s: float | None = None,
-            step_s: float | None = None, *, joint: int = 0,
-            patterns: Mapping[str, Sequence[float]] | None = None,
-            tolerance: float = PHASE_TOL) -> GaitReport:
+def analyze(
+  angles,
+  dt,
+  leg_names: Sequence[str] | None = None,
+  window_s: float | None = None,
+  step_s: float | None = None,
+  *,
+  joint: int = 0,
+  patterns: Mapping[str, Sequence[float]] | None = None,
+  tolerance: float = PHASE_TOL,
+) -> GaitReport:
   """Gait of leg joint angles `angles` (T, L) or (T, L, J) in rad, sampled every `dt` s.
 
   Legs in the robot's order (LF, RF, LR, RR; six legs LF, RF, LM, RM, LR, RR). For (T, L, J)
@@ -434,28 +470,38 @@ def analyze(angles, dt, leg_names: Sequence[str] | None = None, window_s: float 
   x, dt, names = _validate(angles, dt, leg_names, joint)
   if not 0 < tolerance < 0.5:
     raise ValueError(f'tolerance must lie in (0, 0.5) of a period; got {tolerance!r}')
-  table = _check_patterns(patterns_for(len(names)) if patterns is None else patterns,
-                          len(names))
+  table = _check_patterns(patterns_for(len(names)) if patterns is None else patterns, len(names))
   whole = _segment(x, dt, table, tolerance)
   if whole.only_slow:
-    raise ValueError(f'series of {x.shape[0] * dt:.2f} s is too short: no leg completes '
-                     f'{MIN_CYCLES:g} cycles; give at least two periods of motion')
+    raise ValueError(
+      f'series of {x.shape[0] * dt:.2f} s is too short: no leg completes '
+      f'{MIN_CYCLES:g} cycles; give at least two periods of motion'
+    )
   has_period = math.isfinite(whole.period)
   if window_s is None:
     window_s = max(4 * whole.period, 5.0) if has_period else 5.0
   window_s = _positive('window_s', window_s)
   if has_period and window_s < MIN_CYCLES * whole.period:
-    raise ValueError(f'window_s={window_s:g} holds fewer than {MIN_CYCLES:g} periods of the '
-                     f'gait (period {whole.period:.3g} s); use a longer window')
+    raise ValueError(
+      f'window_s={window_s:g} holds fewer than {MIN_CYCLES:g} periods of the '
+      f'gait (period {whole.period:.3g} s); use a longer window'
+    )
   step_s = _positive('step_s', 1.0 if step_s is None else step_s)
   windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
   changes = _changes(x, dt, windows, window_s, step_s, table)
   floats = lambda xs: tuple(float(v) for v in xs)  # noqa: E731
   return GaitReport(
-      label=whole.label, period=float(whole.period), phases=floats(whole.phases),
-      amplitudes=floats(whole.amplitudes), regularity=float(whole.regularity),
-      locked=tuple(name for name, on in zip(names, whole.active | active_somewhere)
-                   if not on),
-      leg_names=names, windows=tuple(windows), changes=tuple(changes),
-      periods=floats(whole.periods), rotating=tuple(bool(r) for r in whole.rotating),
-      nearest=whole.nearest, mismatch=float(whole.mismatch))
+    label=whole.label,
+    period=float(whole.period),
+    phases=floats(whole.phases),
+    amplitudes=floats(whole.amplitudes),
+    regularity=float(whole.regularity),
+    locked=tuple(name for name, on in zip(names, whole.active | active_somewhere) if not on),
+    leg_names=names,
+    windows=tuple(windows),
+    changes=tuple(changes),
+    periods=floats(whole.periods),
+    rotating=tuple(bool(r) for r in whole.rotating),
+    nearest=whole.nearest,
+    mismatch=float(whole.mismatch),
+  )

@@ -4,6 +4,7 @@ Drawn with matplotlib's object API on the Agg canvas (no pyplot, no global backe
 they work headless and never touch a caller's matplotlib state. Inputs are numpy arrays and
 run folders (config.json, metrics.jsonl); nothing here simulates.
 """
+
 from __future__ import annotations
 
 import io
@@ -18,8 +19,15 @@ from mjxevo.analysis import files
 
 CONTROLLER_COLORS = {'modular': 'tab:blue', 'nonmodular': 'tab:red', 'hand': 'black'}
 CONTROLLER_NAMES = {'modular': 'modular', 'nonmodular': 'non-modular', 'hand': 'hand-designed'}
-GAIT_COLORS = {'pronk': '#8dd3c7', 'pace': '#fdb462', 'bound': '#bebada', 'trot': '#80b1d3',
-               'tripod': '#b3de69', 'wave': '#fccde5', 'irregular': '#e0e0e0'}
+GAIT_COLORS = {
+  'pronk': '#8dd3c7',
+  'pace': '#fdb462',
+  'bound': '#bebada',
+  'trot': '#80b1d3',
+  'tripod': '#b3de69',
+  'wave': '#fccde5',
+  'irregular': '#e0e0e0',
+}
 TWO_PI = 2 * math.pi
 DPI = 110
 
@@ -27,6 +35,7 @@ DPI = 110
 def _figure(width: float, height: float):
   from matplotlib.backends.backend_agg import FigureCanvasAgg
   from matplotlib.figure import Figure
+
   fig = Figure(figsize=(width, height), dpi=DPI)
   FigureCanvasAgg(fig)
   return fig
@@ -34,8 +43,11 @@ def _figure(width: float, height: float):
 
 def save(fig, out: Path) -> Path:
   """PNG of `fig`, its title and run names also kept as PNG text (Title, Description)."""
-  meta = {'Software': 'mjxevo', 'Title': getattr(fig, 'mjxevo_title', ''),
-          'Description': getattr(fig, 'mjxevo_description', '')}
+  meta = {
+    'Software': 'mjxevo',
+    'Title': getattr(fig, 'mjxevo_title', ''),
+    'Description': getattr(fig, 'mjxevo_description', ''),
+  }
   buf = io.BytesIO()
   fig.savefig(buf, format='png', metadata=meta)
   return files.write_bytes(out, buf.getvalue())
@@ -45,6 +57,7 @@ def run_names(run_dirs: Sequence[Path]) -> list[str]:
   """Shortest path suffixes that tell the runs apart ('flat-modular/20261212-0528'); the
   runs of a controller=pair batch keep their batch's folder ('20261212-0528/modular')."""
   from mjxevo.config import PAIR
+
   parts = [Path(p).resolve().parts for p in run_dirs]
   half = any(p[-1] in PAIR and len(p) > 1 for p in parts)
   for k in range(2 if half else 1, max((len(p) for p in parts), default=1) + 1):
@@ -94,11 +107,17 @@ def leg_angles(time: np.ndarray, angles: np.ndarray, out: Path, *args, **kw) -> 
   return save(leg_angles_figure(time, angles, *args, **kw), out)
 
 
-def leg_angles_figure(time: np.ndarray, angles: np.ndarray,
-                      leg_names: Sequence[str] | None = None,
-                      joint_names: Sequence[str] | None = None, report=None,
-                      title: str | None = None, t_range: tuple[float, float] | None = None,
-                      wrap: bool | Sequence[bool] | None = None, note: str = ''):
+def leg_angles_figure(
+  time: np.ndarray,
+  angles: np.ndarray,
+  leg_names: Sequence[str] | None = None,
+  joint_names: Sequence[str] | None = None,
+  report=None,
+  title: str | None = None,
+  t_range: tuple[float, float] | None = None,
+  wrap: bool | Sequence[bool] | None = None,
+  note: str = '',
+):
   """Leg angles over time, one panel per leg, gait labels along the top (Fig. 4, 8).
 
   `angles` is (T, L) or (T, L, J) in rad. Joints that turn full circles (the 360° hinge,
@@ -136,8 +155,7 @@ def leg_angles_figure(time: np.ndarray, angles: np.ndarray,
   for i, ax in enumerate(panels):
     for j in range(n_joints):
       x, y = sawtooth(t, a[:, i, j]) if wrap[j] else (t, a[:, i, j])
-      ax.plot(x, y, styles[j % 4], color=f'C{i}', lw=1.1,
-              label=joints[j] if n_joints > 1 else None)
+      ax.plot(x, y, styles[j % 4], color=f'C{i}', lw=1.1, label=joints[j] if n_joints > 1 else None)
     if all(wrap):
       ax.set_ylim(0, TWO_PI)
       ax.set_yticks([0, math.pi, TWO_PI], ['0', 'π', '2π'])
@@ -200,15 +218,15 @@ def champion_table(run_dir: Path) -> np.ndarray:
   """(seeds, generations) champion fitness of a run from metrics.jsonl ('champion')."""
   rows = runio.read_metrics(run_dir)
   if not rows:
-    raise runio.RunError(f'{run_dir}: no metrics.jsonl rows (has the run finished a '
-                         f'generation?)')
+    raise runio.RunError(f'{run_dir}: no metrics.jsonl rows (has the run finished a generation?)')
   seeds = sorted({int(r['seed']) for r in rows})
   n_gen = max(int(r['generation']) for r in rows) + 1
   out = np.full((len(seeds), n_gen), np.nan)
   for r in rows:
     champion = r['champion']  # None while every robot of the seed has diverged
     out[seeds.index(int(r['seed'])), int(r['generation'])] = (
-        np.nan if champion is None else float(champion))
+      np.nan if champion is None else float(champion)
+    )
   return out
 
 
@@ -224,12 +242,16 @@ def curves(run_dirs: Sequence[Path], names: Sequence[str] | None = None) -> list
   out = []
   for (experiment, controller), (runs, tables) in groups.items():
     width = max(t.shape[1] for t in tables)
-    padded = [np.pad(t, ((0, 0), (0, width - t.shape[1])), constant_values=np.nan)
-              for t in tables]
+    padded = [np.pad(t, ((0, 0), (0, width - t.shape[1])), constant_values=np.nan) for t in tables]
     out.append(Curve(experiment, controller, tuple(runs), np.concatenate(padded)))
   order = list(CONTROLLER_COLORS)
-  return sorted(out, key=lambda c: (c.experiment, order.index(c.controller)
-                                    if c.controller in order else len(order)))
+  return sorted(
+    out,
+    key=lambda c: (
+      c.experiment,
+      order.index(c.controller) if c.controller in order else len(order),
+    ),
+  )
 
 
 def _hand_for(hand, experiment: str) -> float | None:
@@ -264,9 +286,12 @@ def finish_panels(fig, axes, used: int, head: str, fontsize: int = 10):
   fig.mjxevo_title = head
 
 
-def learning_curves_figure(run_dirs: Sequence[Path],
-                           hand: float | Mapping[str, float] | None = None,
-                           names: Sequence[str] | None = None, title: str | None = None):
+def learning_curves_figure(
+  run_dirs: Sequence[Path],
+  hand: float | Mapping[str, float] | None = None,
+  names: Sequence[str] | None = None,
+  title: str | None = None,
+):
   """Champion fitness per generation, mean ± std over seeds, per controller (Fig. 6).
 
   One panel per experiment; runs of the same experiment and controller are pooled (their
@@ -285,17 +310,23 @@ def learning_curves_figure(run_dirs: Sequence[Path],
       color = CONTROLLER_COLORS.get(c.controller, None)
       g, m, s = c.generations, c.mean, c.std
       n = c.champion.shape[0]
-      label = (f'{CONTROLLER_NAMES.get(c.controller, c.controller)} '
-               f'({n} seed{"s" * (n != 1)}: {", ".join(c.runs)})')
+      label = (
+        f'{CONTROLLER_NAMES.get(c.controller, c.controller)} '
+        f'({n} seed{"s" * (n != 1)}: {", ".join(c.runs)})'
+      )
       ax.plot(g, m, color=color, lw=2.2, label=label)
       ax.fill_between(g, m - s, m + s, color=color, alpha=0.25, lw=0)
     value = _hand_for(hand, experiment)
     if value is not None:
-      ax.axhline(value, color=CONTROLLER_COLORS['hand'], ls='--', lw=1.5,
-                 label=f'hand-designed ({value:.2f})')
+      ax.axhline(
+        value,
+        color=CONTROLLER_COLORS['hand'],
+        ls='--',
+        lw=1.5,
+        label=f'hand-designed ({value:.2f})',
+      )
     fitness_axes(ax, experiment, legend_loc='lower right', legend_size=8)
   head = title or f'Champion fitness, mean ± std over seeds — runs: {", ".join(names)}'
   finish_panels(fig, axes, len(experiments), head, fontsize=10)
-  fig.mjxevo_description = 'runs: ' + ', '.join(
-      f'{n} ({Path(d)})' for n, d in zip(names, run_dirs))
+  fig.mjxevo_description = 'runs: ' + ', '.join(f'{n} ({Path(d)})' for n, d in zip(names, run_dirs))
   return fig

@@ -22,6 +22,7 @@ as they always were.
 The paper judges gaits by eye from leg-angle plots and videos (§4.1 end, §4.2, Fig. 4, 8);
 this is what they are drawn from.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -74,28 +75,32 @@ def path_for(run_dir: Path, seed: int) -> Path:
 
 def _progress(total: int, desc: str, enabled: bool):
   from mjxevo import progress
+
   return progress.bar(total=total, desc=desc, unit='champion', enabled=enabled, stream=sys.stderr)
 
 
 def check_every(every, steps: int) -> int:
   """`every` as an int in 1..steps, or a one-line ValueError."""
-  if isinstance(every, bool) or not isinstance(every, (int, np.integer)) or not (
-      1 <= every <= steps):
-    raise ValueError(f'every={every!r}: expected an integer number of control steps in '
-                     f'1..{steps} (the episode length)')
+  if (
+    isinstance(every, bool) or not isinstance(every, (int, np.integer)) or not (1 <= every <= steps)
+  ):
+    raise ValueError(
+      f'every={every!r}: expected an integer number of control steps in '
+      f'1..{steps} (the episode length)'
+    )
   return int(every)
 
 
 def _sim_config(cfg: Config) -> Config:
   """The part of a config the simulator depends on: `run` (seeds, chunks, progress) dropped,
   and `controller.paired` (a run of a batch is simulated as its controller's own run is)."""
-  return cfg.replace(run=RunConfig(),
-                     controller=dataclasses.replace(cfg.controller, paired=False))
+  return cfg.replace(run=RunConfig(), controller=dataclasses.replace(cfg.controller, paired=False))
 
 
 @functools.lru_cache(maxsize=4)
 def _experiment(sim_cfg: Config):
   from mjxevo import train
+
   return train.make_experiment(sim_cfg)
 
 
@@ -109,11 +114,16 @@ def _recorder(sim_cfg: Config, batch: int):
   """
   import jax
   import jax.numpy as jnp
+
   from mjxevo.sim import mjx_rollout
+
   exp = _experiment(sim_cfg)
   shape = jax.ShapeDtypeStruct((batch, exp.controller.genome_size), jnp.float32)
-  return jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane)).lower(
-      shape, jax.ShapeDtypeStruct((), jnp.int32)).compile()
+  return (
+    jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane))
+    .lower(shape, jax.ShapeDtypeStruct((), jnp.int32))
+    .compile()
+  )
 
 
 def simulate(cfg: Config, genomes: np.ndarray, lanes: Sequence[int], every: int = 1):
@@ -121,25 +131,31 @@ def simulate(cfg: Config, genomes: np.ndarray, lanes: Sequence[int], every: int 
   (n, G) under `cfg`, on the backend that trained it (`sim.backend`): on MJX the whole
   batch is stepped for each lane (mjx_rollout.record), on CPU MuJoCo once for all."""
   import jax
+
   every = check_every(every, cfg.sim.steps)
   genomes, lanes = np.asarray(genomes, np.float32), list(lanes)
   if cfg.sim.backend == 'mujoco':
     from mjxevo.sim import mujoco_cpu
+
     traj = mujoco_cpu.record(_experiment(_sim_config(cfg)).sim, genomes, every)
     return jax.tree.map(lambda x: np.asarray(x)[lanes], traj)
   from mjxevo.sim import mjx_rollout
+
   f = _recorder(_sim_config(cfg), len(genomes))
-  trajs = [mjx_rollout.thin(jax.tree.map(np.asarray, f(genomes, np.int32(lane))), every)
-           for lane in lanes]
+  trajs = [
+    mjx_rollout.thin(jax.tree.map(np.asarray, f(genomes, np.int32(lane))), every) for lane in lanes
+  ]
   return jax.tree.map(lambda *x: np.stack(x), *trajs)
 
 
-def training_lane(cfg: Config, membership: Membership | None, row: int,
-                  robot: int) -> tuple[Config, int, int]:
+def training_lane(
+  cfg: Config, membership: Membership | None, row: int, robot: int
+) -> tuple[Config, int, int]:
   """(config, batch size b, lane): where robot `robot` of row `row` among the seeds of the
   run `cfg` was scored (train.batch_lanes on one device): in the batch it trained in
   (`membership`; None: the run alone), simulated under the batch's config (batch.host)."""
   from mjxevo import train
+
   cfgs = batch.layouts(cfg, membership)
   mine = membership.index if membership is not None else 0
   robots = [0] * len(cfg.run.seeds)
@@ -148,22 +164,30 @@ def training_lane(cfg: Config, membership: Membership | None, row: int,
   return batch.host(cfgs), b, lanes[row]
 
 
-def training_batch(cfg: Config, membership: Membership | None, genome: np.ndarray, row: int,
-                   robot: int) -> tuple[Config, np.ndarray, int]:
+def training_batch(
+  cfg: Config, membership: Membership | None, genome: np.ndarray, row: int, robot: int
+) -> tuple[Config, np.ndarray, int]:
   """(config, genomes (b, G'), lane): the batch of :func:`training_lane`, filled with copies
   of the champion `genome` (in the genome space of the batch's config)."""
   from mjxevo import train
+
   host, b, lane = training_lane(cfg, membership, row, robot)
   genome = np.asarray(genome, np.float32)
   if host.controller.kind != cfg.controller.kind:
     import jax.numpy as jnp
+
     layout = _experiment(_sim_config(cfg)).controller.layout
     genome = np.asarray(train.to_host(layout, _experiment(_sim_config(host)), jnp.asarray(genome)))
   return host, np.repeat(genome[None], b, axis=0), lane
 
 
-def _batches(cfg: Config, membership: Membership | None, genomes: np.ndarray,
-             rows: Sequence[int], robots: Sequence[int]):
+def _batches(
+  cfg: Config,
+  membership: Membership | None,
+  genomes: np.ndarray,
+  rows: Sequence[int],
+  robots: Sequence[int],
+):
   """[(config, batch, lanes)] to simulate for the champions `genomes` (rows `rows` among the
   run's seeds, scored at population indices `robots`), in order. MJX: each in its training
   batch. CPU MuJoCo: all in one batch, as they were always recorded there."""
@@ -180,17 +204,37 @@ def genome_size(cfg: Config) -> int:
   return _experiment(_sim_config(cfg)).controller.genome_size
 
 
-def _unbatch(cfg: Config, traj, i: int, seed: int, every: int, generation: int,
-             genome: np.ndarray, champion_lane: int) -> Recording:
+def _unbatch(
+  cfg: Config,
+  traj,
+  i: int,
+  seed: int,
+  every: int,
+  generation: int,
+  genome: np.ndarray,
+  champion_lane: int,
+) -> Recording:
   spec = _experiment(_sim_config(cfg)).spec
   return Recording(
-      seed=int(seed), time=traj.time[i], qpos=traj.qpos[i], angles=traj.angles[i],
-      ctrl=traj.ctrl[i], dt=every * cfg.sim.dt, every=every,
-      fitness=float(traj.outcome.fitness[i]), diverged=bool(traj.outcome.diverged[i]),
-      final_xy=traj.outcome.final_xy[i], leg_names=tuple(spec.leg_names),
-      joint_names=tuple(spec.joint_names), controller=cfg.controller.kind,
-      experiment=cfg.experiment, generation=int(generation), results_hash=cfg.results_hash(),
-      genome=np.asarray(genome, np.float32), champion_lane=int(champion_lane))
+    seed=int(seed),
+    time=traj.time[i],
+    qpos=traj.qpos[i],
+    angles=traj.angles[i],
+    ctrl=traj.ctrl[i],
+    dt=every * cfg.sim.dt,
+    every=every,
+    fitness=float(traj.outcome.fitness[i]),
+    diverged=bool(traj.outcome.diverged[i]),
+    final_xy=traj.outcome.final_xy[i],
+    leg_names=tuple(spec.leg_names),
+    joint_names=tuple(spec.joint_names),
+    controller=cfg.controller.kind,
+    experiment=cfg.experiment,
+    generation=int(generation),
+    results_hash=cfg.results_hash(),
+    genome=np.asarray(genome, np.float32),
+    champion_lane=int(champion_lane),
+  )
 
 
 def to_bytes(rec: Recording) -> bytes:
@@ -211,16 +255,27 @@ def load(path: Path) -> Recording:
   try:
     with np.load(path) as z:
       if int(z['format']) != FORMAT_VERSION:
-        raise runio.RunError(f'{path}: recording format {int(z["format"])}, this version reads '
-                             f'{FORMAT_VERSION}; record again with `mjxevo eval RUN --record`')
+        raise runio.RunError(
+          f'{path}: recording format {int(z["format"])}, this version reads '
+          f'{FORMAT_VERSION}; record again with `mjxevo eval RUN --record`'
+        )
       raw = {k: z[k] for k in Recording._fields}
   except FileNotFoundError:
     raise runio.RunError(f'{path}: no such recording') from None
   except (KeyError, ValueError, OSError, EOFError) as e:  # truncated, foreign, or older file
     raise runio.RunError(f'{path}: corrupt or not a recording ({type(e).__name__})') from None
-  scalars = {'seed': int, 'dt': float, 'every': int, 'fitness': float, 'diverged': bool,
-             'controller': str, 'experiment': str, 'generation': int, 'results_hash': str,
-             'champion_lane': int}
+  scalars = {
+    'seed': int,
+    'dt': float,
+    'every': int,
+    'fitness': float,
+    'diverged': bool,
+    'controller': str,
+    'experiment': str,
+    'generation': int,
+    'results_hash': str,
+    'champion_lane': int,
+  }
   out = {k: (scalars[k](v) if k in scalars else v) for k, v in raw.items()}
   out['leg_names'] = tuple(str(s) for s in raw['leg_names'])
   out['joint_names'] = tuple(str(s) for s in raw['joint_names'])
@@ -233,13 +288,15 @@ def select_seeds(available: Sequence[int], seeds: Sequence[int] | None) -> list[
     return available
   missing = [s for s in seeds if s not in available]
   if missing:
-    raise runio.RunError(f'seed {missing[0]}: not a seed of this run; seeds: '
-                         f'{", ".join(map(str, available))}')
+    raise runio.RunError(
+      f'seed {missing[0]}: not a seed of this run; seeds: {", ".join(map(str, available))}'
+    )
   return [int(s) for s in seeds]
 
 
-def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None,
-               progress: bool = True) -> dict[int, Recording]:
+def record_run(
+  run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None, progress: bool = True
+) -> dict[int, Recording]:
   """Re-simulates the champions of `run_dir` (all seeds, or `seeds`), each in its training
   batch (:func:`training_batch`), and saves each one."""
   run_dir = Path(run_dir)
@@ -257,8 +314,9 @@ def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None
       bar.set_postfix_str(f'{len(genomes_b)} robots × {cfg.sim.episode_s:g} s')
       traj = simulate(host, genomes_b, lanes, every)
       for i in range(len(lanes)):
-        rec = _unbatch(cfg, traj, i, chosen[n], every, int(champs['generation']), genomes[n],
-                       robots[n])
+        rec = _unbatch(
+          cfg, traj, i, chosen[n], every, int(champs['generation']), genomes[n], robots[n]
+        )
         save(path_for(run_dir, chosen[n]), rec)
         out[chosen[n]] = rec
         n += 1
@@ -267,18 +325,22 @@ def record_run(run_dir: Path, every: int = 1, seeds: Sequence[int] | None = None
   return out
 
 
-def _fresh(rec: Recording, cfg: Config, genome: np.ndarray, lane: int,
-           every: int | None) -> bool:
+def _fresh(rec: Recording, cfg: Config, genome: np.ndarray, lane: int, every: int | None) -> bool:
   """Made of this champion (genome and lane: the elite's copy may beat the champion's score
   at another lane, the genome unchanged), under this config, at the rate asked (any if
   None)."""
-  return (rec.results_hash == cfg.results_hash() and rec.genome.shape == genome.shape
-          and bool(np.all(rec.genome == genome)) and rec.champion_lane == int(lane)
-          and (every is None or rec.every == every))
+  return (
+    rec.results_hash == cfg.results_hash()
+    and rec.genome.shape == genome.shape
+    and bool(np.all(rec.genome == genome))
+    and rec.champion_lane == int(lane)
+    and (every is None or rec.every == every)
+  )
 
 
-def run_recordings(run_dir: Path, seeds: Sequence[int] | None = None, every: int | None = None,
-                   progress: bool = True) -> dict[int, Recording]:
+def run_recordings(
+  run_dir: Path, seeds: Sequence[int] | None = None, every: int | None = None, progress: bool = True
+) -> dict[int, Recording]:
   """The champions' recordings of `run_dir`, recording those missing or stale first.
 
   `every` None accepts any sampling rate already on disk (1 where a recording is made).
@@ -315,7 +377,10 @@ def hand_config(cfg: Config) -> Config:
 def record_config(cfg: Config, every: int = 1, genome: np.ndarray | None = None) -> Recording:
   """One episode of a configured controller (e.g. the hand-designed trot); not saved.
   Simulated alone, a batch of one, as `mjxevo eval` scores it (evaluate.evaluate_config)."""
-  g = np.zeros((1, genome_size(cfg)), np.float32) if genome is None else (
-      np.asarray(genome, np.float32).reshape(1, -1))
+  g = (
+    np.zeros((1, genome_size(cfg)), np.float32)
+    if genome is None
+    else (np.asarray(genome, np.float32).reshape(1, -1))
+  )
   every = check_every(every, cfg.sim.steps)
   return _unbatch(cfg, simulate(cfg, g, [0], every), 0, -1, every, -1, g[0], 0)

@@ -10,6 +10,7 @@ imported. `setup_gl` chooses OSMesa (software, Debian's libosmesa6) when the var
 unset and there is no display; EGL (MUJOCO_GL=egl) is faster on a machine with a GPU. A
 missing backend raises GLUnavailable with one line saying what to install.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -33,7 +34,8 @@ class GLUnavailable(RuntimeError):
 
 def _headless() -> bool:
   return sys.platform.startswith('linux') and not (
-      os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY'))
+    os.environ.get('DISPLAY') or os.environ.get('WAYLAND_DISPLAY')
+  )
 
 
 def setup_gl() -> str:
@@ -49,6 +51,7 @@ def setup_gl() -> str:
   os.environ['MUJOCO_GL'] = 'osmesa'
   if 'mujoco' in sys.modules:
     from mujoco.rendering.classic import gl_context
+
     if getattr(gl_context, '_MUJOCO_GL', 'osmesa') == '':
       try:
         from mujoco.osmesa import GLContext
@@ -60,9 +63,11 @@ def setup_gl() -> str:
 
 def _gl_hint(backend: str, err: BaseException) -> str:
   msg = ' '.join(str(err).split())[:200]
-  return (f'cannot render: no OpenGL context (MUJOCO_GL={backend}): {type(err).__name__}: '
-          f'{msg}; install OSMesa (Debian: apt-get install libosmesa6) or, with a GPU, set '
-          f'MUJOCO_GL=egl')
+  return (
+    f'cannot render: no OpenGL context (MUJOCO_GL={backend}): {type(err).__name__}: '
+    f'{msg}; install OSMesa (Debian: apt-get install libosmesa6) or, with a GPU, set '
+    f'MUJOCO_GL=egl'
+  )
 
 
 def render_model(xml: str):
@@ -77,6 +82,7 @@ def render_model(xml: str):
     looks nearly the same (benchmarks/NOTES.md §9).
   """
   import mujoco
+
   spec = mujoco.MjSpec.from_string(xml)
   for light in spec.worldbody.lights:
     light.mode = mujoco.mjtCamLight.mjCAMLIGHT_TRACKCOM
@@ -91,11 +97,11 @@ def render_model(xml: str):
 class FrameRenderer:
   """mujoco.Renderer around a model and a scratch MjData; use as a context manager."""
 
-  def __init__(self, xml: str, width: int = WIDTH, height: int = HEIGHT,
-               camera: str = CAMERA):
+  def __init__(self, xml: str, width: int = WIDTH, height: int = HEIGHT, camera: str = CAMERA):
     self._renderer = None
     backend = setup_gl()
     import mujoco
+
     self._mujoco = mujoco
     self.model = render_model(xml)
     self.data = mujoco.MjData(self.model)
@@ -104,8 +110,9 @@ class FrameRenderer:
     self.camera = camera
     buf = self.model.vis.global_
     if width > buf.offwidth or height > buf.offheight:
-      raise ValueError(f'{width}x{height}: larger than the model\'s offscreen buffer '
-                       f'{buf.offwidth}x{buf.offheight}')
+      raise ValueError(
+        f"{width}x{height}: larger than the model's offscreen buffer {buf.offwidth}x{buf.offheight}"
+      )
     try:
       self._renderer = mujoco.Renderer(self.model, height, width)
     except Exception as e:  # noqa: BLE001 - GL failures come as many types
@@ -164,6 +171,7 @@ def _forking_ffmpeg():
 def write_mp4(path: Path, frames: Iterable[np.ndarray], fps: float) -> Path:
   """H.264 mp4 (yuv420p, plays in browsers) via imageio-ffmpeg; all or nothing."""
   import imageio_ffmpeg
+
   path = Path(path)
   path.parent.mkdir(parents=True, exist_ok=True)
   tmp = path.with_name(f'.{path.name}.tmp.mp4')
@@ -173,8 +181,15 @@ def write_mp4(path: Path, frames: Iterable[np.ndarray], fps: float) -> Path:
       if writer is None:
         h, w = img.shape[:2]
         writer = imageio_ffmpeg.write_frames(
-            str(tmp), (w, h), fps=fps, codec='libx264', pix_fmt_out='yuv420p',
-            macro_block_size=1, output_params=['-movflags', '+faststart'], ffmpeg_log_level='error')
+          str(tmp),
+          (w, h),
+          fps=fps,
+          codec='libx264',
+          pix_fmt_out='yuv420p',
+          macro_block_size=1,
+          output_params=['-movflags', '+faststart'],
+          ffmpeg_log_level='error',
+        )
         with _forking_ffmpeg():
           writer.send(None)  # starts ffmpeg
       writer.send(np.ascontiguousarray(img))
@@ -190,19 +205,34 @@ def write_mp4(path: Path, frames: Iterable[np.ndarray], fps: float) -> Path:
   return path
 
 
-def frames(xml: str, qpos: np.ndarray, width: int = WIDTH, height: int = HEIGHT,
-           camera: str = CAMERA, progress: bool = False,
-           desc: str = 'render') -> Iterator[np.ndarray]:
+def frames(
+  xml: str,
+  qpos: np.ndarray,
+  width: int = WIDTH,
+  height: int = HEIGHT,
+  camera: str = CAMERA,
+  progress: bool = False,
+  desc: str = 'render',
+) -> Iterator[np.ndarray]:
   """Renders each row of `qpos` (n, nq); a generator, so frames stream to the encoder."""
   from mjxevo import progress as progress_lib
+
   with FrameRenderer(xml, width, height, camera) as r:
     for q in progress_lib.bar(qpos, desc=desc, unit='frame', enabled=progress):
       yield r.frame(q)
 
 
-def render_recording(xml: str, rec, out: Path, fps: float = FPS, seconds: float | None = None,
-                     width: int = WIDTH, height: int = HEIGHT, progress: bool = True,
-                     desc: str = 'render') -> Path:
+def render_recording(
+  xml: str,
+  rec,
+  out: Path,
+  fps: float = FPS,
+  seconds: float | None = None,
+  width: int = WIDTH,
+  height: int = HEIGHT,
+  progress: bool = True,
+  desc: str = 'render',
+) -> Path:
   """mp4 of Recording `rec` (first `seconds`, default all) at up to `fps` frames per second."""
   fps = video_fps(rec.dt, fps)
   idx = frame_indices(len(rec.time), rec.dt, fps, seconds)
@@ -220,6 +250,7 @@ def _chain(first, rest: Iterator) -> Iterator:
 def read_mp4(path: Path) -> Sequence[np.ndarray]:
   """Decoded (H, W, 3) uint8 frames of an mp4 (the tests read videos back with it)."""
   import imageio_ffmpeg
+
   reader = imageio_ffmpeg.read_frames(str(path))
   with _forking_ffmpeg():
     meta = next(reader)

@@ -11,6 +11,7 @@ non-modular and hand-designed ones (§4.2–4.5, Fig. 6), and produce named gait
 bound, trot; §4.2) and gait switches on bumps (§4.3, Fig. 8), where non-modular champions
 have locked or uncoordinated legs (§4.2, §4.5).
 """
+
 from __future__ import annotations
 
 import html
@@ -78,8 +79,7 @@ def analyze(rec: record.Recording):
     return gait.analyze(rec.angles, rec.dt, rec.leg_names), ''
   except ValueError as e:
     if 'too short' in str(e):
-      return None, (f'no leg completes {gait.MIN_CYCLES:g} cycles in '
-                    f'{len(rec.time) * rec.dt:g} s')
+      return None, (f'no leg completes {gait.MIN_CYCLES:g} cycles in {len(rec.time) * rec.dt:g} s')
     return None, str(e)
 
 
@@ -87,13 +87,30 @@ def gaits_of(recs: dict[int, record.Recording], name: str, run_dir: Path) -> lis
   out = []
   for seed, rec in recs.items():
     rep, note = analyze(rec)
-    out.append(ChampionGait(name, str(run_dir), rec.experiment, rec.controller,
-                            rec.generation, seed, rec.fitness, rec.diverged, rep, note))
+    out.append(
+      ChampionGait(
+        name,
+        str(run_dir),
+        rec.experiment,
+        rec.controller,
+        rec.generation,
+        seed,
+        rec.fitness,
+        rec.diverged,
+        rep,
+        note,
+      )
+    )
   return out
 
 
-def champion_gaits(run_dir: Path, name: str | None = None, seeds: Sequence[int] | None = None,
-                   every: int | None = None, progress: bool = True) -> list[ChampionGait]:
+def champion_gaits(
+  run_dir: Path,
+  name: str | None = None,
+  seeds: Sequence[int] | None = None,
+  every: int | None = None,
+  progress: bool = True,
+) -> list[ChampionGait]:
   """The gait of each champion of a run, recording first what is missing or stale."""
   run_dir = Path(run_dir)
   recs = record.run_recordings(run_dir, seeds, every, progress)
@@ -104,8 +121,9 @@ def hand_designed(cfg) -> tuple[ChampionGait, record.Recording]:
   """The hand-designed controller (§3.2) on a run's config: its fitness line and its gait."""
   rec = record.record_config(record.hand_config(cfg))
   rep, note = analyze(rec)
-  return ChampionGait('hand-designed', '', cfg.experiment, 'hand', -1, -1, rec.fitness,
-                      rec.diverged, rep, note), rec
+  return ChampionGait(
+    'hand-designed', '', cfg.experiment, 'hand', -1, -1, rec.fitness, rec.diverged, rep, note
+  ), rec
 
 
 def _wraps(cfg) -> bool:
@@ -133,9 +151,15 @@ def _warn(msg: str):
   print(f'mjxevo: warning: {msg}', file=sys.stderr)
 
 
-def build(run_dirs: Sequence[Path], out: Path, hand: float | str | None = 'auto',
-          videos: str = 'best', video_seconds: float | None = None, fps: float = 30,
-          progress: bool = True) -> Path:
+def build(
+  run_dirs: Sequence[Path],
+  out: Path,
+  hand: float | str | None = 'auto',
+  videos: str = 'best',
+  video_seconds: float | None = None,
+  fps: float = 30,
+  progress: bool = True,
+) -> Path:
   """Writes the report of `run_dirs` into folder `out`; returns the path of index.html.
 
   `hand`: 'auto' records the hand-designed controller on each experiment's config (one
@@ -143,8 +167,9 @@ def build(run_dirs: Sequence[Path], out: Path, hand: float | str | None = 'auto'
   every experiment; None leaves it out. `videos`: 'best' (the best champion of each run),
   'all' or 'none'; if no OpenGL is available the videos are left out with a warning.
   """
-  from mjxevo.progress import bar as progress_bar
   from mjxevo.analysis import render, viewer
+  from mjxevo.progress import bar as progress_bar
+
   if videos not in VIDEO_CHOICES:
     raise ValueError(f'videos={videos!r}: allowed: {", ".join(VIDEO_CHOICES)}')
   run_dirs = [Path(d) for d in run_dirs]
@@ -167,9 +192,17 @@ def build(run_dirs: Sequence[Path], out: Path, hand: float | str | None = 'auto'
       champ, rec = hand_designed(cfg)
       hand_fit[cfg.experiment] = champ.fitness
       rel = f'angles/hand-{_slug(cfg.experiment)}.png'
-      plots.leg_angles(rec.time, rec.angles, out / rel, rec.leg_names, rec.joint_names,
-                       champ.report, title=f'hand-designed ({cfg.experiment})',
-                       wrap=_wraps(cfg), note=champ.note)
+      plots.leg_angles(
+        rec.time,
+        rec.angles,
+        out / rel,
+        rec.leg_names,
+        rec.joint_names,
+        champ.report,
+        title=f'hand-designed ({cfg.experiment})',
+        wrap=_wraps(cfg),
+        note=champ.note,
+      )
       hand_rows.append(_Entry(champ, rel, '', ''))
   elif hand is not None:
     hand_fit = {cfg.experiment: float(hand) for cfg in configs}
@@ -187,21 +220,42 @@ def build(run_dirs: Sequence[Path], out: Path, hand: float | str | None = 'auto'
       rec = recs[c.seed]
       stem = f'{_slug(name)}-seed{c.seed}'
       rel = f'angles/{stem}.png'
-      plots.leg_angles(rec.time, rec.angles, out / rel, rec.leg_names, rec.joint_names,
-                       c.report, title=f'{name} seed {c.seed} ({c.controller}, fitness '
-                                       f'{c.fitness:.2f})', wrap=_wraps(cfg), note=c.note)
+      plots.leg_angles(
+        rec.time,
+        rec.angles,
+        out / rel,
+        rec.leg_names,
+        rec.joint_names,
+        c.report,
+        title=f'{name} seed {c.seed} ({c.controller}, fitness {c.fitness:.2f})',
+        wrap=_wraps(cfg),
+        note=c.note,
+      )
       video = view = ''
       if videos == 'all' or (videos == 'best' and c.seed == best):
         if not gl_note:
           try:
-            render.render_recording(xml, rec, out / 'videos' / f'{stem}.mp4', fps,
-                                    video_seconds, progress=progress, desc=f'render {stem}')
+            render.render_recording(
+              xml,
+              rec,
+              out / 'videos' / f'{stem}.mp4',
+              fps,
+              video_seconds,
+              progress=progress,
+              desc=f'render {stem}',
+            )
             video = f'videos/{stem}.mp4'
           except render.GLUnavailable as e:  # the rest of the report is still worth having
             gl_note = str(e)
             _warn(f'videos left out: {gl_note}')
-        viewer.save_page(out / 'videos' / f'{stem}.html', xml, rec, fps, video_seconds,
-                         title=f'{name} seed {c.seed}')
+        viewer.save_page(
+          out / 'videos' / f'{stem}.html',
+          xml,
+          rec,
+          fps,
+          video_seconds,
+          title=f'{name} seed {c.seed}',
+        )
         view = f'videos/{stem}.html'
       entries.append(_Entry(c, rel, video, view))
 
@@ -217,27 +271,54 @@ def _runs_table(run_dirs, names, configs, hand_fit) -> list[dict]:
   rows = []
   for d, name, cfg in zip(run_dirs, names, configs):
     champs = runio.load_champions(d)
-    rows.append({'run': name, 'path': str(d), 'experiment': cfg.experiment,
-                 'controller': cfg.controller.kind, 'strategy': cfg.evolution.strategy,
-                 'seeds': len(champs['seeds']),
-                 'generations': int(champs['generation']),
-                 'episode_s': cfg.sim.episode_s, 'hand': hand_fit.get(cfg.experiment)})
+    rows.append(
+      {
+        'run': name,
+        'path': str(d),
+        'experiment': cfg.experiment,
+        'controller': cfg.controller.kind,
+        'strategy': cfg.evolution.strategy,
+        'seeds': len(champs['seeds']),
+        'generations': int(champs['generation']),
+        'episode_s': cfg.sim.episode_s,
+        'hand': hand_fit.get(cfg.experiment),
+      }
+    )
   return rows
 
 
-_GAIT_HEAD = ('run', 'seed', 'controller', 'fitness', 'gait', 'period (s)', 'regularity',
-              'gait changes', 'locked legs')
+_GAIT_HEAD = (
+  'run',
+  'seed',
+  'controller',
+  'fitness',
+  'gait',
+  'period (s)',
+  'regularity',
+  'gait changes',
+  'locked legs',
+)
 
 
 def _gait_cells(c: ChampionGait) -> list[str]:
   r = c.report
-  changes = '; '.join(f'{x.from_label}→{x.to_label} at {x.time:.1f} s'
-                      for x in (r.changes if r else ()))
-  label = c.label + (' (diverged)' if c.diverged else '') + (f' ({c.note})' if c.note and
-                                                             not r else '')
-  return [c.run, '–' if c.seed < 0 else str(c.seed), c.controller, _fmt(c.fitness), label,
-          _fmt(r.period if r else None, 2), _fmt(r.regularity if r else None, 2), changes,
-          ', '.join(r.locked) if r else '']
+  changes = '; '.join(
+    f'{x.from_label}→{x.to_label} at {x.time:.1f} s' for x in (r.changes if r else ())
+  )
+  label = (
+    c.label + (' (diverged)' if c.diverged else '') + (f' ({c.note})' if c.note and not r else '')
+  )
+  return [
+    c.run,
+    '–' if c.seed < 0 else str(c.seed),
+    c.controller,
+    _fmt(c.fitness),
+    label,
+    _fmt(r.period if r else None, 2),
+    _fmt(r.regularity if r else None, 2),
+    changes,
+    ', '.join(r.locked) if r else '',
+  ]
 
 
 def _title(names) -> str:
@@ -249,17 +330,53 @@ def _md_row(cells) -> str:
 
 
 def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
-  lines = [f'# {_title(names)}', '', '## Runs', '',
-           _md_row(['run', 'path', 'experiment', 'controller', 'strategy', 'seeds',
-                    'generations', 'episode (s)', 'hand-designed fitness']),
-           _md_row(['---'] * 9)]
+  lines = [
+    f'# {_title(names)}',
+    '',
+    '## Runs',
+    '',
+    _md_row(
+      [
+        'run',
+        'path',
+        'experiment',
+        'controller',
+        'strategy',
+        'seeds',
+        'generations',
+        'episode (s)',
+        'hand-designed fitness',
+      ]
+    ),
+    _md_row(['---'] * 9),
+  ]
   for m in meta:
-    lines.append(_md_row([m['run'], f'`{m["path"]}`', m['experiment'], m['controller'],
-                          m['strategy'], m['seeds'], m['generations'], f'{m["episode_s"]:g}',
-                          _fmt(m['hand'])]))
-  lines += ['', '## Learning curves (Fig. 6)', '',
-            '![champion fitness per generation](learning_curves.png)', '',
-            '## Gaits of the champions', '', _md_row(_GAIT_HEAD), _md_row(['---'] * 9)]
+    lines.append(
+      _md_row(
+        [
+          m['run'],
+          f'`{m["path"]}`',
+          m['experiment'],
+          m['controller'],
+          m['strategy'],
+          m['seeds'],
+          m['generations'],
+          f'{m["episode_s"]:g}',
+          _fmt(m['hand']),
+        ]
+      )
+    )
+  lines += [
+    '',
+    '## Learning curves (Fig. 6)',
+    '',
+    '![champion fitness per generation](learning_curves.png)',
+    '',
+    '## Gaits of the champions',
+    '',
+    _md_row(_GAIT_HEAD),
+    _md_row(['---'] * 9),
+  ]
   lines += [_md_row(_gait_cells(e.champ)) for e in hand_rows + entries]
   lines += ['', '## Leg angles and videos (Fig. 4, 8)', '']
   if gl_note:
@@ -267,8 +384,14 @@ def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
   for e in hand_rows + entries:
     c = e.champ
     head = c.run if c.seed < 0 else f'{c.run} seed {c.seed}'
-    lines += [f'### {head}', '', f'{c.summary()}; fitness {_fmt(c.fitness)}', '',
-              f'![leg angles of {head}]({e.angles})', '']
+    lines += [
+      f'### {head}',
+      '',
+      f'{c.summary()}; fitness {_fmt(c.fitness)}',
+      '',
+      f'![leg angles of {head}]({e.angles})',
+      '',
+    ]
     if e.video:
       lines += [f'<video controls muted loop width="640" src="{e.video}"></video>', '']
     if e.viewer:
@@ -292,31 +415,69 @@ def _html(names, meta, hand_rows, entries, gl_note) -> str:
     return '\n'.join(out + ['</table>'])
 
   title = _title(names)
-  parts = ['<!DOCTYPE html>', '<html lang="en">', '<head>', '<meta charset="utf-8"/>',
-           f'<title>{esc(title)}</title>', f'<style>{_CSS}</style>', '</head>', '<body>',
-           f'<h1>{esc(title)}</h1>', '<h2>Runs</h2>',
-           table(['run', 'path', 'experiment', 'controller', 'strategy', 'seeds',
-                  'generations', 'episode (s)', 'hand-designed fitness'],
-                 [[m['run'], m['path'], m['experiment'], m['controller'], m['strategy'],
-                   m['seeds'], m['generations'], f'{m["episode_s"]:g}', _fmt(m['hand'])]
-                  for m in meta]),
-           '<h2>Learning curves (Fig. 6)</h2>',
-           '<img src="learning_curves.png" alt="champion fitness per generation"/>',
-           '<h2>Gaits of the champions</h2>',
-           table(_GAIT_HEAD, [_gait_cells(e.champ) for e in hand_rows + entries]),
-           '<h2>Leg angles and videos (Fig. 4, 8)</h2>']
+  parts = [
+    '<!DOCTYPE html>',
+    '<html lang="en">',
+    '<head>',
+    '<meta charset="utf-8"/>',
+    f'<title>{esc(title)}</title>',
+    f'<style>{_CSS}</style>',
+    '</head>',
+    '<body>',
+    f'<h1>{esc(title)}</h1>',
+    '<h2>Runs</h2>',
+    table(
+      [
+        'run',
+        'path',
+        'experiment',
+        'controller',
+        'strategy',
+        'seeds',
+        'generations',
+        'episode (s)',
+        'hand-designed fitness',
+      ],
+      [
+        [
+          m['run'],
+          m['path'],
+          m['experiment'],
+          m['controller'],
+          m['strategy'],
+          m['seeds'],
+          m['generations'],
+          f'{m["episode_s"]:g}',
+          _fmt(m['hand']),
+        ]
+        for m in meta
+      ],
+    ),
+    '<h2>Learning curves (Fig. 6)</h2>',
+    '<img src="learning_curves.png" alt="champion fitness per generation"/>',
+    '<h2>Gaits of the champions</h2>',
+    table(_GAIT_HEAD, [_gait_cells(e.champ) for e in hand_rows + entries]),
+    '<h2>Leg angles and videos (Fig. 4, 8)</h2>',
+  ]
   if gl_note:
     parts.append(f'<p>Videos left out: {esc(gl_note)}</p>')
   for e in hand_rows + entries:
     c = e.champ
     head = c.run if c.seed < 0 else f'{c.run} seed {c.seed}'
-    parts += [f'<h3>{esc(head)}</h3>', f'<p>{esc(c.summary())}; fitness {_fmt(c.fitness)}</p>',
-              f'<img src="{esc(e.angles)}" alt="leg angles of {esc(head)}"/>']
+    parts += [
+      f'<h3>{esc(head)}</h3>',
+      f'<p>{esc(c.summary())}; fitness {_fmt(c.fitness)}</p>',
+      f'<img src="{esc(e.angles)}" alt="leg angles of {esc(head)}"/>',
+    ]
     if e.video:
-      parts.append(f'<video controls="controls" muted="muted" loop="loop" width="640" '
-                   f'src="{esc(e.video)}"></video>')
+      parts.append(
+        f'<video controls="controls" muted="muted" loop="loop" width="640" '
+        f'src="{esc(e.video)}"></video>'
+      )
     if e.viewer:
-      parts.append(f'<p><a href="{esc(e.viewer)}">interactive 3D view</a> (brax viewer, '
-                   f'self-contained: works offline)</p>')
+      parts.append(
+        f'<p><a href="{esc(e.viewer)}">interactive 3D view</a> (brax viewer, '
+        f'self-contained: works offline)</p>'
+      )
   parts += ['</body>', '</html>', '']
   return '\n'.join(parts)

@@ -10,6 +10,7 @@ Verdicts are computed here, by the rules in RULES: 'reproduced' (the paper's dir
 p < ALPHA), 'reversed' (the opposite, p < ALPHA), 'not reproduced' (otherwise) and
 'not measured' (a generation the study has not reached, or an experiment it lacks).
 """
+
 from __future__ import annotations
 
 import json
@@ -21,8 +22,14 @@ import numpy as np
 
 from mjxevo import runio
 from mjxevo.analysis import plots
-from mjxevo.analysis.study_gaits import (AFTER_S, SWITCH_WINDOW_S, ChampionGait, gaits_of_file,
-                                         switching, wall_rule)
+from mjxevo.analysis.study_gaits import (
+  AFTER_S,
+  SWITCH_WINDOW_S,
+  ChampionGait,
+  gaits_of_file,
+  switching,
+  wall_rule,
+)
 
 FORMATS = (1,)
 ALPHA = 0.05
@@ -35,31 +42,31 @@ PAPER_LETTERS = {'flat': 'a', 'bumps': 'b', 'hexapod': 'c', 'universal': 'd'}
 VERDICTS = ('reproduced', 'reversed', 'not reproduced', 'not measured')
 NAME = plots.CONTROLLER_NAMES
 RULES = {
-    'robust': 'per champion: median fitness over its S starts (start 0 unperturbed, the rest '
-              'with joint velocities perturbed by eps·N(0,1)); per controller: median over seeds',
-    'greater': f'two-sided Mann-Whitney U over the seeds (vs hand: the seeds\' medians against '
-               f'the hand\'s S starts): reproduced if p < {ALPHA} in the paper\'s direction, '
-               f'reversed if p < {ALPHA} the other way, else not reproduced',
-    'through all generations': 'reproduced at every measured milestone; reversed if reversed at '
-                               'any; other claims are judged at the latest measured milestone',
-    'widens': 'ratio of medians modular/non-modular larger on bumps, hexapod and universal '
-              'than on flat, each by a bootstrap over seeds (two-sided, p < 0.05)',
-    'approx': f'MWU p >= {ALPHA} and medians within {NEAR:.0%} of each other',
-    'four times': f'ratio of medians modular/non-modular in [{RATIO_4X[0]:g}, {RATIO_4X[1]:g}]',
-    'slightly above': f'modular > hand by MWU (p < {ALPHA}), or its median 0-{NEAR:.0%} above',
-    'stall': f'>= {STALL_SHARE:.0%} of the hand\'s starts end (final |xy|∞) at the first or '
-             'second bump: past the reach of the first wall (see wall) and before the third '
-             '(second wall + spacing); reversed if more than half end beyond it',
-    'named': 'gait.analyze on start 0 names the gait (pronk, pace, bound, trot, walk, tripod, a '
-             'wave) or a switch between named gaits; crippled = irregular or a locked leg; '
-             'shares compared by a two-sided Fisher exact test over all experiments measured',
-    'typically': f'at least {TYPICAL:.0%} of the modular champions in the paper\'s gait',
-    'often': 'at least one modular champion switches from one named gait to another at the '
-             'first wall (see wall), among those seen there with a window on each side',
-    'wall': 'the robot reaches the first wall at the first sample where |xy|∞ >= bump_first - '
-            '(body_length/2 + leg_length); gait before = the last window ending before it, '
-            f'after = the first named window starting after it, within {AFTER_S:g} s '
-            f'(windows of {SWITCH_WINDOW_S:g} s, 1 s apart)',
+  'robust': 'per champion: median fitness over its S starts (start 0 unperturbed, the rest '
+  'with joint velocities perturbed by eps·N(0,1)); per controller: median over seeds',
+  'greater': f"two-sided Mann-Whitney U over the seeds (vs hand: the seeds' medians against "
+  f"the hand's S starts): reproduced if p < {ALPHA} in the paper's direction, "
+  f'reversed if p < {ALPHA} the other way, else not reproduced',
+  'through all generations': 'reproduced at every measured milestone; reversed if reversed at '
+  'any; other claims are judged at the latest measured milestone',
+  'widens': 'ratio of medians modular/non-modular larger on bumps, hexapod and universal '
+  'than on flat, each by a bootstrap over seeds (two-sided, p < 0.05)',
+  'approx': f'MWU p >= {ALPHA} and medians within {NEAR:.0%} of each other',
+  'four times': f'ratio of medians modular/non-modular in [{RATIO_4X[0]:g}, {RATIO_4X[1]:g}]',
+  'slightly above': f'modular > hand by MWU (p < {ALPHA}), or its median 0-{NEAR:.0%} above',
+  'stall': f">= {STALL_SHARE:.0%} of the hand's starts end (final |xy|∞) at the first or "
+  'second bump: past the reach of the first wall (see wall) and before the third '
+  '(second wall + spacing); reversed if more than half end beyond it',
+  'named': 'gait.analyze on start 0 names the gait (pronk, pace, bound, trot, walk, tripod, a '
+  'wave) or a switch between named gaits; crippled = irregular or a locked leg; '
+  'shares compared by a two-sided Fisher exact test over all experiments measured',
+  'typically': f"at least {TYPICAL:.0%} of the modular champions in the paper's gait",
+  'often': 'at least one modular champion switches from one named gait to another at the '
+  'first wall (see wall), among those seen there with a window on each side',
+  'wall': 'the robot reaches the first wall at the first sample where |xy|∞ >= bump_first - '
+  '(body_length/2 + leg_length); gait before = the last window ending before it, '
+  f'after = the first named window starting after it, within {AFTER_S:g} s '
+  f'(windows of {SWITCH_WINDOW_S:g} s, 1 s apart)',
 }
 
 
@@ -97,10 +104,32 @@ def _npz(path: Path, keys: tuple[str, ...]) -> dict:
   return out
 
 
-ROBUST_KEYS = ('generation', 'controllers', 'seeds', 'saved', 'fitness', 'diverged',
-               'final_xy', 'time', 'angles', 'xy', 'dt_record', 'leg_names', 'joint_names')
-HAND_KEYS = ('fitness', 'diverged', 'final_xy', 'time', 'angles', 'xy', 'dt_record',
-             'leg_names', 'joint_names')
+ROBUST_KEYS = (
+  'generation',
+  'controllers',
+  'seeds',
+  'saved',
+  'fitness',
+  'diverged',
+  'final_xy',
+  'time',
+  'angles',
+  'xy',
+  'dt_record',
+  'leg_names',
+  'joint_names',
+)
+HAND_KEYS = (
+  'fitness',
+  'diverged',
+  'final_xy',
+  'time',
+  'angles',
+  'xy',
+  'dt_record',
+  'leg_names',
+  'joint_names',
+)
 
 
 def _champion_table(run_dir: Path) -> tuple[np.ndarray, int]:
@@ -127,8 +156,9 @@ def load_study(root: Path) -> Study:
   spec = runio.read_json(root / 'study.json')
   if not isinstance(spec, dict) or spec.get('format') not in FORMATS:
     fmt = spec.get('format') if isinstance(spec, dict) else None
-    raise StudyError(f'{root / "study.json"}: format {fmt!r}; this mjxevo reads '
-                     f'{", ".join(map(str, FORMATS))}')
+    raise StudyError(
+      f'{root / "study.json"}: format {fmt!r}; this mjxevo reads {", ".join(map(str, FORMATS))}'
+    )
   for key in ('experiments', 'controllers', 'seeds', 'generations', 'milestones'):
     if key not in spec:
       raise StudyError(f'{root / "study.json"}: missing key {key!r}')
@@ -160,10 +190,12 @@ def load_study(root: Path) -> Study:
   milestones = {int(g) for g in spec['milestones']}
   keys = [(e, g) for e in robust for g in robust[e] if g in milestones or g == max(robust[e])]
   gaits = {(e, g): gaits_of_file(robust[e][g]) for e, g in keys}
-  switch = {(e, g): sw for e, g in keys
-            if (sw := switching(robust[e][g], configs[e], spec['controllers']))}
-  return study._replace(gaits=gaits, switch={k: {'experiment': k[0], **v}
-                                             for k, v in switch.items()})
+  switch = {
+    (e, g): sw for e, g in keys if (sw := switching(robust[e][g], configs[e], spec['controllers']))
+  }
+  return study._replace(
+    gaits=gaits, switch={k: {'experiment': k[0], **v} for k, v in switch.items()}
+  )
 
 
 def reached(study: Study, experiment: str, controller: str) -> int:
@@ -187,10 +219,14 @@ class Champions(NamedTuple):
 def champions(rob: dict, controller: str) -> Champions:
   m = np.asarray(rob['controllers']).astype(str) == controller
   fit = np.asarray(rob['fitness'], float)[m]
-  q25, med, q75 = (np.percentile(fit, [25, 50, 75], axis=1) if fit.size
-                   else np.zeros((3, 0)))
-  return Champions(np.asarray(rob['seeds'])[m], np.asarray(rob['saved'], float)[m], med,
-                   q75 - q25, np.mean(np.asarray(rob['diverged'])[m], axis=1))
+  q25, med, q75 = np.percentile(fit, [25, 50, 75], axis=1) if fit.size else np.zeros((3, 0))
+  return Champions(
+    np.asarray(rob['seeds'])[m],
+    np.asarray(rob['saved'], float)[m],
+    med,
+    q75 - q25,
+    np.mean(np.asarray(rob['diverged'])[m], axis=1),
+  )
 
 
 def robust_medians(study: Study, experiment: str, generation: int, controller: str):
@@ -208,6 +244,7 @@ def robust_medians(study: Study, experiment: str, generation: int, controller: s
 def mwu(a, b) -> tuple[float, int]:
   """Two-sided Mann-Whitney U: (p, direction) with direction +1 if a tends larger, -1 if b."""
   from scipy.stats import mannwhitneyu
+
   a, b = np.asarray(a, float), np.asarray(b, float)
   res = mannwhitneyu(a, b, alternative='two-sided')
   u = float(res.statistic)
@@ -248,6 +285,7 @@ def bootstrap_p(num_a, den_a, num_b, den_b, n=BOOTSTRAP) -> float:
 
 def _fisher(k1, n1, k2, n2) -> float:
   from scipy.stats import fisher_exact
+
   return float(fisher_exact([[k1, n1 - k1], [k2, n2 - k2]]).pvalue)
 
 
@@ -257,8 +295,9 @@ def _fisher(k1, n1, k2, n2) -> float:
 def study_gaits(study: Study, experiment: str, generation: int) -> list[ChampionGait]:
   """Gaits of every champion of a robust file (those load_study analysed)."""
   key = (experiment, generation)
-  return study.gaits[key] if key in study.gaits else gaits_of_file(
-      study.robust[experiment][generation])
+  return (
+    study.gaits[key] if key in study.gaits else gaits_of_file(study.robust[experiment][generation])
+  )
 
 
 def last_switching(study: Study, experiment: str) -> dict | None:
@@ -305,8 +344,10 @@ def _need(study, experiment, generation, *controllers):
       if c == 'hand':
         return _unmeasured(f'no hand/{experiment}.npz')
       got = max((g for g in study.robust.get(experiment, {}) if g <= generation), default=None)
-      return _unmeasured(f'{experiment}: generation {generation} not reached'
-                         + (f' (robust at {got})' if got else ''))
+      return _unmeasured(
+        f'{experiment}: generation {generation} not reached'
+        + (f' (robust at {got})' if got else '')
+      )
     out.append(x)
   return out
 
@@ -330,8 +371,12 @@ def greater(study, experiment, generation, a='modular', b='nonmodular') -> Cell:
   verdict = 'not reproduced'
   if p < ALPHA:
     verdict = 'reproduced' if direction > 0 else 'reversed'
-  return Cell(verdict, p, {a: ma, b: mb},
-              f'{NAME.get(a, a)} {fmt(ma)} vs {NAME.get(b, b)} {fmt(mb)} m, p={pfmt(p)}')
+  return Cell(
+    verdict,
+    p,
+    {a: ma, b: mb},
+    f'{NAME.get(a, a)} {fmt(ma)} vs {NAME.get(b, b)} {fmt(mb)} m, p={pfmt(p)}',
+  )
 
 
 def _approx(study, experiment, generation, a='nonmodular', b='hand') -> Cell:
@@ -341,8 +386,12 @@ def _approx(study, experiment, generation, a='nonmodular', b='hand') -> Cell:
   p, _, ma, mb = got
   rel = abs(ma - mb) / abs(mb) if mb else math.inf
   verdict = 'reproduced' if p >= ALPHA and rel <= NEAR else 'not reproduced'
-  return Cell(verdict, p, {a: ma, b: mb, 'relative_difference': rel},
-              f'{NAME[a]} {fmt(ma)} vs {NAME[b]} {fmt(mb)} m ({rel:.0%} apart), p={pfmt(p)}')
+  return Cell(
+    verdict,
+    p,
+    {a: ma, b: mb, 'relative_difference': rel},
+    f'{NAME[a]} {fmt(ma)} vs {NAME[b]} {fmt(mb)} m ({rel:.0%} apart), p={pfmt(p)}',
+  )
 
 
 def _verdict(met: bool, p: float, direction: int) -> str:
@@ -360,9 +409,12 @@ def _four_times(study, experiment, generation) -> Cell:
     return got
   p, direction, mm, mn = got
   r = ratio(mm, mn)
-  return Cell(_verdict(RATIO_4X[0] <= r <= RATIO_4X[1], p, direction), p,
-              {'modular': mm, 'nonmodular': mn, 'ratio': r},
-              f'ratio {fmt(r)} (modular {fmt(mm)} / non-modular {fmt(mn)} m), p={pfmt(p)}')
+  return Cell(
+    _verdict(RATIO_4X[0] <= r <= RATIO_4X[1], p, direction),
+    p,
+    {'modular': mm, 'nonmodular': mn, 'ratio': r},
+    f'ratio {fmt(r)} (modular {fmt(mm)} / non-modular {fmt(mn)} m), p={pfmt(p)}',
+  )
 
 
 def _slightly_above(study, experiment, generation) -> Cell:
@@ -373,9 +425,12 @@ def _slightly_above(study, experiment, generation) -> Cell:
   p, direction, mm, mh = got
   rel = (mm - mh) / abs(mh) if mh else math.inf
   met = (p < ALPHA and direction > 0) or 0 <= rel <= NEAR
-  return Cell(_verdict(met, p, direction), p,
-              {'modular': mm, 'hand': mh, 'relative_difference': rel},
-              f'modular {fmt(mm)} vs hand {fmt(mh)} m ({rel:+.0%}), p={pfmt(p)}')
+  return Cell(
+    _verdict(met, p, direction),
+    p,
+    {'modular': mm, 'hand': mh, 'relative_difference': rel},
+    f'modular {fmt(mm)} vs hand {fmt(mh)} m ({rel:+.0%}), p={pfmt(p)}',
+  )
 
 
 def _widens(study, generation, harder=('bumps', 'hexapod', 'universal')) -> Cell:
@@ -389,11 +444,11 @@ def _widens(study, generation, harder=('bumps', 'hexapod', 'universal')) -> Cell
   ps = {e: bootstrap_p(*groups[e], *groups['flat']) for e in harder}
   wider = [e for e in harder if r[e] > r['flat'] and ps[e] < ALPHA]
   narrower = [e for e in harder if r[e] < r['flat'] and ps[e] < ALPHA]
-  verdict = ('reversed' if narrower else 'reproduced' if len(wider) == len(harder)
-             else 'not reproduced')
+  verdict = (
+    'reversed' if narrower else 'reproduced' if len(wider) == len(harder) else 'not reproduced'
+  )
   p = max(ps.values()) if all(math.isfinite(v) for v in ps.values()) else math.nan
-  text = ', '.join(f'{e} {fmt(r[e])}' + (f' (p={pfmt(ps[e])})' if e in ps else '')
-                   for e in r)
+  text = ', '.join(f'{e} {fmt(r[e])}' + (f' (p={pfmt(ps[e])})' if e in ps else '') for e in r)
   return Cell(verdict, p, {'ratio': r, 'bootstrap_p': ps}, 'modular/non-modular: ' + text)
 
 
@@ -407,13 +462,23 @@ def _stall(study, experiment='bumps') -> Cell:
   final = np.max(np.abs(np.asarray(h['final_xy'], float)), axis=1)
   share = float(np.mean((final >= reach) & (final < limit)))
   passed = float(np.mean(final >= limit))
-  verdict = ('reproduced' if share >= STALL_SHARE else 'reversed' if passed > 0.5
-             else 'not reproduced')
-  return Cell(verdict, None, {'share': share, 'passed_share': passed, 'limit_m': limit,
-                              'reach_m': reach, 'final_distance_median': _median(final)},
-              f'{share:.0%} of {final.size} starts end between the first wall ({reach:.2f} m) '
-              f'and {limit:g} m, {passed:.0%} beyond (median final distance '
-              f'{fmt(_median(final))} m)')
+  verdict = (
+    'reproduced' if share >= STALL_SHARE else 'reversed' if passed > 0.5 else 'not reproduced'
+  )
+  return Cell(
+    verdict,
+    None,
+    {
+      'share': share,
+      'passed_share': passed,
+      'limit_m': limit,
+      'reach_m': reach,
+      'final_distance_median': _median(final),
+    },
+    f'{share:.0%} of {final.size} starts end between the first wall ({reach:.2f} m) '
+    f'and {limit:g} m, {passed:.0%} beyond (median final distance '
+    f'{fmt(_median(final))} m)',
+  )
 
 
 def _gait_pool(study, generation):
@@ -434,7 +499,7 @@ def _gait_share(study, generation, attr, a, b, at_least=0.0) -> Cell:
   k = {c: sum(getattr(r, attr) for r in rows if r.controller == c) for c in (a, b)}
   n = {c: sum(r.controller == c for r in rows) for c in (a, b)}
   if not n[a] or not n[b]:
-    return _unmeasured('no champion\'s gait could be analysed')
+    return _unmeasured("no champion's gait could be analysed")
   sa, sb = k[a] / n[a], k[b] / n[b]
   p = _fisher(k[a], n[a], k[b], n[b])
   verdict = 'not reproduced'
@@ -442,21 +507,31 @@ def _gait_share(study, generation, attr, a, b, at_least=0.0) -> Cell:
     verdict = 'reproduced'
   elif p < ALPHA and sa < sb:
     verdict = 'reversed'
-  return Cell(verdict, p, {a: sa, b: sb, 'experiments': used},
-              f'{NAME[a]} {k[a]}/{n[a]} vs {NAME[b]} {k[b]}/{n[b]} ({", ".join(used)}), '
-              f'p={pfmt(p)}')
+  return Cell(
+    verdict,
+    p,
+    {a: sa, b: sb, 'experiments': used},
+    f'{NAME[a]} {k[a]}/{n[a]} vs {NAME[b]} {k[b]}/{n[b]} ({", ".join(used)}), p={pfmt(p)}',
+  )
 
 
 def _typical(study, experiment, generation, labels) -> Cell:
   if generation not in study.robust.get(experiment, {}):
     return _need(study, experiment, generation, 'modular')
-  rows = [r for r in study_gaits(study, experiment, generation)
-          if r.controller == 'modular' and r.analysed]
+  rows = [
+    r
+    for r in study_gaits(study, experiment, generation)
+    if r.controller == 'modular' and r.analysed
+  ]
   k = sum(r.label in labels or (r.named and r.label.split('→')[-1] in labels) for r in rows)
   share = k / len(rows) if rows else math.nan
   verdict = 'reproduced' if rows and share >= TYPICAL else 'not reproduced'
-  return Cell(verdict, None, {'share': share},
-              f'{k}/{len(rows)} modular champions: {", ".join(sorted(set(labels)))}')
+  return Cell(
+    verdict,
+    None,
+    {'share': share},
+    f'{k}/{len(rows)} modular champions: {", ".join(sorted(set(labels)))}',
+  )
 
 
 def _switch_claim(study, generation, experiment='bumps') -> Cell:
@@ -467,11 +542,16 @@ def _switch_claim(study, generation, experiment='bumps') -> Cell:
   k = sw['switches'].get('modular', 0)
   n = sum(r['controller'] == 'modular' and r['status'] in OBSERVED for r in sw['rows'])
   if not n:
-    return _unmeasured('no modular champion reaches the first wall with a gait window on '
-                       'each side of it')
+    return _unmeasured(
+      'no modular champion reaches the first wall with a gait window on each side of it'
+    )
   verdict = 'reproduced' if k >= 1 else 'not reproduced'
-  return Cell(verdict, None, {'modular': k, 'n': n},
-              f'{k} of {n} modular champions seen at the first wall switch between named gaits')
+  return Cell(
+    verdict,
+    None,
+    {'modular': k, 'n': n},
+    f'{k} of {n} modular champions seen at the first wall switch between named gaits',
+  )
 
 
 OBSERVED = ('switch', 'same gait', 'loses its gait', 'finds a gait')  # study_gaits.switch_at_wall
@@ -489,49 +569,141 @@ class Claim(NamedTuple):
 
 
 CLAIMS = (
-    Claim('1', '§4.2', ('flat',), 'The modular networks performed significantly better than '
-          'the non-modular networks through all generations (Fig. 6a).', 'greater',
-          lambda s, g: greater(s, 'flat', g), 'all'),
-    Claim('2', '§4.2', ('flat',), 'The modular controllers have higher fitness than the '
-          'hand-designed controller (Fig. 6a).', 'greater',
-          lambda s, g: greater(s, 'flat', g, 'modular', 'hand')),
-    Claim('3a', '§4.3', ('bumps',), 'The modular controllers have a clear advantage over '
-          'non-modular ... controllers (Fig. 6b).', 'greater',
-          lambda s, g: greater(s, 'bumps', g)),
-    Claim('3b', '§4.3', ('bumps',), '... and hand-designed controllers (Fig. 6b).', 'greater',
-          lambda s, g: greater(s, 'bumps', g, 'modular', 'hand')),
-    Claim('4', '§4.3-4.5, §5', ('flat', 'bumps', 'hexapod', 'universal'), 'The performance '
-          'gap widens with bumps, six legs and two-axis hips (Fig. 6 caption, §5).', 'widens',
-          _widens),
-    Claim('5', '§4.4', ('hexapod',), 'The non-modular controllers perform at the same level '
-          'as the hand-designed controllers.', 'approx',
-          lambda s, g: _approx(s, 'hexapod', g)),
-    Claim('6a', '§4.5', ('universal',), 'Modular evolution now performs nearly four times '
-          'better than non-modular evolution.', 'four times',
-          lambda s, g: _four_times(s, 'universal', g)),
-    Claim('6b', '§4.5', ('universal',), '... and slightly better than the hand-designed '
-          'controller.', 'slightly above', lambda s, g: _slightly_above(s, 'universal', g)),
-    Claim('7', '§4.3', ('bumps',), 'The hand-designed controller is unable to get past the '
-          'first or second bump.', 'stall', lambda s, g: _stall(s), 'once'),
-    Claim('8a', '§4.2, §5', (), 'Modular networks produce regular and symmetric gaits '
-          '(pronk, pace, bound, trot) ... similar to those found in nature.', 'named',
-          lambda s, g: _gait_share(s, g, 'named', 'modular', 'nonmodular')),
-    Claim('8b', '§4.2, §4.5', (), 'Non-modular networks typically produce asymmetric gaits '
-          'in which one or two legs have limited mobility (crippled).', 'named',
-          lambda s, g: _gait_share(s, g, 'crippled', 'nonmodular', 'modular', TYPICAL)),
-    Claim('9a', '§4.4', ('hexapod',), 'The modular controllers now outperform the '
-          'non-modular ... controllers (Fig. 6c).', 'greater',
-          lambda s, g: greater(s, 'hexapod', g)),
-    Claim('9b', '§4.4', ('hexapod',), '... and hand-designed controllers (Fig. 6c).',
-          'greater', lambda s, g: greater(s, 'hexapod', g, 'modular', 'hand')),
-    Claim('10', '§4.4', ('hexapod',), 'The modular controllers typically produce a '
-          'longitudinal wave with same-row legs in phase or half a period out of phase.',
-          'typically', lambda s, g: _typical(s, 'hexapod', g, WAVES)),
-    Claim('11', '§4.5', ('universal',), 'The modular controllers typically produce regular '
-          'trot gaits.', 'typically', lambda s, g: _typical(s, 'universal', g, ('trot',))),
-    Claim('12', '§4.3, Fig. 8', ('bumps',), 'Evolution often discovers controllers that change '
-          'to a more favorable gait when bumps are encountered (bound to trot).', 'often',
-          lambda s, g: _switch_claim(s, g)),
+  Claim(
+    '1',
+    '§4.2',
+    ('flat',),
+    'The modular networks performed significantly better than '
+    'the non-modular networks through all generations (Fig. 6a).',
+    'greater',
+    lambda s, g: greater(s, 'flat', g),
+    'all',
+  ),
+  Claim(
+    '2',
+    '§4.2',
+    ('flat',),
+    'The modular controllers have higher fitness than the hand-designed controller (Fig. 6a).',
+    'greater',
+    lambda s, g: greater(s, 'flat', g, 'modular', 'hand'),
+  ),
+  Claim(
+    '3a',
+    '§4.3',
+    ('bumps',),
+    'The modular controllers have a clear advantage over non-modular ... controllers (Fig. 6b).',
+    'greater',
+    lambda s, g: greater(s, 'bumps', g),
+  ),
+  Claim(
+    '3b',
+    '§4.3',
+    ('bumps',),
+    '... and hand-designed controllers (Fig. 6b).',
+    'greater',
+    lambda s, g: greater(s, 'bumps', g, 'modular', 'hand'),
+  ),
+  Claim(
+    '4',
+    '§4.3-4.5, §5',
+    ('flat', 'bumps', 'hexapod', 'universal'),
+    'The performance gap widens with bumps, six legs and two-axis hips (Fig. 6 caption, §5).',
+    'widens',
+    _widens,
+  ),
+  Claim(
+    '5',
+    '§4.4',
+    ('hexapod',),
+    'The non-modular controllers perform at the same level as the hand-designed controllers.',
+    'approx',
+    lambda s, g: _approx(s, 'hexapod', g),
+  ),
+  Claim(
+    '6a',
+    '§4.5',
+    ('universal',),
+    'Modular evolution now performs nearly four times better than non-modular evolution.',
+    'four times',
+    lambda s, g: _four_times(s, 'universal', g),
+  ),
+  Claim(
+    '6b',
+    '§4.5',
+    ('universal',),
+    '... and slightly better than the hand-designed controller.',
+    'slightly above',
+    lambda s, g: _slightly_above(s, 'universal', g),
+  ),
+  Claim(
+    '7',
+    '§4.3',
+    ('bumps',),
+    'The hand-designed controller is unable to get past the first or second bump.',
+    'stall',
+    lambda s, g: _stall(s),
+    'once',
+  ),
+  Claim(
+    '8a',
+    '§4.2, §5',
+    (),
+    'Modular networks produce regular and symmetric gaits '
+    '(pronk, pace, bound, trot) ... similar to those found in nature.',
+    'named',
+    lambda s, g: _gait_share(s, g, 'named', 'modular', 'nonmodular'),
+  ),
+  Claim(
+    '8b',
+    '§4.2, §4.5',
+    (),
+    'Non-modular networks typically produce asymmetric gaits '
+    'in which one or two legs have limited mobility (crippled).',
+    'named',
+    lambda s, g: _gait_share(s, g, 'crippled', 'nonmodular', 'modular', TYPICAL),
+  ),
+  Claim(
+    '9a',
+    '§4.4',
+    ('hexapod',),
+    'The modular controllers now outperform the non-modular ... controllers (Fig. 6c).',
+    'greater',
+    lambda s, g: greater(s, 'hexapod', g),
+  ),
+  Claim(
+    '9b',
+    '§4.4',
+    ('hexapod',),
+    '... and hand-designed controllers (Fig. 6c).',
+    'greater',
+    lambda s, g: greater(s, 'hexapod', g, 'modular', 'hand'),
+  ),
+  Claim(
+    '10',
+    '§4.4',
+    ('hexapod',),
+    'The modular controllers typically produce a '
+    'longitudinal wave with same-row legs in phase or half a period out of phase.',
+    'typically',
+    lambda s, g: _typical(s, 'hexapod', g, WAVES),
+  ),
+  Claim(
+    '11',
+    '§4.5',
+    ('universal',),
+    'The modular controllers typically produce regular trot gaits.',
+    'typically',
+    lambda s, g: _typical(s, 'universal', g, ('trot',)),
+  ),
+  Claim(
+    '12',
+    '§4.3, Fig. 8',
+    ('bumps',),
+    'Evolution often discovers controllers that change '
+    'to a more favorable gait when bumps are encountered (bound to trot).',
+    'often',
+    lambda s, g: _switch_claim(s, g),
+  ),
 )
 
 
@@ -542,8 +714,13 @@ def overall(claim: Claim, cells: dict) -> tuple[str, list]:
     return 'not measured', []
   if claim.judge == 'all':
     vs = [c.verdict for c in measured.values()]
-    v = ('reversed' if 'reversed' in vs else 'reproduced' if set(vs) == {'reproduced'}
-         else 'not reproduced')
+    v = (
+      'reversed'
+      if 'reversed' in vs
+      else 'reproduced'
+      if set(vs) == {'reproduced'}
+      else 'not reproduced'
+    )
     return v, sorted(measured)
   last = max(measured)
   return measured[last].verdict, [last]
@@ -559,11 +736,20 @@ def evaluate_claims(study: Study) -> list[dict]:
     else:
       cells = {g: claim.cell(study, g) for g in milestones}
     verdict, at = overall(claim, cells)
-    out.append({'id': claim.id, 'section': claim.section, 'experiments': claim.experiments,
-                'statement': claim.statement, 'rule_name': claim.rule,
-                'rule': RULES[claim.rule], 'verdict': verdict,
-                'judged_at': at, 'complete': bool(at) and all(
-                    c.verdict != 'not measured' for c in cells.values()),
-                'cells': {('hand' if claim.judge == 'once' else str(g)): c._asdict()
-                          for g, c in cells.items()}})
+    out.append(
+      {
+        'id': claim.id,
+        'section': claim.section,
+        'experiments': claim.experiments,
+        'statement': claim.statement,
+        'rule_name': claim.rule,
+        'rule': RULES[claim.rule],
+        'verdict': verdict,
+        'judged_at': at,
+        'complete': bool(at) and all(c.verdict != 'not measured' for c in cells.values()),
+        'cells': {
+          ('hand' if claim.judge == 'once' else str(g)): c._asdict() for g, c in cells.items()
+        },
+      }
+    )
   return out

@@ -4,6 +4,7 @@ the first wall (§4.3, Fig. 8), from mjxevo.analysis.gait on each champion's sta
 Pure functions of the arrays of robust/ and hand/ files (study_claims reads them) and of a
 job's config.json document; nothing is simulated.
 """
+
 from __future__ import annotations
 
 import math
@@ -55,20 +56,37 @@ def gait_of(angles, dt, leg_names, controller='', seed=-1, window_s=None) -> Cha
     if window_s is not None and 'use a longer window' in str(e):
       return gait_of(a, dt, leg_names, controller, seed, None)
     note = NO_MOTION if 'too short' in str(e) else str(e)
-    legs = tuple(str(n) for n, r in zip(leg_names, np.ptp(a[..., 0], axis=0))
-                 if r < gait.MIN_AMPLITUDE) if a.ndim == 3 else ()
+    legs = (
+      tuple(str(n) for n, r in zip(leg_names, np.ptp(a[..., 0], axis=0)) if r < gait.MIN_AMPLITUDE)
+      if a.ndim == 3
+      else ()
+    )
     return ChampionGait(controller, seed, gait.IRREGULAR, legs, fixed, None, note)
   return ChampionGait(controller, seed, report.gait_label(rep), rep.locked, fixed, rep, '')
 
 
 def gaits_of_file(rob: dict) -> list[ChampionGait]:
   names = [str(n) for n in rob['leg_names']]
-  return [gait_of(rob['angles'][i], float(rob['dt_record']), names, str(c), int(s))
-          for i, (c, s) in enumerate(zip(rob['controllers'], rob['seeds']))]
+  return [
+    gait_of(rob['angles'][i], float(rob['dt_record']), names, str(c), int(s))
+    for i, (c, s) in enumerate(zip(rob['controllers'], rob['seeds']))
+  ]
 
 
-CENSUS_ORDER = ('pronk', 'pace', 'bound', 'trot', 'walk', 'tripod', 'wave', 'wave-antiphase',
-                'wave-reverse', 'wave-antiphase-reverse', 'switch', 'irregular')
+CENSUS_ORDER = (
+  'pronk',
+  'pace',
+  'bound',
+  'trot',
+  'walk',
+  'tripod',
+  'wave',
+  'wave-antiphase',
+  'wave-reverse',
+  'wave-antiphase-reverse',
+  'switch',
+  'irregular',
+)
 
 
 def census(rows: list[ChampionGait]) -> dict:
@@ -80,11 +98,16 @@ def census(rows: list[ChampionGait]) -> dict:
   for r in rows:
     key = 'switch' if '→' in r.label and r.named else (r.label if r.named else 'irregular')
     counts[key] = counts.get(key, 0) + 1
-  return {'n': len(rows), 'gaits': counts, 'named': sum(r.named for r in rows),
-          'locked_leg': sum(bool(r.locked) for r in rows),
-          'fixed_joint': sum(r.fixed_joints > 0 for r in rows),
-          'crippled': sum(r.crippled for r in rows), 'unanalysed': len(skipped),
-          'notes': sorted({r.note for r in skipped})}
+  return {
+    'n': len(rows),
+    'gaits': counts,
+    'named': sum(r.named for r in rows),
+    'locked_leg': sum(bool(r.locked) for r in rows),
+    'fixed_joint': sum(r.fixed_joints > 0 for r in rows),
+    'crippled': sum(r.crippled for r in rows),
+    'unanalysed': len(skipped),
+    'notes': sorted({r.note for r in skipped}),
+  }
 
 
 # --------------------------------------------------------------------------- gait switch
@@ -111,8 +134,12 @@ def switch_at_wall(time, xy, rep: gait.GaitReport | None, threshold: float) -> d
   before = [w for w in windows if w.end <= t_wall + 1e-9]
   after = [w for w in windows if t_wall - 1e-9 <= w.start <= t_wall + AFTER_S]
   if not before or not after:
-    return {'t_wall': t_wall, 'before': before[-1].label if before else None, 'after': None,
-            'status': 'no window before the wall' if not before else 'no window after it'}
+    return {
+      't_wall': t_wall,
+      'before': before[-1].label if before else None,
+      'after': None,
+      'status': 'no window before the wall' if not before else 'no window after it',
+    }
   b = before[-1].label
   named = [w.label for w in after if w.label != gait.IRREGULAR]
   a = named[0] if named else gait.IRREGULAR
@@ -141,7 +168,13 @@ def switching(rob: dict, cfg: dict, controllers) -> dict | None:
       ws = [w for w in g.rep.windows if w.label in (row['before'], row['after'])]
       clarity = float(np.mean([w.regularity for w in ws]))
     rows.append({'controller': str(c), 'seed': int(s), 'index': i, 'clarity': clarity, **row})
-  counts = {c: sum(r['status'] == 'switch' for r in rows if r['controller'] == c)
-            for c in controllers}
-  return {'generation': int(rob['generation']), 'bump_first': rule[0], 'threshold': rule[1],
-          'rows': rows, 'switches': counts}
+  counts = {
+    c: sum(r['status'] == 'switch' for r in rows if r['controller'] == c) for c in controllers
+  }
+  return {
+    'generation': int(rob['generation']),
+    'bump_first': rule[0],
+    'threshold': rule[1],
+    'rows': rows,
+    'switches': counts,
+  }

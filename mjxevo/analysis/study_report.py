@@ -15,6 +15,7 @@ Sections: 1 Figure 6; 2 robust against saved fitness; 3 the claims of §4 and §
 verdicts; 4 the gait census; 5 gait switching on the bumps (§4.3); 6 jobs and pieces. A
 user's mistake (no such folder, not a study folder, a corrupt file) is one line, exit 2.
 """
+
 from __future__ import annotations
 
 import html
@@ -33,12 +34,11 @@ from mjxevo.analysis.study_claims import NAME, fmt
 COLORS = plots.CONTROLLER_COLORS
 MARKERS = {'modular': 'o', 'nonmodular': 's'}
 PAPER_GAITS = {  # what §4 says the champions' gaits are, for the census
-    'flat': 'modular: pronk, pace, bound, trot; non-modular: one or two legs of limited '
-            'mobility (§4.2)',
-    'bumps': 'modular: switch to a more favourable gait at the bumps, e.g. bound→trot (§4.3)',
-    'hexapod': 'modular: longitudinal wave, same-row legs in phase or half a period apart '
-               '(§4.4)',
-    'universal': 'modular: regular trot; non-modular: severely crippled, joints locked (§4.5)',
+  'flat': 'modular: pronk, pace, bound, trot; non-modular: one or two legs of limited '
+  'mobility (§4.2)',
+  'bumps': 'modular: switch to a more favourable gait at the bumps, e.g. bound→trot (§4.3)',
+  'hexapod': 'modular: longitudinal wave, same-row legs in phase or half a period apart (§4.4)',
+  'universal': 'modular: regular trot; non-modular: severely crippled, joints locked (§4.5)',
 }
 
 
@@ -60,6 +60,7 @@ def figure6(study: sc.Study, out: Path) -> Path:
   generations completed; robust means of the per-seed medians (± std) as markers; the
   hand-designed median over its starts with its interquartile range."""
   from matplotlib.figure import Figure
+
   exps = _order(study.spec['experiments'])
   cols = 2 if len(exps) > 1 else 1
   rows = math.ceil(len(exps) / cols)
@@ -81,9 +82,18 @@ def figure6(study: sc.Study, out: Path) -> Path:
       meds = [sc.champions(study.robust[e][g], c).median for g in gs]
       keep = [k for k, x in enumerate(meds) if x.size]
       if keep:
-        ax.errorbar([gs[k] for k in keep], [np.mean(meds[k]) for k in keep],
-                    [np.std(meds[k]) for k in keep], fmt=MARKERS.get(c, 'D'), color=color,
-                    mec='black', ms=7, capsize=3, zorder=5, label=f'{name} robust')
+        ax.errorbar(
+          [gs[k] for k in keep],
+          [np.mean(meds[k]) for k in keep],
+          [np.std(meds[k]) for k in keep],
+          fmt=MARKERS.get(c, 'D'),
+          color=color,
+          mec='black',
+          ms=7,
+          capsize=3,
+          zorder=5,
+          label=f'{name} robust',
+        )
     h = study.hand.get(e)
     if h is not None:
       q25, med, q75 = np.percentile(np.asarray(h['fitness'], float), [25, 50, 75])
@@ -114,14 +124,27 @@ def switch_figure(study: sc.Study, sw: dict, out: Path) -> tuple[Path, str]:
   names = [str(n) for n in rob['leg_names']]
   g = sg.gait_of(rob['angles'][i], float(rob['dt_record']), names, window_s=sg.SWITCH_WINDOW_S)
   title = f'{e}, generation {sw["generation"]}, {NAME[pick["controller"]]} seed {pick["seed"]}'
-  fig = plots.leg_angles_figure(np.asarray(rob['time'], float), rob['angles'][i], names,
-                                [str(n) for n in rob['joint_names']], report=g.rep,
-                                title=title, note=g.note)
+  fig = plots.leg_angles_figure(
+    np.asarray(rob['time'], float),
+    rob['angles'][i],
+    names,
+    [str(n) for n in rob['joint_names']],
+    report=g.rep,
+    title=title,
+    note=g.note,
+  )
   if pick['t_wall'] is not None:
     for ax in fig.axes:
       ax.axvline(pick['t_wall'], color='tab:green', lw=2)
-    fig.axes[0].text(pick['t_wall'], 1.05, ' first wall', color='tab:green', fontsize=9,
-                     transform=fig.axes[0].get_xaxis_transform(), va='bottom')
+    fig.axes[0].text(
+      pick['t_wall'],
+      1.05,
+      ' first wall',
+      color='tab:green',
+      fontsize=9,
+      transform=fig.axes[0].get_xaxis_transform(),
+      va='bottom',
+    )
   plots.save(fig, out)
   wall = '' if pick['t_wall'] is None else f'; green line: first wall at {pick["t_wall"]:.1f} s'
   return out, f'{what} ({title}{wall}; dashed: gait changes found by gait.analyze)'
@@ -142,20 +165,36 @@ def robust_table(study: sc.Study) -> list[dict]:
       for c in study.spec['controllers']:
         ch = sc.champions(study.robust[e][g], c)
         if ch.median.size:
-          out.append({'experiment': e, 'controller': c, 'generation': g,
-                      'seeds': int(ch.median.size), 'saved_mean': float(np.mean(ch.saved)),
-                      'robust_mean': float(np.mean(ch.median)),
-                      'robust_median': float(np.median(ch.median)),
-                      'iqr_median': float(np.median(ch.iqr)),
-                      'diverged_share': float(np.mean(ch.diverged))})
+          out.append(
+            {
+              'experiment': e,
+              'controller': c,
+              'generation': g,
+              'seeds': int(ch.median.size),
+              'saved_mean': float(np.mean(ch.saved)),
+              'robust_mean': float(np.mean(ch.median)),
+              'robust_median': float(np.median(ch.median)),
+              'iqr_median': float(np.median(ch.iqr)),
+              'diverged_share': float(np.mean(ch.diverged)),
+            }
+          )
     h = study.hand.get(e)
     if h is not None:
       f = np.asarray(h['fitness'], float)
       q25, q50, q75 = np.percentile(f, [25, 50, 75])
-      out.append({'experiment': e, 'controller': 'hand', 'generation': None,
-                  'seeds': int(f.size), 'saved_mean': None, 'robust_mean': float(f.mean()),
-                  'robust_median': float(q50), 'iqr_median': float(q75 - q25),
-                  'diverged_share': float(np.mean(h['diverged']))})
+      out.append(
+        {
+          'experiment': e,
+          'controller': 'hand',
+          'generation': None,
+          'seeds': int(f.size),
+          'saved_mean': None,
+          'robust_mean': float(f.mean()),
+          'robust_median': float(q50),
+          'iqr_median': float(q75 - q25),
+          'diverged_share': float(np.mean(h['diverged'])),
+        }
+      )
   return out
 
 
@@ -168,14 +207,20 @@ def census_table(study: sc.Study) -> list[dict]:
       g = max(study.robust[e])
       rows = sc.study_gaits(study, e, g)
       for c in study.spec['controllers']:
-        out.append({'experiment': e, 'controller': c, 'generation': g,
-                    **sg.census([r for r in rows if r.controller == c])})
+        out.append(
+          {
+            'experiment': e,
+            'controller': c,
+            'generation': g,
+            **sg.census([r for r in rows if r.controller == c]),
+          }
+        )
     h = study.hand.get(e)
     if h is not None:
-      r = sg.gait_of(h['angles'][0], float(h['dt_record']), [str(n) for n in h['leg_names']],
-                     'hand')
-      out.append({'experiment': e, 'controller': 'hand', 'generation': None,
-                  **sg.census([r])})
+      r = sg.gait_of(
+        h['angles'][0], float(h['dt_record']), [str(n) for n in h['leg_names']], 'hand'
+      )
+      out.append({'experiment': e, 'controller': 'hand', 'generation': None, **sg.census([r])})
   return out
 
 
@@ -187,11 +232,18 @@ def jobs_table(study: sc.Study) -> list[dict]:
     runs = [j for p in study.pieces for j in p.get('jobs', []) if j.get('experiment') == e]
     seconds = sum(float(j.get('seconds') or 0) for j in runs)
     for c in study.spec['controllers']:
-      out.append({'experiment': e, 'controller': c, 'reached': sc.reached(study, e, c),
-                  'planned': int(study.spec['generations']),
-                  'seeds': int(study.champion[e, c].shape[0]),
-                  'robust': sorted(study.robust.get(e, {})), 'seconds': seconds,
-                  'pieces': len(runs)})
+      out.append(
+        {
+          'experiment': e,
+          'controller': c,
+          'reached': sc.reached(study, e, c),
+          'planned': int(study.spec['generations']),
+          'seeds': int(study.champion[e, c].shape[0]),
+          'robust': sorted(study.robust.get(e, {})),
+          'seconds': seconds,
+          'pieces': len(runs),
+        }
+      )
   return out
 
 
@@ -217,11 +269,11 @@ def _table_html(head, rows) -> str:
   return f'<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>'
 
 
-CSS = '''body{font-family:sans-serif;max-width:1150px;margin:1em auto;color:#222;line-height:1.4}
+CSS = """body{font-family:sans-serif;max-width:1150px;margin:1em auto;color:#222;line-height:1.4}
 table{border-collapse:collapse;margin:.6em 0;font-size:13px}td,th{border:1px solid #bbb;
 padding:3px 6px;vertical-align:top}th{background:#eee}img{max-width:100%;border:1px solid #ddd}
 .v-reproduced{background:#d7f5d7}.v-reversed{background:#f8d0d0}.v-not-reproduced{background:
-#fbeec8}.v-not-measured{background:#eee;color:#777}section{margin-bottom:2em}'''
+#fbeec8}.v-not-measured{background:#eee;color:#777}section{margin-bottom:2em}"""
 
 
 class Doc:
@@ -250,17 +302,21 @@ class Doc:
 
   def img(self, src: str, caption: str):
     self.md += [f'![{caption}]({src})', '', f'*{caption}*', '']
-    self.html.append(f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
-                     f'<figcaption>{html.escape(caption)}</figcaption></figure>')
+    self.html.append(
+      f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
+      f'<figcaption>{html.escape(caption)}</figcaption></figure>'
+    )
 
   def markdown(self) -> str:
     return '\n'.join(self.md)
 
   def page(self) -> str:
     body = '\n'.join(self.html + (['</section>'] if self.html else []))
-    return (f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>'
-            f'{html.escape(self.title)}</title><style>{CSS}</style></head><body><h1>'
-            f'{html.escape(self.title)}</h1>\n{body}\n</body></html>\n')
+    return (
+      f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>'
+      f'{html.escape(self.title)}</title><style>{CSS}</style></head><body><h1>'
+      f'{html.escape(self.title)}</h1>\n{body}\n</body></html>\n'
+    )
 
 
 def _dt(study) -> str:
@@ -274,10 +330,13 @@ def _status(study, jobs) -> str:
   short = [j for j in jobs if j['reached'] < j['planned']]
   if not short:
     return f'Complete: every job reached generation {study.spec["generations"]}.'
-  got = ', '.join(f'{j["experiment"]}/{NAME.get(j["controller"], j["controller"])} '
-                  f'{j["reached"]}' for j in jobs)
-  return (f'INCOMPLETE: generations reached of {study.spec["generations"]} planned: {got}. '
-          'Claims at generations not reached are marked not measured.')
+  got = ', '.join(
+    f'{j["experiment"]}/{NAME.get(j["controller"], j["controller"])} {j["reached"]}' for j in jobs
+  )
+  return (
+    f'INCOMPLETE: generations reached of {study.spec["generations"]} planned: {got}. '
+    'Claims at generations not reached are marked not measured.'
+  )
 
 
 def _claim_rows(claims, milestones):
@@ -286,7 +345,8 @@ def _claim_rows(claims, milestones):
     if 'hand' in c['cells']:
       cell = c['cells']['hand']
       cells = [f'{cell["verdict"]}: {cell["text"]}'] + ['(hand-designed: no generations)'] * (
-          len(milestones) - 1)
+        len(milestones) - 1
+      )
     else:
       cells = [f'{x["verdict"]}: {x["text"]}' for x in (c['cells'][str(g)] for g in milestones)]
     verdict = c['verdict']
@@ -301,27 +361,47 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
   """The page and the machine-readable data; writes the figures into `out`."""
   spec = study.spec
   jobs = jobs_table(study)
-  doc = Doc(f'Reproduction of Valsalam & Miikkulainen (GECCO 2008): study '
-            f'{spec.get("name", study.root.name)}')
+  doc = Doc(
+    f'Reproduction of Valsalam & Miikkulainen (GECCO 2008): study '
+    f'{spec.get("name", study.root.name)}'
+  )
   counts = {v: sum(c['verdict'] == v for c in claims) for v in sc.VERDICTS}
-  doc.p(f'{len(spec["experiments"])} experiments ({", ".join(spec["experiments"])}) × '
-        f'{", ".join(NAME.get(c, c) for c in spec["controllers"])} × {len(spec["seeds"])} '
-        f'seeds, {spec["generations"]} generations, population {spec.get("population", "?")}, '
-        f'{spec.get("episode_s", "?")} s episodes at dt {_dt(study)} s; robust '
-        f're-evaluation on {spec.get("robust_starts", "?")} starts perturbed by '
-        f'{spec.get("robust_eps", "?")}. {_status(study, jobs)}')
-  doc.p('Verdicts: ' + '; '.join(
+  doc.p(
+    f'{len(spec["experiments"])} experiments ({", ".join(spec["experiments"])}) × '
+    f'{", ".join(NAME.get(c, c) for c in spec["controllers"])} × {len(spec["seeds"])} '
+    f'seeds, {spec["generations"]} generations, population {spec.get("population", "?")}, '
+    f'{spec.get("episode_s", "?")} s episodes at dt {_dt(study)} s; robust '
+    f're-evaluation on {spec.get("robust_starts", "?")} starts perturbed by '
+    f'{spec.get("robust_eps", "?")}. {_status(study, jobs)}'
+  )
+  doc.p(
+    'Verdicts: '
+    + '; '.join(
       f'{v} {n} ({", ".join(c["id"] for c in claims if c["verdict"] == v)})'
-      for v, n in counts.items() if n) +
-        '. Every claim is judged on the robust figure (per champion, the median over its '
-        'starts), never on the saved score.')
+      for v, n in counts.items()
+      if n
+    )
+    + '. Every claim is judged on the robust figure (per champion, the median over its '
+    'starts), never on the saved score.'
+  )
 
-  sections = (_figure6_section(doc, study, out), _robust_section(doc, study),
-              _claims_section(doc, study, claims), _census_section(doc, study),
-              _switch_section(doc, study, out), _jobs_section(doc, study, jobs))
+  sections = (
+    _figure6_section(doc, study, out),
+    _robust_section(doc, study),
+    _claims_section(doc, study, claims),
+    _census_section(doc, study),
+    _switch_section(doc, study, out),
+    _jobs_section(doc, study, jobs),
+  )
   keys = ('figure6', 'robust_vs_saved', 'claims', 'census', 'switching', 'pieces')
-  data = {'study': spec.get('name'), 'spec': spec, 'rules': sc.RULES, 'alpha': sc.ALPHA,
-          'jobs': jobs, **dict(zip(keys, sections))}
+  data = {
+    'study': spec.get('name'),
+    'spec': spec,
+    'rules': sc.RULES,
+    'alpha': sc.ALPHA,
+    'jobs': jobs,
+    **dict(zip(keys, sections)),
+  }
   return doc, data
 
 
@@ -329,11 +409,14 @@ def _figure6_section(doc: Doc, study: sc.Study, out: Path):
   """Section 1: Fig. 6 (a)-(d)."""
   doc.section('figure6', '1. Figure 6')
   fig6 = figure6(study, out / 'figure6.png')
-  doc.img(fig6.name, 'Champion fitness against generations completed, mean ± std over seeds: '
-          'lines and bands are the saved scores (metrics.jsonl \'champion\', the lucky lane); '
-          'markers are the robust figures (mean over seeds of each champion\'s median over '
-          'its perturbed starts, ± std); black: the hand-designed controller\'s median over '
-          'its starts, its interquartile range shaded.')
+  doc.img(
+    fig6.name,
+    'Champion fitness against generations completed, mean ± std over seeds: '
+    "lines and bands are the saved scores (metrics.jsonl 'champion', the lucky lane); "
+    "markers are the robust figures (mean over seeds of each champion's median over "
+    "its perturbed starts, ± std); black: the hand-designed controller's median over "
+    'its starts, its interquartile range shaded.',
+  )
   return fig6.name
 
 
@@ -341,13 +424,33 @@ def _robust_section(doc: Doc, study: sc.Study):
   """Section 2: saved scores against the robust figures."""
   doc.section('robust', '2. Robust against saved fitness')
   rt = robust_table(study)
-  doc.table(['experiment', 'controller', 'generation', 'seeds (hand: starts)', 'saved, mean',
-             'robust: mean of medians', 'robust: median of medians', 'median IQR',
-             'diverged starts'],
-            [[r['experiment'], NAME.get(r['controller'], r['controller']),
-              r['generation'] if r['generation'] is not None else '–', r['seeds'],
-              fmt(r['saved_mean']), fmt(r['robust_mean']), fmt(r['robust_median']),
-              fmt(r['iqr_median']), f'{r["diverged_share"]:.0%}'] for r in rt])
+  doc.table(
+    [
+      'experiment',
+      'controller',
+      'generation',
+      'seeds (hand: starts)',
+      'saved, mean',
+      'robust: mean of medians',
+      'robust: median of medians',
+      'median IQR',
+      'diverged starts',
+    ],
+    [
+      [
+        r['experiment'],
+        NAME.get(r['controller'], r['controller']),
+        r['generation'] if r['generation'] is not None else '–',
+        r['seeds'],
+        fmt(r['saved_mean']),
+        fmt(r['robust_mean']),
+        fmt(r['robust_median']),
+        fmt(r['iqr_median']),
+        f'{r["diverged_share"]:.0%}',
+      ]
+      for r in rt
+    ],
+  )
   return rt
 
 
@@ -355,12 +458,15 @@ def _claims_section(doc: Doc, study: sc.Study, claims: list):
   """Section 3: the claims table and its rules."""
   doc.section('claims', '3. The claims of §4 and §5')
   milestones = [int(g) for g in study.spec['milestones']]
-  doc.table(['#', '§', 'the paper says', 'rule', *[f'generation {g}' for g in milestones],
-             'verdict'],
-            _claim_rows(claims, milestones))
-  doc.p('Numbers are medians over seeds of the per-champion robust medians (m); the hand\'s '
-        'are over its starts; p: two-sided, the test the rule names. The rules, applied by '
-        'code (mjxevo/analysis/study_claims.py), never by hand:')
+  doc.table(
+    ['#', '§', 'the paper says', 'rule', *[f'generation {g}' for g in milestones], 'verdict'],
+    _claim_rows(claims, milestones),
+  )
+  doc.p(
+    "Numbers are medians over seeds of the per-champion robust medians (m); the hand's "
+    'are over its starts; p: two-sided, the test the rule names. The rules, applied by '
+    'code (mjxevo/analysis/study_claims.py), never by hand:'
+  )
   doc.bullets([f'{k}: {v}' for k, v in sc.RULES.items()])
   return claims
 
@@ -370,46 +476,89 @@ def _census_section(doc: Doc, study: sc.Study):
   doc.section('census', '4. Gait census')
   ct = census_table(study)
   present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in ct)] or ['irregular']
-  doc.table(['experiment', 'controller', 'generation', *present, 'locked leg', 'fixed joint',
-             'crippled', 'not analysed', 'the paper says'],
-            [[r['experiment'], NAME.get(r['controller'], r['controller']),
-              r['generation'] if r['generation'] is not None else '–',
-              *[_share(r['gaits'].get(k, 0), r['n']) for k in present],
-              _share(r['locked_leg'], r['n']), _share(r['fixed_joint'], r['n']),
-              _share(r['crippled'], r['n']),
-              f'{r["unanalysed"]} ({"; ".join(r["notes"])})' if r['unanalysed'] else '0',
-              PAPER_GAITS.get(r['experiment'], '') if r['controller'] == 'modular' else '']
-             for r in ct])
-  doc.p('From gait.analyze on each champion\'s unperturbed start (start 0) at the last robust '
-        'generation (joint 0, the longitudinal angle). switch: a sequence of named gaits '
-        '(e.g. bound→trot); locked leg: a leg that oscillates neither over the episode nor in '
-        'any window; fixed joint: a joint whose range is below '
-        f'{math.degrees(gait.MIN_AMPLITUDE):.1f}° (gait.MIN_AMPLITUDE); crippled: irregular or a '
-        'locked leg (claim 8b); not analysed: a recording with NaN or too few samples, left out '
-        'of the shares.')
+  doc.table(
+    [
+      'experiment',
+      'controller',
+      'generation',
+      *present,
+      'locked leg',
+      'fixed joint',
+      'crippled',
+      'not analysed',
+      'the paper says',
+    ],
+    [
+      [
+        r['experiment'],
+        NAME.get(r['controller'], r['controller']),
+        r['generation'] if r['generation'] is not None else '–',
+        *[_share(r['gaits'].get(k, 0), r['n']) for k in present],
+        _share(r['locked_leg'], r['n']),
+        _share(r['fixed_joint'], r['n']),
+        _share(r['crippled'], r['n']),
+        f'{r["unanalysed"]} ({"; ".join(r["notes"])})' if r['unanalysed'] else '0',
+        PAPER_GAITS.get(r['experiment'], '') if r['controller'] == 'modular' else '',
+      ]
+      for r in ct
+    ],
+  )
+  doc.p(
+    "From gait.analyze on each champion's unperturbed start (start 0) at the last robust "
+    'generation (joint 0, the longitudinal angle). switch: a sequence of named gaits '
+    '(e.g. bound→trot); locked leg: a leg that oscillates neither over the episode nor in '
+    'any window; fixed joint: a joint whose range is below '
+    f'{math.degrees(gait.MIN_AMPLITUDE):.1f}° (gait.MIN_AMPLITUDE); crippled: irregular or a '
+    'locked leg (claim 8b); not analysed: a recording with NaN or too few samples, left out '
+    'of the shares.'
+  )
   return ct
 
 
 def _switch_section(doc: Doc, study: sc.Study, out: Path):
   """Section 5: each champion at the first wall, and the clearest switch."""
   doc.section('switch', '5. Gait switching on the bumps (§4.3, Figure 8)')
-  switch_data = {e: sw for e in _order(study.spec['experiments'])
-                 if (sw := sc.last_switching(study, e))}
+  switch_data = {
+    e: sw for e in _order(study.spec['experiments']) if (sw := sc.last_switching(study, e))
+  }
   if not switch_data:
     doc.p('not measured: no bumps experiment with a robust recording in this study.')
   for e, sw in switch_data.items():
     n = {c: sum(r['controller'] == c for r in sw['rows']) for c in study.spec['controllers']}
-    doc.p(f'{e}, generation {sw["generation"]}: ' + '; '.join(
+    doc.p(
+      f'{e}, generation {sw["generation"]}: '
+      + '; '.join(
         f'{sw["switches"][c]} of {n[c]} {NAME.get(c, c)} champions switch between named gaits '
-        'at the first wall' for c in study.spec['controllers']) + f'. Rule: {sc.RULES["wall"]} '
-        f'(bump_first {sw["bump_first"]:g} m, threshold {sw["threshold"]:.2f} m).')
+        'at the first wall'
+        for c in study.spec['controllers']
+      )
+      + f'. Rule: {sc.RULES["wall"]} '
+      f'(bump_first {sw["bump_first"]:g} m, threshold {sw["threshold"]:.2f} m).'
+    )
     rob = study.robust[e][sw['generation']]
-    doc.table(['controller', 'seed', 'robust median', 'reaches the wall at', 'gait before',
-               'gait after', 'at the wall'],
-              [[NAME.get(r['controller'], r['controller']), r['seed'],
-                fmt(float(np.median(rob['fitness'][r['index']]))),
-                '–' if r['t_wall'] is None else f'{r["t_wall"]:.1f} s', r['before'] or '–',
-                r['after'] or '–', r['status']] for r in sw['rows']])
+    doc.table(
+      [
+        'controller',
+        'seed',
+        'robust median',
+        'reaches the wall at',
+        'gait before',
+        'gait after',
+        'at the wall',
+      ],
+      [
+        [
+          NAME.get(r['controller'], r['controller']),
+          r['seed'],
+          fmt(float(np.median(rob['fitness'][r['index']]))),
+          '–' if r['t_wall'] is None else f'{r["t_wall"]:.1f} s',
+          r['before'] or '–',
+          r['after'] or '–',
+          r['status'],
+        ]
+        for r in sw['rows']
+      ],
+    )
     path, caption = switch_figure(study, sw, out / f'switch_{e}.png')
     doc.img(path.name, caption)
   return switch_data
@@ -418,36 +567,80 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
 def _jobs_section(doc: Doc, study: sc.Study, jobs: list):
   """Section 6: how far each job got; each piece's device, software, revision."""
   doc.section('jobs', '6. Jobs and pieces')
-  doc.table(['experiment', 'controller', 'generations reached', 'planned', 'seeds',
-             'robust generations', 'pieces', 'job seconds (pair)'],
-            [[j['experiment'], NAME.get(j['controller'], j['controller']), j['reached'],
-              j['planned'], j['seeds'], ', '.join(map(str, j['robust'])) or '–', j['pieces'],
-              fmt(j['seconds'], 0)] for j in jobs])
+  doc.table(
+    [
+      'experiment',
+      'controller',
+      'generations reached',
+      'planned',
+      'seeds',
+      'robust generations',
+      'pieces',
+      'job seconds (pair)',
+    ],
+    [
+      [
+        j['experiment'],
+        NAME.get(j['controller'], j['controller']),
+        j['reached'],
+        j['planned'],
+        j['seeds'],
+        ', '.join(map(str, j['robust'])) or '–',
+        j['pieces'],
+        fmt(j['seconds'], 0),
+      ]
+      for j in jobs
+    ],
+  )
   total = sum(float(p.get('wall_s') or 0) for p in study.pieces)
   devices = sorted({str(p.get('device', '?')) for p in study.pieces})
-  doc.p(f'{len(study.pieces)} pieces, {total:.0f} s of wall-clock in all, on '
-        f'{", ".join(devices) or "–"}.')
-  doc.table(['piece', 'started (UTC)', 'ended', 'wall s', 'budget s', 'device', 'jax / mujoco '
-             '/ mjx', 'revision', 'host', 'jobs', 'stopped'],
-            [_piece_row(i, p) for i, p in enumerate(study.pieces)])
+  doc.p(
+    f'{len(study.pieces)} pieces, {total:.0f} s of wall-clock in all, on '
+    f'{", ".join(devices) or "–"}.'
+  )
+  doc.table(
+    [
+      'piece',
+      'started (UTC)',
+      'ended',
+      'wall s',
+      'budget s',
+      'device',
+      'jax / mujoco / mjx',
+      'revision',
+      'host',
+      'jobs',
+      'stopped',
+    ],
+    [_piece_row(i, p) for i, p in enumerate(study.pieces)],
+  )
   if not study.pieces:
     doc.p('No pieces.jsonl: the study has not run yet.')
   return study.pieces
 
 
 def _piece_row(i: int, p: dict) -> list:
-  return [i + 1, p.get('started') or '–', p.get('ended') or '– (running or killed)',
-          fmt(p.get('wall_s'), 0), fmt(p.get('budget_s'), 0),
-          f'{p.get("device", "?")} ({p.get("backend", "?")})',
-          f'{p.get("jax", "?")} / {p.get("mujoco", "?")} / {p.get("mujoco_mjx", "?")}',
-          str(p.get('revision', 'unknown'))[:12], p.get('host', '?'),
-          '; '.join(_job_text(j) for j in p.get('jobs', [])), p.get('stopped', '?')]
+  return [
+    i + 1,
+    p.get('started') or '–',
+    p.get('ended') or '– (running or killed)',
+    fmt(p.get('wall_s'), 0),
+    fmt(p.get('budget_s'), 0),
+    f'{p.get("device", "?")} ({p.get("backend", "?")})',
+    f'{p.get("jax", "?")} / {p.get("mujoco", "?")} / {p.get("mujoco_mjx", "?")}',
+    str(p.get('revision', 'unknown'))[:12],
+    p.get('host', '?'),
+    '; '.join(_job_text(j) for j in p.get('jobs', [])),
+    p.get('stopped', '?'),
+  ]
 
 
 def _job_text(j: dict) -> str:
   robust = f', robust {j["robust"]}' if j.get('robust') else ''
-  return (f'{j.get("experiment", "?")} {j.get("from", "?")}→{j.get("to", "?")} '
-          f'({fmt(j.get("seconds"), 0)} s, compile {fmt(j.get("compile_s"), 0)} s{robust})')
+  return (
+    f'{j.get("experiment", "?")} {j.get("from", "?")}→{j.get("to", "?")} '
+    f'({fmt(j.get("seconds"), 0)} s, compile {fmt(j.get("compile_s"), 0)} s{robust})'
+  )
 
 
 def _plain(x):
@@ -488,13 +681,21 @@ def write_report(study: sc.Study, out: Path) -> Path:
 
 def cmd_study_report(argv: list[str]):
   """`mjxevo study-report STUDY_DIR --out DIR`: the report; prints the path of index.html."""
-  from mjxevo.analysis.commands import _Parser, _fail  # the CLI's one-line errors, exit 2
-  p = _Parser(prog='mjxevo study-report',
-              description='Figure 6, the claims table with verdicts, the gait census and '
-                          'the gait switch of a `mjxevo study` folder (REPORT.md, index.html).')
+  from mjxevo.analysis.commands import _fail, _Parser  # the CLI's one-line errors, exit 2
+
+  p = _Parser(
+    prog='mjxevo study-report',
+    description='Figure 6, the claims table with verdicts, the gait census and '
+    'the gait switch of a `mjxevo study` folder (REPORT.md, index.html).',
+  )
   p.add_argument('study_dir', metavar='STUDY_DIR', help='the folder `mjxevo study` wrote')
-  p.add_argument('--out', type=Path, required=True, metavar='DIR',
-                 help='where REPORT.md, index.html, claims.json and the PNGs go')
+  p.add_argument(
+    '--out',
+    type=Path,
+    required=True,
+    metavar='DIR',
+    help='where REPORT.md, index.html, claims.json and the PNGs go',
+  )
   args = p.parse_args(argv)
   try:
     index = build(Path(args.study_dir), args.out)
@@ -505,4 +706,5 @@ def cmd_study_report(argv: list[str]):
 
 if __name__ == '__main__':  # python -m mjxevo.analysis.study_report STUDY_DIR --out DIR
   import sys
+
   cmd_study_report(sys.argv[1:])

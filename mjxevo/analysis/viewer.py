@@ -15,6 +15,7 @@ URLs cannot serve ES modules (Chromium refuses them as cross-origin), so each mo
 embedded as text and handed to the browser as a blob: URL through an import map that the
 page writes before any module loads.
 """
+
 from __future__ import annotations
 
 import base64
@@ -40,6 +41,7 @@ class _Frame(NamedTuple):
 def body_poses(model, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   """(pos (n, nbody-1, 3), quat (n, nbody-1, 4)) of every body but the world, per qpos row."""
   import mujoco
+
   d = mujoco.MjData(model)
   pos = np.empty((len(qpos), model.nbody - 1, 3))
   rot = np.empty((len(qpos), model.nbody - 1, 4))
@@ -52,25 +54,36 @@ def body_poses(model, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def brax_system(model, frame_dt: float):
   """brax System of an MjModel, its timestep set to the interval between frames."""
-  import mjxevo.sim  # noqa: F401  (first: silences mujoco.mjx's import-time print)
   from brax.io import mjcf
+
+  import mjxevo.sim  # noqa: F401  (first: silences mujoco.mjx's import-time print)
+
   sys_ = mjcf.load_model(model)
   return sys_.replace(opt=sys_.opt.replace(timestep=float(frame_dt)))
 
 
-def page(xml: str, qpos: np.ndarray, dt: float, fps: float = FPS,
-         seconds: float | None = None, title: str | None = None) -> str:
+def page(
+  xml: str,
+  qpos: np.ndarray,
+  dt: float,
+  fps: float = FPS,
+  seconds: float | None = None,
+  title: str | None = None,
+) -> str:
   """HTML page replaying the rows of `qpos` (sampled every `dt` s) at up to `fps`.
 
   Self-contained: opened without a network it draws the robot (tests/test_render.py
   checks it in headless Chromium).
   """
   import warnings
-  import mjxevo.sim  # noqa: F401  (first: silences mujoco.mjx's import-time print)
+
   import mujoco
   from brax.base import Transform
   from brax.io import json as brax_json
+
+  import mjxevo.sim  # noqa: F401  (first: silences mujoco.mjx's import-time print)
   from mjxevo.analysis.render import frame_indices, video_fps
+
   fps = video_fps(dt, fps)
   idx = frame_indices(len(qpos), dt, fps, seconds)
   model = mujoco.MjModel.from_xml_string(xml)
@@ -87,8 +100,10 @@ def page(xml: str, qpos: np.ndarray, dt: float, fps: float = FPS,
 # The vendored files (mjxevo/analysis/static/README.md) and what the page calls them: the
 # names brax's viewer imports, as brax's own template maps them to these versions.
 _CLASSIC = ('three-0.150.1.min.js', 'pako-2.1.0-inflate.min.js')  # window.THREE, window.pako
-_MODULES = {'three/addons/controls/OrbitControls.js': 'three-0.150.1-OrbitControls.js',
-            'lilgui': 'lil-gui-0.18.0.esm.min.js'}
+_MODULES = {
+  'three/addons/controls/OrbitControls.js': 'three-0.150.1-OrbitControls.js',
+  'lilgui': 'lil-gui-0.18.0.esm.min.js',
+}
 
 # 'three' as a module: the names of the global THREE that three.min.js defined.
 _BOOT = """(function () {
@@ -150,8 +165,9 @@ def _brax_modules() -> dict[str, str]:
   for f in sorted(folder.iterdir(), key=lambda f: f.name):
     if f.name.endswith('.js'):
       text = f.read_text('utf-8')
-      mods[f'brax/{f.name}'] = re.sub(r"""from (['"])\./([\w.-]+\.js)\1""", r'from \1brax/\2\1',
-                                      text)
+      mods[f'brax/{f.name}'] = re.sub(
+        r"""from (['"])\./([\w.-]+\.js)\1""", r'from \1brax/\2\1', text
+      )
   return mods
 
 
@@ -167,18 +183,27 @@ def _scripts() -> str:
   """The <script> elements that carry every file the viewer runs, then the import map."""
   parts = [f'<script>\n{_inline(_static(n), n)}\n</script>' for n in _CLASSIC]
   mods = {k: _static(n) for k, n in _MODULES.items()} | _brax_modules()
-  parts += [f'<script type="text/plain" data-module="{k}">\n{_inline(t, k)}\n</script>'
-            for k, t in mods.items()]
+  parts += [
+    f'<script type="text/plain" data-module="{k}">\n{_inline(t, k)}\n</script>'
+    for k, t in mods.items()
+  ]
   parts.append(f'<script>\n{_BOOT}\n</script>')
   return '\n'.join(parts)
 
 
 def _escape(s: str) -> str:
   import html as html_lib
+
   return html_lib.escape(str(s), quote=True)
 
 
-def save_page(path: Path, xml: str, rec, fps: float = FPS, seconds: float | None = None,
-              title: str | None = None) -> Path:
+def save_page(
+  path: Path,
+  xml: str,
+  rec,
+  fps: float = FPS,
+  seconds: float | None = None,
+  title: str | None = None,
+) -> Path:
   """The page of Recording `rec`, written atomically to `path`."""
   return files.write_text(path, page(xml, rec.qpos, rec.dt, fps, seconds, title))

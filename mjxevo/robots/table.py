@@ -24,6 +24,7 @@ contact per leg instead of two, the capsule's upper end touching the floor only 
 body does. The bumps (§4.3) are walls of segments, each a static box, with MJX
 told to collide only the few segments near the robot (BUMP_SEGMENT, _mjx_culling).
 """
+
 from __future__ import annotations
 
 import math
@@ -79,14 +80,18 @@ def _v(*xs) -> str:
 def _leg_body(cfg: RobotConfig, name: str, x: float, y: float, z: float) -> str:
   side = 1.0 if name[0] == 'L' else -1.0
   L, r = cfg.leg_length, cfg.leg_radius
-  joint_common = (f'damping="{cfg.joint_damping:g}" armature="{cfg.armature:g}"')
+  joint_common = f'damping="{cfg.joint_damping:g}" armature="{cfg.armature:g}"'
   leg_contact = LEG_CONTACT if cfg.foot == 'sphere' else ROBOT_CONTACT
-  geom = (f'<geom name="{name}_leg" type="capsule" fromto="0 0 0 0 0 {-L:.6g}" '
-          f'size="{r:g}" mass="{cfg.leg_mass:g}" rgba="0.85 0.45 0.2 1" {leg_contact}/>')
+  geom = (
+    f'<geom name="{name}_leg" type="capsule" fromto="0 0 0 0 0 {-L:.6g}" '
+    f'size="{r:g}" mass="{cfg.leg_mass:g}" rgba="0.85 0.45 0.2 1" {leg_contact}/>'
+  )
   if cfg.foot == 'sphere':
     # The capsule's lower cap, as a geom of its own: the same shape and inertia (mass 0).
-    geom += (f'<geom name="{name}_foot" type="sphere" pos="0 0 {-L:.6g}" size="{r:g}" '
-             f'mass="0" rgba="0.85 0.45 0.2 1" {ROBOT_CONTACT}/>')
+    geom += (
+      f'<geom name="{name}_foot" type="sphere" pos="0 0 {-L:.6g}" size="{r:g}" '
+      f'mass="0" rgba="0.85 0.45 0.2 1" {ROBOT_CONTACT}/>'
+    )
   if cfg.hip == 'hinge':
     a = math.radians(cfg.tilt_deg)
     # Left: axis down-and-out (0, sin a, -cos a); right: the mirror line, with its sign
@@ -95,10 +100,12 @@ def _leg_body(cfg: RobotConfig, name: str, x: float, y: float, z: float) -> str:
     joints = f'<joint name="{name}_hip" type="hinge" axis="{axis}" {joint_common}/>'
   else:
     pr, rr = cfg.pitch_range_deg, cfg.roll_range_deg
-    joints = (f'<joint name="{name}_pitch" type="hinge" axis="0 1 0" limited="true" '
-              f'range="{-pr:g} {pr:g}" {joint_common}/>'
-              f'<joint name="{name}_roll" type="hinge" axis="{_v(side, 0, 0)}" limited="true" '
-              f'range="0 {rr:g}" {joint_common}/>')
+    joints = (
+      f'<joint name="{name}_pitch" type="hinge" axis="0 1 0" limited="true" '
+      f'range="{-pr:g} {pr:g}" {joint_common}/>'
+      f'<joint name="{name}_roll" type="hinge" axis="{_v(side, 0, 0)}" limited="true" '
+      f'range="0 {rr:g}" {joint_common}/>'
+    )
   return f'<body name="{name}" pos="{_v(x, y, z)}">{joints}{geom}</body>'
 
 
@@ -140,9 +147,10 @@ def _bumps(t: TerrainConfig, foot: str = 'capsule') -> str:
   hh = t.bump_height / 2
   v = lambda *xs: ' '.join(f'{x:.10g}' for x in xs)  # segments abut to 1e-9 m, not 1e-4
   return ''.join(
-      f'<geom name="bump{i}" type="box" pos="{v(x, y, hh)}" size="{v(sx, sy, hh)}" '
-      f'rgba="0.5 0.5 0.55 1" {contact}/>'
-      for i, (x, y, sx, sy) in enumerate(_wall_boxes(t)))
+    f'<geom name="bump{i}" type="box" pos="{v(x, y, hh)}" size="{v(sx, sy, hh)}" '
+    f'rgba="0.5 0.5 0.55 1" {contact}/>'
+    for i, (x, y, sx, sy) in enumerate(_wall_boxes(t))
+  )
 
 
 def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
@@ -162,20 +170,31 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
   boxes = _wall_boxes(t)
   seg = 2 * max(max(sx, sy) for _, _, sx, sy in boxes)
   big_r = math.sqrt((seg / 2) ** 2 + (t.bump_width / 2) ** 2 + (t.bump_height / 2) ** 2)
-  r = max(cfg.leg_length / 2 + cfg.leg_radius,
-          math.sqrt((cfg.body_length / 2) ** 2 + (cfg.body_width / 2) ** 2 +
-                    (cfg.body_height / 2) ** 2))
+  r = max(
+    cfg.leg_length / 2 + cfg.leg_radius,
+    math.sqrt((cfg.body_length / 2) ** 2 + (cfg.body_width / 2) ** 2 + (cfg.body_height / 2) ** 2),
+  )
   reach = 2 * (r + big_r)
   per_geom = 2 * (math.floor(reach / seg) + 1) * (math.floor(reach / t.bump_spacing) + 1)
   geoms = cfg.legs * (2 if cfg.foot == 'sphere' else 1) + 1
   pairs, contacts = per_geom * geoms, t.contacts_per_leg * cfg.legs + 8
-  return (f'<custom><numeric name="max_geom_pairs" data="{pairs}"/>'
-          f'<numeric name="max_contact_points" data="{contacts}"/></custom>')
+  return (
+    f'<custom><numeric name="max_geom_pairs" data="{pairs}"/>'
+    f'<numeric name="max_contact_points" data="{contacts}"/></custom>'
+  )
 
 
-def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float = 0.01,
-          solver: str = 'newton', iterations: int = 4, ls_iterations: int = 4,
-          integrator: str = 'implicitfast', cone: str = 'pyramidal') -> RobotSpec:
+def build(
+  cfg: RobotConfig,
+  terrain: TerrainConfig | None = None,
+  *,
+  dt: float = 0.01,
+  solver: str = 'newton',
+  iterations: int = 4,
+  ls_iterations: int = 4,
+  integrator: str = 'implicitfast',
+  cone: str = 'pyramidal',
+) -> RobotSpec:
   """The robot of ``cfg`` (§3.1; more legs §4.4, universal hips §4.5) on ``terrain`` (flat
   by default; bumps §4.3) as MJCF, with the solver options given (``dt``: the timestep, one
   physics step per control step, §4.1) and the qpos/qvel indices of its leg joints."""
@@ -186,17 +205,22 @@ def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float =
   xs = np.linspace(hx, -hx, rows)
   z0 = cfg.leg_length + cfg.leg_radius + hz + 0.01
   legs = ''.join(
-      _leg_body(cfg, n, float(xs[i // 2]), hy if n[0] == 'L' else -hy, -hz)
-      for i, n in enumerate(names))
+    _leg_body(cfg, n, float(xs[i // 2]), hy if n[0] == 'L' else -hy, -hz)
+    for i, n in enumerate(names)
+  )
   joint_names = ('hip',) if cfg.hip == 'hinge' else ('pitch', 'roll')
   acts = ''.join(
-      f'<velocity name="{n}_{j}" joint="{n}_{j}" kv="{cfg.servo_kv:g}" ctrllimited="true" '
-      f'ctrlrange="{-cfg.max_speed:.6g} {cfg.max_speed:.6g}" forcelimited="true" '
-      f'forcerange="{-cfg.torque_limit:g} {cfg.torque_limit:g}"/>'
-      for n in names for j in joint_names)
+    f'<velocity name="{n}_{j}" joint="{n}_{j}" kv="{cfg.servo_kv:g}" ctrllimited="true" '
+    f'ctrlrange="{-cfg.max_speed:.6g} {cfg.max_speed:.6g}" forcelimited="true" '
+    f'forcerange="{-cfg.torque_limit:g} {cfg.torque_limit:g}"/>'
+    for n in names
+    for j in joint_names
+  )
+  solver_name = solver.upper() if solver == 'cg' else 'Newton'
+  integrator_name = 'Euler' if integrator == 'euler' else integrator
   xml = f"""<mujoco model="table{cfg.legs}_{cfg.hip}">
   <option timestep="{dt:g}" iterations="{iterations}" ls_iterations="{ls_iterations}"
-          solver="{solver.upper() if solver == 'cg' else 'Newton'}" integrator="{'Euler' if integrator == 'euler' else integrator}"
+          solver="{solver_name}" integrator="{integrator_name}"
           cone="{cone}"/>
   <visual><global offwidth="1280" offheight="720"/></visual>
   {_mjx_culling(cfg, terrain)}
@@ -231,6 +255,7 @@ def build(cfg: RobotConfig, terrain: TerrainConfig | None = None, *, dt: float =
 def compile_model(spec: RobotSpec):
   """The MjModel of a spec (imports mujoco lazily so that config-only users need not)."""
   import mujoco
+
   m = mujoco.MjModel.from_xml_string(spec.xml)
   # Checks the index layout assumed above against the compiled model.
   for i, n in enumerate(spec.leg_names):

@@ -8,6 +8,7 @@ raises :class:`UnsupportedVersion` rather than let a changed private module give
 number. To check an upgrade (benchmarks/NOTES.md §3 says what to compare), set
 ``MJXEVO_ANY_MUJOCO=1`` to import anyway, then run the tests.
 """
+
 import contextlib as _contextlib
 import importlib.metadata as _md
 import io as _io
@@ -47,8 +48,10 @@ def check_versions(installed=None) -> None:
     have = ', '.join(f'{d} {v}' for d, v, _, _ in bad)
     want = [f'{d}>={lo[0]}.{lo[1]},<{hi[0]}.{hi[1]}' for d, _, lo, hi in bad]
     fix = ' '.join(f"'{w}'" for w in want)
-    raise UnsupportedVersion(f'mjxevo needs {", ".join(want)} (it uses private MJX modules); '
-                             f'installed: {have}. Fix: pip install {fix}')
+    raise UnsupportedVersion(
+      f'mjxevo needs {", ".join(want)} (it uses private MJX modules); '
+      f'installed: {have}. Fix: pip install {fix}'
+    )
 
 
 check_versions()

@@ -6,6 +6,7 @@ place a config becomes a spec is :meth:`EpisodeSpec.from_config`.
 The robot's own physics (masses, solver iterations, integrator, cone, timestep) is in the
 MuJoCo model (robots/table.py compiles it), which the simulators read.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -35,10 +36,18 @@ class EpisodeSpec:
     """The spec of a validated Config's ``sim`` section (the fitness: ``sim.fitness``'s,
     fitness.get)."""
     s = cfg.sim
-    return cls(steps=s.steps, dt=s.dt, fitness=fitness_lib.get(s.fitness),
-               diverge_speed=s.diverge_speed, diverge_height=s.diverge_height,
-               linesearch=s.linesearch, linsolve=s.linsolve, broadphase=s.broadphase,
-               unroll=s.unroll, threads=s.threads)
+    return cls(
+      steps=s.steps,
+      dt=s.dt,
+      fitness=fitness_lib.get(s.fitness),
+      diverge_speed=s.diverge_speed,
+      diverge_height=s.diverge_height,
+      linesearch=s.linesearch,
+      linsolve=s.linsolve,
+      broadphase=s.broadphase,
+      unroll=s.unroll,
+      threads=s.threads,
+    )
 
   def healthy(self, qpos, qvel):
     """The divergence rule, the one both simulators apply after every step: a state is
@@ -49,6 +58,7 @@ class EpisodeSpec:
     xp = fitness_lib.namespace(qpos, qvel)
     with np.errstate(invalid='ignore'):  # NaN compares false: unhealthy, as it should
       finite = xp.all(xp.isfinite(qpos), axis=-1) & xp.all(xp.isfinite(qvel), axis=-1)
-      sane = ((xp.max(xp.abs(qvel), axis=-1) < self.diverge_speed) &
-              (xp.abs(qpos[..., 2]) < self.diverge_height))
+      sane = (xp.max(xp.abs(qvel), axis=-1) < self.diverge_speed) & (
+        xp.abs(qpos[..., 2]) < self.diverge_height
+      )
     return finite & sane

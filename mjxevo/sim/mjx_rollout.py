@@ -20,6 +20,7 @@ the two engines agree, before and after: benchmarks/NOTES.md §1). The private M
 below and the stages :func:`forward` inlines are mujoco-mjx 4.1's; mjxevo.sim refuses
 another minor release at import.
 """
+
 from __future__ import annotations
 
 import functools
@@ -27,9 +28,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import mujoco
+import numpy as np
 from mujoco import mjx
+
 # Private MJX pieces reused by forward and physics_step, so that they differ from
 # mjx.forward and mjx.step only in what they correct (checked against the C engine in
 # tests/test_backends.py).
@@ -84,8 +86,9 @@ class Simulator(NamedTuple):
   step: object  # (model, data) -> data: physics_step or mjx.step
 
 
-def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller,
-                   mj_model=None, device=None) -> Simulator:
+def make_simulator(
+  episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller, mj_model=None, device=None
+) -> Simulator:
   """The MJX simulator of the robot ``spec`` driven by ``controller`` for ``episode``.
 
   ``mj_model`` overrides the model compiled from ``spec`` (e.g. other solver settings).
@@ -101,7 +104,8 @@ def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Cont
   collide = collider(mj_model, episode.broadphase)
   # Jitted: run eagerly, mjx.forward dispatches its ops one by one, far slower than a compile.
   data0 = jax.jit(functools.partial(forward, solve=solve, collide=collide, mass=mass))(
-      model, mjx.make_data(model, device=device))
+    model, mjx.make_data(model, device=device)
+  )
   step = make_step(mj_model, episode.linesearch, episode.linsolve, episode.broadphase)
   return Simulator(model, data0, spec.qpos_adr, controller, episode, step)
 
@@ -145,8 +149,7 @@ def collider(mj_model, broadphase: str = 'mjx'):
   raise ValueError(f"sim.broadphase={broadphase!r}: allowed 'walls', 'mjx'")
 
 
-def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto',
-              broadphase: str = 'mjx'):
+def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto', broadphase: str = 'mjx'):
   """The step (m, d) -> d of ``mj_model``: physics_step where it corrects mjx.step
   (capsule–plane contact frames; implicitfast with force-limited actuators) or where
   sim/solver.py or sim/walls.py replace MJX's pieces, else mjx.step itself.
@@ -170,8 +173,10 @@ def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto',
   elif not (frames or clamp or collide):
     return mjx.step
   if integrator not in (_IMPLICITFAST, _EULER):
-    raise ValueError(f'integrator {mujoco.mjtIntegrator(integrator).name}: physics_step '
-                     'supports implicitfast and Euler (sim.integrator)')
+    raise ValueError(
+      f'integrator {mujoco.mjtIntegrator(integrator).name}: physics_step '
+      'supports implicitfast and Euler (sim.integrator)'
+    )
   lo, hi = (np.where(limited, mj_model.actuator_forcerange[:, i], np.nan) for i in (0, 1))
 
   def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
@@ -217,8 +222,9 @@ def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   return d.tree_replace({'_impl.contact': c.replace(frame=frame)})
 
 
-def forward(m: mjx.Model, d: mjx.Data, solve=None, collide=None,
-            mass: str | None = None) -> mjx.Data:
+def forward(
+  m: mjx.Model, d: mjx.Data, solve=None, collide=None, mass: str | None = None
+) -> mjx.Data:
   """mjx.forward (mjx/_src/forward.py, its fwd_position inlined) with the C engine's
   capsule–plane contact frames set between collision and the constraint rows.
 
@@ -248,10 +254,16 @@ def forward(m: mjx.Model, d: mjx.Data, solve=None, collide=None,
   if mass is None:
     d = _mjx_forward.fwd_acceleration(m, d)
   else:  # fwd_acceleration's sum of forces, its solve by spd_solve
-    qfrc_smooth = (d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied +
-                   _mjx_support.xfrc_accumulate(m, d))
-    d = d.replace(qfrc_smooth=qfrc_smooth,
-                  qacc_smooth=_solver.spd_solve(_dense_m(m, d), qfrc_smooth, mass))
+    qfrc_smooth = (
+      d.qfrc_passive
+      - d.qfrc_bias
+      + d.qfrc_actuator
+      + d.qfrc_applied
+      + _mjx_support.xfrc_accumulate(m, d)
+    )
+    d = d.replace(
+      qfrc_smooth=qfrc_smooth, qacc_smooth=_solver.spd_solve(_dense_m(m, d), qfrc_smooth, mass)
+    )
   if d._impl.efc_J.size == 0:
     return d.replace(qacc=d.qacc_smooth)
   d = (solve or _mjx_solver.solve)(m, d)
@@ -268,14 +280,15 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   kernels, faster on a GPU (benchmarks/NOTES.md §2g). The barrier is an identity: the same
   arithmetic (bitwise the same fitness on the CPU; test_fwd_velocity_is_mjx_s).
   """
-  d = d.tree_replace({
+  d = d.tree_replace(
+    {
       '_impl.actuator_velocity': d._impl.actuator_moment @ d.qvel,
       '_impl.ten_velocity': d._impl.ten_J @ d.qvel,
-  })
+    }
+  )
   d = _mjx_smooth.com_vel(m, d)
   d = _mjx_passive.passive(m, d)
-  cvel, cdof_dot, cinert = jax.lax.optimization_barrier(
-      (d.cvel, d.cdof_dot, d._impl.cinert))
+  cvel, cdof_dot, cinert = jax.lax.optimization_barrier((d.cvel, d.cdof_dot, d._impl.cinert))
   d = d.tree_replace({'cvel': cvel, 'cdof_dot': cdof_dot, '_impl.cinert': cinert})
   d = _mjx_smooth.rne(m, d)
   return _mjx_smooth.tendon_bias(m, d)
@@ -285,9 +298,16 @@ def _dense_m(m: mjx.Model, d: mjx.Data) -> jax.Array:
   return _mjx_support.full_m(m, d) if _mjx_support.is_sparse(m) else d._impl.M
 
 
-def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
-                 linsolve: str = 'cholesky', collide=None,
-                 mass: str | None = None) -> mjx.Data:
+def physics_step(
+  m: mjx.Model,
+  d: mjx.Data,
+  force_lo,
+  force_hi,
+  solve=None,
+  linsolve: str = 'cholesky',
+  collide=None,
+  mass: str | None = None,
+) -> mjx.Data:
   """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames, ``solve``
   its constraint solver), and implicitfast as in mjd_actuator_vel (its matrix solved by
   solver.spd_solve's ``linsolve``).
@@ -304,8 +324,9 @@ def physics_step(m: mjx.Model, d: mjx.Data, force_lo, force_hi, solve=None,
   moment = d._impl.actuator_moment
   free = d.tree_replace({'_impl.actuator_moment': jnp.where(clamped[:, None], 0.0, moment)})
   qderiv = _mjx_derivative.deriv_smooth_vel(m, free)
-  qacc = _solver.spd_solve(_dense_m(m, d) - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint,
-                           linsolve)
+  qacc = _solver.spd_solve(
+    _dense_m(m, d) - m.opt.timestep * qderiv, d.qfrc_smooth + d.qfrc_constraint, linsolve
+  )
   return _mjx_forward._advance(m, d, d.act_dot, qacc)
 
 
@@ -408,8 +429,7 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
     return carry, (carry[0].qpos[lane], ctrl[lane])
 
   n = genomes.shape[0]
-  init = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)),
-                      _start(sim, sim.data0))
+  init = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), _start(sim, sim.data0))
   carry, (qpos, ctrl) = _scan(sim, body, init)
   # The outcome as evaluate computes it, under the vmap, then the lane's.
   out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(*carry))
@@ -417,8 +437,9 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
   return thin(Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out), record_every)
 
 
-def from_starts(sim: Simulator, genomes: jax.Array, dqvel: jax.Array, keep: jax.Array,
-                record_every: int = 1) -> Trajectory:
+def from_starts(
+  sim: Simulator, genomes: jax.Array, dqvel: jax.Array, keep: jax.Array, record_every: int = 1
+) -> Trajectory:
   """N robots (genomes (N, G)) started from ``data0`` with joint velocities ``qvel + dqvel``
   ((N, nv)), stepped in lockstep as :func:`evaluate` steps them; the outcome of every robot,
   and the trajectories of the lanes ``keep`` (K,) sampled after every ``record_every``-th
@@ -445,8 +466,9 @@ def from_starts(sim: Simulator, genomes: jax.Array, dqvel: jax.Array, keep: jax.
   qpos, ctrl = jnp.swapaxes(qpos, 0, 1), jnp.swapaxes(ctrl, 0, 1)  # (K, T, ·)
   traj = Trajectory(t, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
   kept = slice(record_every - 1, None, record_every)
-  return traj._replace(time=t[kept], qpos=qpos[:, kept], angles=traj.angles[:, kept],
-                       ctrl=ctrl[:, kept])
+  return traj._replace(
+    time=t[kept], qpos=qpos[:, kept], angles=traj.angles[:, kept], ctrl=ctrl[:, kept]
+  )
 
 
 def thin(traj: Trajectory, every: int) -> Trajectory:
@@ -454,5 +476,6 @@ def thin(traj: Trajectory, every: int) -> Trajectory:
   arrays); the outcome is the whole episode's. The times are those the thinned record
   computes: step k's is k · dt in float32 either way."""
   kept = slice(every - 1, None, every)
-  return traj._replace(time=traj.time[kept], qpos=traj.qpos[kept], angles=traj.angles[kept],
-                       ctrl=traj.ctrl[kept])
+  return traj._replace(
+    time=traj.time[kept], qpos=traj.qpos[kept], angles=traj.angles[kept], ctrl=traj.ctrl[kept]
+  )

@@ -15,6 +15,7 @@ This is the reference the tests hold MJX to (tests/test_backends.py), usually bu
 MuJoCo's converged solver settings, and a training backend in its own right
 (``sim.backend=mujoco``).
 """
+
 from __future__ import annotations
 
 import os
@@ -56,8 +57,9 @@ def cpu_device():
   return jax.devices('cpu')[0]
 
 
-def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller,
-                   mj_model=None) -> CpuSimulator:
+def make_simulator(
+  episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller, mj_model=None
+) -> CpuSimulator:
   """The CPU MuJoCo simulator of the robot ``spec`` driven by ``controller`` for
   ``episode``; ``mj_model`` overrides the model built from ``spec`` (e.g. at other solver
   settings)."""
@@ -68,8 +70,7 @@ def make_simulator(episode: EpisodeSpec, spec: table.RobotSpec, controller: Cont
   else:
     jitted = jax.jit(jax.vmap(controller.act, in_axes=(0, None, 0)))
     policy = lambda p, t, a: np.asarray(jitted(p, jnp.float32(t), a))
-  return CpuSimulator(model, np.asarray(spec.qpos_adr), controller, episode, threads, {},
-                      policy)
+  return CpuSimulator(model, np.asarray(spec.qpos_adr), controller, episode, threads, {}, policy)
 
 
 def numpy_network(layout, max_speed: float):
@@ -98,6 +99,7 @@ def numpy_network(layout, max_speed: float):
 
 def _batch(sim: CpuSimulator, n: int):
   import mujoco.batch
+
   if n not in sim.batches:
     sim.batches[n] = mujoco.batch.Batch(sim.model, n, sim.threads)
   return sim.batches[n]
@@ -133,6 +135,7 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
   """(Outcome, samples): samples are (qpos (N, T, nq), ctrl (N, T, nu)) after every
   ``every``-th step when every > 0 (a diverged robot's: its last good state), else None."""
   import mujoco.batch
+
   ep = sim.episode
   cpu = cpu_device()
   genomes = jax.device_put(jnp.asarray(genomes, jnp.float32), cpu)
@@ -151,8 +154,10 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
   score = ep.fitness.init(good)
   samples = None
   if every:
-    samples = (np.zeros((n, steps // every, qpos.shape[1])),
-               np.zeros((n, steps // every, ctrl.shape[1]), np.float32))
+    samples = (
+      np.zeros((n, steps // every, qpos.shape[1])),
+      np.zeros((n, steps // every, ctrl.shape[1]), np.float32),
+    )
   for k in range(steps):
     angles = qpos[:, sim.qpos_adr].astype(np.float32)
     ctrl[:] = sim.policy(params, k * ep.dt, angles)
@@ -168,11 +173,12 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
       alive = np.flatnonzero(~bad)
       if not alive.size:
         if every:  # all frozen: the rest of the recording is their last good state
-          samples[0][:, k // every:] = good.qpos[:, None]
-          samples[1][:, k // every:] = ctrl[:, None]
+          samples[0][:, k // every :] = good.qpos[:, None]
+          samples[1][:, k // every :] = ctrl[:, None]
         break
-    good = fitness.Observation(np.where(bad[:, None], good.qpos, qpos),
-                               np.where(bad[:, None], good.qvel, qvel))
+    good = fitness.Observation(
+      np.where(bad[:, None], good.qpos, qpos), np.where(bad[:, None], good.qvel, qvel)
+    )
     score = ep.fitness.update(score, good)
     if every and (k + 1) % every == 0:
       samples[0][:, k // every] = good.qpos

@@ -32,14 +32,15 @@ another release), so the solution differs from MJX's only by where the line sear
 and by round-off: in float64 at 100 iterations both are ``mj_step``'s to 1e-13
 (tests/test_solver.py).
 """
+
 from __future__ import annotations
 
 import functools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 import mujoco
+import numpy as np
 from mujoco import mjx
 from mujoco.mjx._src import solver as _mjx
 from mujoco.mjx._src import support as _support
@@ -60,9 +61,13 @@ def supports(mj_model) -> str | None:
   if mj_model.opt.solver != mujoco.mjtSolver.mjSOL_NEWTON:
     return 'sim.linesearch=exact needs sim.solver=newton'
   if mj_model.opt.cone != mujoco.mjtCone.mjCONE_PYRAMIDAL:
-    return 'sim.linesearch=exact needs sim.cone=pyramidal (an elliptic cone is not piecewise quadratic)'
+    return (
+      'sim.linesearch=exact needs sim.cone=pyramidal (an elliptic cone is not piecewise quadratic)'
+    )
   if np.any(mj_model.dof_frictionloss > 0) or np.any(mj_model.tendon_frictionloss > 0):
-    return 'sim.linesearch=exact does not support friction loss (its cost is not piecewise quadratic)'
+    return (
+      'sim.linesearch=exact does not support friction loss (its cost is not piecewise quadratic)'
+    )
   return None
 
 
@@ -89,9 +94,15 @@ def exact_step(jaref, jv, efc_d, always, g1, g2):
   # A point strictly between lo and hi, where no row changes sides; the offset of 1 (or
   # |bound|, so that it is not lost to rounding) only picks the side of a single bound.
   fin_lo, fin_hi = jnp.isfinite(lo), jnp.isfinite(hi)
-  mid = jnp.where(fin_lo & fin_hi, 0.5 * (lo + hi),
-                  jnp.where(fin_lo, lo + jnp.maximum(1.0, jnp.abs(lo)),
-                            jnp.where(fin_hi, hi - jnp.maximum(1.0, jnp.abs(hi)), 0.0)))
+  mid = jnp.where(
+    fin_lo & fin_hi,
+    0.5 * (lo + hi),
+    jnp.where(
+      fin_lo,
+      lo + jnp.maximum(1.0, jnp.abs(lo)),
+      jnp.where(fin_hi, hi - jnp.maximum(1.0, jnp.abs(hi)), 0.0),
+    ),
+  )
   act = ((jaref + mid * jv) < 0) | always
   a = g1 + jnp.sum(jnp.where(act, djv * jaref, 0.0))
   c = 2 * g2 + jnp.sum(jnp.where(act, djv * jv, 0.0))
@@ -125,7 +136,7 @@ def spd_solve(a, b, method: str = 'elimination'):
     rows = jnp.arange(n)[:, None]
     for k in range(n):
       row = aug[k] / aug[k, k]
-      aug = jnp.where(rows == k, row[None, :], aug - aug[:, k:k + 1] * row[None, :])
+      aug = jnp.where(rows == k, row[None, :], aug - aug[:, k : k + 1] * row[None, :])
     return aug[:, n]
   for k in range(0, n, block):
     aug = _eliminate(aug, k, min(block, n - k))
@@ -146,7 +157,7 @@ def _eliminate(aug, k: int, size: int):
   cols = range(k, k + size)
   pinv = _small_inverse([[aug[i, j] for j in cols] for i in cols])
   rows = [sum(pinv[p][q] * aug[k + q] for q in range(size)) for p in range(size)]
-  new = aug - sum(aug[:, k + p:k + p + 1] * rows[p][None, :] for p in range(size))
+  new = aug - sum(aug[:, k + p : k + p + 1] * rows[p][None, :] for p in range(size))
   index = jnp.arange(aug.shape[0])[:, None]
   for p in range(size):
     new = jnp.where(index == k + p, rows[p][None, :], new)
@@ -158,8 +169,10 @@ def _small_inverse(p):
   on the scalars (straight-line scalar arithmetic that fuses into its consumer)."""
   size = len(p)
   a = [list(r) for r in p]
-  inv = [[jnp.ones_like(p[0][0]) if i == j else jnp.zeros_like(p[0][0]) for j in range(size)]
-         for i in range(size)]
+  inv = [
+    [jnp.ones_like(p[0][0]) if i == j else jnp.zeros_like(p[0][0]) for j in range(size)]
+    for i in range(size)
+  ]
   for c in range(size):
     piv = 1 / a[c][c]
     a[c] = [x * piv for x in a[c]]
@@ -192,8 +205,9 @@ def _linesearch(m: mjx.Model, d: mjx.Data, ctx: _mjx.Context) -> _mjx.Context:
   g2 = 0.5 * jnp.dot(ctx.search, mv)
   always = jnp.arange(ctx.Jaref.shape[0]) < impl.ne + impl.nf
   alpha = exact_step(ctx.Jaref, jv, impl.efc_D, always, g1, g2)
-  return ctx.replace(qacc=ctx.qacc + alpha * ctx.search, Ma=ctx.Ma + alpha * mv,
-                     Jaref=ctx.Jaref + alpha * jv)
+  return ctx.replace(
+    qacc=ctx.qacc + alpha * ctx.search, Ma=ctx.Ma + alpha * mv, Jaref=ctx.Jaref + alpha * jv
+  )
 
 
 def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
@@ -222,6 +236,7 @@ def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
 
   ctx = _update_gradient(m, d, ctx, linsolve)
   ctx = ctx.replace(search=-ctx.Mgrad)  # as Context.create: the preconditioned gradient
+
   def trip(ctx, _=None):
     go = unfinished(ctx)
     new = body(ctx)
@@ -233,8 +248,10 @@ def solve(m: mjx.Model, d: mjx.Data, linsolve: str = 'elimination') -> mjx.Data:
   else:  # e.g. MuJoCo's default 100 (tests): a scan, not a hundred copies to compile
     ctx, _ = jax.lax.scan(trip, ctx, None, length=int(opt.iterations))
 
-  return d.tree_replace({
+  return d.tree_replace(
+    {
       'qfrc_constraint': ctx.qfrc_constraint,
       'qacc': ctx.qacc,
       '_impl.efc_force': ctx.efc_force,
-  })
+    }
+  )

@@ -22,6 +22,7 @@ unchanged. The floor (and any group without walls) is collided exactly as MJX do
 deepest are kept (quadruped: one ``top_k`` of 60 contacts, where MJX ranks 1,640 and 410 pair
 distances and then 132 contacts).
 """
+
 from __future__ import annotations
 
 import math
@@ -123,8 +124,10 @@ def _orientation(axis: int, walls: dict, robot, reach, pair_row) -> _Orientation
       length = 2 * half[0]
       a = segs[0][0] - half[0]
       centres = a + (np.arange(len(segs)) + 0.5) * length
-      if not (np.allclose(half, half[0], atol=_LAYOUT_TOL * d)
-              and np.allclose([s[0] for s in segs], centres, atol=_LAYOUT_TOL * d)):
+      if not (
+        np.allclose(half, half[0], atol=_LAYOUT_TOL * d)
+        and np.allclose([s[0] for s in segs], centres, atol=_LAYOUT_TOL * d)
+      ):
         _refuse(f'the wall at {d} is not cut into equal, abutting segments')
       if lay is not None and not np.allclose(lay, (a, length, len(segs)), atol=_LAYOUT_TOL * d):
         _refuse(f'the walls at ±{d} are cut differently')
@@ -150,8 +153,9 @@ def _orientation(axis: int, walls: dict, robot, reach, pair_row) -> _Orientation
           if (g, w) not in pair_row:
             _refuse(f'geom {g} does not collide with wall segment {w}')
           rows[i, k, s, j] = pair_row[(g, w)]
-  return _Orientation(axis, float(first), float(spacing), np.array(start), seg, n,
-                      float(width), count, rows)
+  return _Orientation(
+    axis, float(first), float(spacing), np.array(start), seg, n, float(width), count, rows
+  )
 
 
 def plan(mj_model) -> Plan | None:
@@ -181,8 +185,9 @@ def plan(mj_model) -> Plan | None:
     robot = np.array(robot)
     margin = np.array([max(m.geom_margin[g] + m.geom_margin[w] for w in walls) for g in robot])
     reach = m.geom_rbound[robot] + margin + _SLACK
-    orient = tuple(_orientation(ax, by_axis[ax], robot, reach, pair_row)
-                   for ax in (0, 1) if by_axis[ax])
+    orient = tuple(
+      _orientation(ax, by_axis[ax], robot, reach, pair_row) for ax in (0, 1) if by_axis[ax]
+    )
     groups[key] = _WallGroup(robot, reach, orient)
   return Plan(groups, _cd.make_condim(m))
 
@@ -251,8 +256,11 @@ def make_collide(mj_model) -> Callable | None:
       if wall is not None:
         rows = _rows(wall, d.geom_xpos)
         contact = jax.tree_util.tree_map(lambda x, r=rows: x[r], contact)
-      elif (max_geom_pairs > -1 and contact.geom.shape[0] > max_geom_pairs
-            and not set(key.types) & _cd._GEOM_NO_BROADPHASE):
+      elif (
+        max_geom_pairs > -1
+        and contact.geom.shape[0] > max_geom_pairs
+        and not set(key.types) & _cd._GEOM_NO_BROADPHASE
+      ):
         # As MJX (collision_driver.collision): groups without walls are culled as it does.
         pos1, pos2 = d.geom_xpos[contact.geom.T]
         size1, size2 = m.geom_rbound[contact.geom.T]
@@ -262,8 +270,7 @@ def make_collide(mj_model) -> Callable | None:
       func = _cd._COLLISION_FUNC[key.types]
       dist, pos, frame = func(m, d, key, contact.geom)
       if func.ncon > 1:
-        contact = jax.tree_util.tree_map(lambda x, r=func.ncon: jnp.repeat(x, r, axis=0),
-                                         contact)
+        contact = jax.tree_util.tree_map(lambda x, r=func.ncon: jnp.repeat(x, r, axis=0), contact)
       groups[key] = contact.replace(dist=dist, pos=pos, frame=frame)
 
     by_dim = {}

@@ -13,6 +13,7 @@ carries from one generation to the next is only its state, a pytree:
 returns yields the first generation; ``ask`` on a told state, the next one. Each function
 takes its PRNG key first and never reuses it; ``tell`` draws nothing.
 """
+
 from __future__ import annotations
 
 from typing import Any, Callable, NamedTuple

@@ -3,6 +3,7 @@
 A diverged robot scores 0 but is never the champion, even when all of them diverge; until
 one has been found the champion's fitness is -inf and its genome a placeholder.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -25,13 +26,16 @@ def init(genomes: jax.Array) -> Champion:
   return Champion(genomes[0], jnp.float32(-jnp.inf), jnp.int32(0))
 
 
-def update(champion: Champion, genomes: jax.Array, fitness: jax.Array,
-           diverged: jax.Array) -> Champion:
+def update(
+  champion: Champion, genomes: jax.Array, fitness: jax.Array, diverged: jax.Array
+) -> Champion:
   """The champion after one population's evaluation: its best non-diverged genome where that
   beats the champion strictly (so a re-evaluated elite keeps the lane it scored at)."""
   alive = jnp.where(diverged, -jnp.inf, fitness)
   j = jnp.argmax(alive)
   better = alive[j] > champion.fitness
-  return Champion(jnp.where(better, genomes[j], champion.genome),
-                  jnp.where(better, alive[j], champion.fitness),
-                  jnp.where(better, j, champion.lane).astype(jnp.int32))
+  return Champion(
+    jnp.where(better, genomes[j], champion.genome),
+    jnp.where(better, alive[j], champion.fitness),
+    jnp.where(better, j, champion.lane).astype(jnp.int32),
+  )

@@ -34,6 +34,7 @@ is evosax's own ask → tell loop, value for value. evosax's ``tell`` takes a ke
 them draws from (it reaches only its metrics), so a fixed one is passed: ``tell`` draws
 nothing, as the protocol says.
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -54,8 +55,13 @@ def _algorithm(name: str, genome_size: int, population: int, sigma: float, lr: f
   solution = jnp.zeros(genome_size, jnp.float32)
   sigma = jnp.float32(sigma)
   if name == 'openes':
-    es = algorithms.Open_ES(population, solution, use_antithetic_sampling=True,
-                            optimizer=optax.adam(lr), std_schedule=optax.constant_schedule(sigma))
+    es = algorithms.Open_ES(
+      population,
+      solution,
+      use_antithetic_sampling=True,
+      optimizer=optax.adam(lr),
+      std_schedule=optax.constant_schedule(sigma),
+    )
     return es, es.default_params
   if name == 'snes':
     es = algorithms.SNES(population, solution)
@@ -63,6 +69,7 @@ def _algorithm(name: str, genome_size: int, population: int, sigma: float, lr: f
     es = algorithms.CMA_ES(population, solution)
   elif name == 'pgpe':
     from evosax.core.optimizer import clipup
+
     es = algorithms.PGPE(population, solution, optimizer=clipup(lr, max_velocity=2 * lr))
   else:
     raise ValueError(f'strategy {name!r}: allowed: {", ".join(NAMES)}')
@@ -76,8 +83,15 @@ def _strong(state):
   return jax.tree.map(lambda x: jnp.asarray(x, jnp.asarray(x).dtype), state)
 
 
-def evosax_strategy(name: str, layout: networks.Layout, population: int, *,
-                    sigma: float = 0.2, lr: float = 0.01, init_weight: float = 2.0) -> Strategy:
+def evosax_strategy(
+  name: str,
+  layout: networks.Layout,
+  population: int,
+  *,
+  sigma: float = 0.2,
+  lr: float = 0.01,
+  init_weight: float = 2.0,
+) -> Strategy:
   """The evosax strategy ``name`` (NAMES) on genomes of ``layout``, ``population`` at a
   time (fixed here: evosax's algorithms are built for one population size)."""
   es, params = _algorithm(name, layout.genome_size, population, sigma, lr)
@@ -106,5 +120,6 @@ def evosax_strategy(name: str, layout: networks.Layout, population: int, *,
 def from_config(evolution_cfg, layout: networks.Layout) -> Strategy:
   """The strategy of a Config's ``evolution`` section whose ``strategy`` is one of NAMES."""
   e = evolution_cfg
-  return evosax_strategy(e.strategy, layout, e.population, sigma=e.sigma, lr=e.lr,
-                         init_weight=e.init_weight)
+  return evosax_strategy(
+    e.strategy, layout, e.population, sigma=e.sigma, lr=e.lr, init_weight=e.init_weight
+  )

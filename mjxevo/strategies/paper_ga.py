@@ -11,6 +11,7 @@ The offspring are drawn in ``ask`` (the one function with a key after ``init``),
 population and fitness that ``tell`` recorded; ``tell`` keeps nothing of the state it is
 given, so the GA's memory is exactly its last evaluated generation.
 """
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -28,8 +29,15 @@ class GAState(NamedTuple):
   told: jax.Array  # bool: whether ``population`` has been evaluated
 
 
-def paper_ga(layout: networks.Layout, *, tournament: int = 2, elitism: int = 1,
-             sigma: float = 0.2, prob: float = 0.5, init_weight: float = 2.0) -> Strategy:
+def paper_ga(
+  layout: networks.Layout,
+  *,
+  tournament: int = 2,
+  elitism: int = 1,
+  sigma: float = 0.2,
+  prob: float = 0.5,
+  init_weight: float = 2.0,
+) -> Strategy:
   """The §4.1 GA on genomes of ``layout`` (modular or non-modular: networks.make_layout)."""
   types = jnp.asarray(layout.param_types())
   params = evolution.EvolutionParams(sigma, prob)
@@ -39,12 +47,18 @@ def paper_ga(layout: networks.Layout, *, tournament: int = 2, elitism: int = 1,
     return GAState(pop, jnp.zeros(n, jnp.float32), jnp.asarray(False))
 
   def ask(key: jax.Array, state: GAState) -> jax.Array:
-    children = evolution.next_population(key, state.population, state.fitness, types, params,
-                                         tournament_size=tournament, elitism=elitism)
+    children = evolution.next_population(
+      key,
+      state.population,
+      state.fitness,
+      types,
+      params,
+      tournament_size=tournament,
+      elitism=elitism,
+    )
     return jnp.where(state.told, children, state.population)
 
-  def tell(state: GAState, genomes: jax.Array, fitness: jax.Array,
-           diverged: jax.Array) -> GAState:
+  def tell(state: GAState, genomes: jax.Array, fitness: jax.Array, diverged: jax.Array) -> GAState:
     del state, diverged  # a diverged robot competes with its fitness, 0 (§3.5)
     return GAState(genomes, fitness, jnp.asarray(True))
 
@@ -54,5 +68,11 @@ def paper_ga(layout: networks.Layout, *, tournament: int = 2, elitism: int = 1,
 def from_config(evolution_cfg, layout: networks.Layout) -> Strategy:
   """The GA of a Config's ``evolution`` section (config.EvolutionConfig)."""
   e = evolution_cfg
-  return paper_ga(layout, tournament=e.tournament, elitism=e.elitism, sigma=e.sigma,
-                  prob=e.mutation_prob, init_weight=e.init_weight)
+  return paper_ga(
+    layout,
+    tournament=e.tournament,
+    elitism=e.elitism,
+    sigma=e.sigma,
+    prob=e.mutation_prob,
+    init_weight=e.init_weight,
+  )
