@@ -26,8 +26,10 @@ import os
 import sys
 from pathlib import Path
 
+from mjxevo.usage import fail
+from mjxevo.usage import user_errors as _user_errors
+
 USAGE = __doc__.split('\n\n')[1]
-EXIT_USER = 2
 
 
 def configs_dir() -> str:
@@ -37,18 +39,6 @@ def configs_dir() -> str:
   if (repo / 'config.yaml').is_file():
     return str(repo)
   return str(here / 'configs')
-
-
-def fail(msg: str) -> 'NoReturn':  # noqa: F821
-  print(f'mjxevo: error: {msg}', file=sys.stderr)
-  sys.exit(EXIT_USER)
-
-
-def _user_errors():
-  from mjxevo.config import ConfigError
-  from mjxevo.runio import RunError
-
-  return (ConfigError, RunError)
 
 
 def to_config(cfg_node):
@@ -176,7 +166,7 @@ def _train_parser():
 
   import yaml
 
-  from mjxevo.analysis.commands import Parser
+  from mjxevo.usage import Parser
 
   root = Path(configs_dir())
   groups = [
@@ -347,7 +337,7 @@ def cmd_resume(argv: list[str]):
   that was not, resumes from its config.json files, without overrides. A run of a batch is
   resumed only with its batch.
   """
-  from mjxevo.analysis.commands import Parser
+  from mjxevo.usage import Parser
 
   example = 'mjxevo resume runs/flat-modular/20250101-120000 generations=1000'
   p = Parser(
@@ -457,7 +447,7 @@ def _print(result: dict, as_json: bool):
 
 
 def _eval_parser():
-  from mjxevo.analysis.commands import Parser
+  from mjxevo.usage import Parser
 
   p = Parser(
     prog='mjxevo eval',

@@ -65,14 +65,14 @@ def test_import_loads_neither_jax_nor_mujoco():
   ],
 )
 def test_compose_raises_the_commands_one_line(override, message):
-  from mjxevo import cli
+  from mjxevo import cli, usage
 
   with pytest.raises(mjxevo.ConfigError) as e:
     mjxevo.compose([override])
   assert message in str(e.value) and '\n' not in str(e.value)
   with pytest.raises(SystemExit) as exit_:  # the command: the same line, exit status 2
     cli.compose([override])
-  assert exit_.value.code == cli.EXIT_USER
+  assert exit_.value.code == usage.EXIT_USER
 
 
 def test_compose_applies_experiment_and_preset():

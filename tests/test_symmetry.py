@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
-from mjxevo import cli, config, symmetry
+from mjxevo import cli, config, symmetry, usage
 from mjxevo.config import ConfigError
 from mjxevo.robots.table import leg_names
 
@@ -310,7 +310,7 @@ def test_unknown_hand_pattern_lists_the_allowed_ones(hexa):
 def test_a_mismatched_system_stops_the_cli_with_one_line(capsys):
   with pytest.raises(SystemExit) as e:
     cli.main(['eval', 'experiment=flat', 'robot=hexapod', 'controller=hand'])
-  assert e.value.code == cli.EXIT_USER
+  assert e.value.code == usage.EXIT_USER
   err = capsys.readouterr().err.strip()
   assert err.startswith(
     "mjxevo: error: cell_system 'quadruped' does not fit the robot (no cell for leg LM, RM)"

@@ -70,7 +70,7 @@ class BatchedLauncher(Launcher):
   def launch(
     self, job_overrides: Sequence[Sequence[str]], initial_job_idx: int
   ) -> Sequence[JobReturn]:
-    from mjxevo import batch, cli, distributed
+    from mjxevo import batch, cli, distributed, usage
 
     setup_globals()
     configure_log(self.config.hydra.hydra_logging, self.config.hydra.verbose)
@@ -84,8 +84,8 @@ class BatchedLauncher(Launcher):
         None if distributed.plan(c.run) is None else 'run.distributed: several processes'
         for c in cfgs
       ]
-    except cli._user_errors() as e:
-      cli.fail(str(e))
+    except usage.user_errors() as e:
+      usage.fail(str(e))
     groups, notes = batch.group(cfgs, why)
     log.info(
       f'Batched launcher: {len(jobs)} jobs in {len(groups)} batch{"es" if len(groups) > 1 else ""}'
@@ -106,7 +106,7 @@ class BatchedLauncher(Launcher):
   def _batch(self, jobs: list[DictConfig], cfgs: list, root: Path) -> list[JobReturn]:
     """The jobs' run folders made (and their .hydra/ records written) by Hydra, then trained
     as one batch rooted at the sweep's folder; a refused batch puts back the records."""
-    from mjxevo import cli, loop, runio
+    from mjxevo import loop, runio, usage
 
     logging.raiseExceptions = False  # a log file on a full disk: no traceback per record
     record = {}
@@ -121,13 +121,13 @@ class BatchedLauncher(Launcher):
     rets = [self._run(j, _run_folder) for j in jobs]
     try:
       summary = loop.run_batch([(c, r.return_value) for c, r in zip(cfgs, rets)], root)
-    except cli._user_errors() as e:
+    except usage.user_errors() as e:
       for p, data in record.items():
         try:
           runio.atomic_write_bytes(p, data)
         except runio.RunError:
           pass
-      cli.fail(str(e))
+      usage.fail(str(e))
     for r, s in zip(rets, summary['runs']):
       r.return_value = s
     return rets

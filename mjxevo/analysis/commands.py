@@ -19,32 +19,9 @@ import math
 import sys
 from pathlib import Path
 
-
-def _fail(msg: str):
-  from mjxevo.cli import fail
-
-  fail(msg)
-
-
-def _user_errors():
-  from mjxevo.analysis.render import GLUnavailable
-  from mjxevo.config import ConfigError
-  from mjxevo.runio import RunError
-
-  return (ConfigError, RunError, GLUnavailable)
-
-
-class Parser(argparse.ArgumentParser):
-  """argparse whose mistakes are one line and exit status 2, like the rest of the CLI.
-
-  `-h`/`--help` prints the usage and exits 0, as argparse does.
-  """
-
-  def error(self, message):
-    _fail(f'{self.prog.split()[-1]}: {message}')
-
-
-_Parser = Parser  # the name study_report.py imports
+from mjxevo.usage import Parser
+from mjxevo.usage import fail as _fail
+from mjxevo.usage import user_errors as _user_errors
 
 
 def _positive_int(text: str) -> int:

@@ -681,7 +681,8 @@ def write_report(study: sc.Study, out: Path) -> Path:
 
 def cmd_study_report(argv: list[str]):
   """`mjxevo study-report STUDY_DIR --out DIR`: the report; prints the path of index.html."""
-  from mjxevo.analysis.commands import _fail, _Parser  # the CLI's one-line errors, exit 2
+  from mjxevo.usage import Parser as _Parser  # the CLI's one-line errors, exit 2
+  from mjxevo.usage import fail as _fail
 
   p = _Parser(
     prog='mjxevo study-report',
