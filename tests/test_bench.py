@@ -109,7 +109,8 @@ def test_profile_names_each_fusion_s_source_line():
   x = jnp.ones((64,))
   text = jax.jit(lambda x: _scaled_sine(x) * x).lower(x).compile().as_text()
   sources = profile_step.hlo_sources(text)
-  line = inspect.getsourcelines(_scaled_sine)[1] + 2
+  lines, first = inspect.getsourcelines(_scaled_sine)
+  line = first + next(i for i, text in enumerate(lines) if 'return' in text)
   assert sources and all('.' not in name for name in sources)  # as a profile names kernels
   assert any(f'test_bench.py:{line} _scaled_sine' in s for v in sources.values() for s in v), (
     sources
