@@ -126,6 +126,21 @@ def hand_designed(cfg) -> tuple[ChampionGait, record.Recording]:
   ), rec
 
 
+def _angles_png(rec, champ, cfg, path: Path, title: str) -> None:
+  """A champion's leg-angle plot (its recording ``rec``, gait report and note) at ``path``."""
+  plots.leg_angles(
+    rec.time,
+    rec.angles,
+    path,
+    rec.leg_names,
+    rec.joint_names,
+    champ.report,
+    title=title,
+    wrap=_wraps(cfg),
+    note=champ.note,
+  )
+
+
 def _wraps(cfg) -> bool:
   """Whether leg angles are drawn mod 2π: the table robot's hinge turns full circles (§3.1);
   the universal hip's joints are limited (§4.5)."""
@@ -192,17 +207,7 @@ def build(
       champ, rec = hand_designed(cfg)
       hand_fit[cfg.experiment] = champ.fitness
       rel = f'angles/hand-{_slug(cfg.experiment)}.png'
-      plots.leg_angles(
-        rec.time,
-        rec.angles,
-        out / rel,
-        rec.leg_names,
-        rec.joint_names,
-        champ.report,
-        title=f'hand-designed ({cfg.experiment})',
-        wrap=_wraps(cfg),
-        note=champ.note,
-      )
+      _angles_png(rec, champ, cfg, out / rel, f'hand-designed ({cfg.experiment})')
       hand_rows.append(_Entry(champ, rel, '', ''))
   elif hand is not None:
     hand_fit = {cfg.experiment: float(hand) for cfg in configs}
@@ -220,17 +225,8 @@ def build(
       rec = recs[c.seed]
       stem = f'{_slug(name)}-seed{c.seed}'
       rel = f'angles/{stem}.png'
-      plots.leg_angles(
-        rec.time,
-        rec.angles,
-        out / rel,
-        rec.leg_names,
-        rec.joint_names,
-        c.report,
-        title=f'{name} seed {c.seed} ({c.controller}, fitness {c.fitness:.2f})',
-        wrap=_wraps(cfg),
-        note=c.note,
-      )
+      title = f'{name} seed {c.seed} ({c.controller}, fitness {c.fitness:.2f})'
+      _angles_png(rec, c, cfg, out / rel, title)
       video = view = ''
       if videos == 'all' or (videos == 'best' and c.seed == best):
         if not gl_note:

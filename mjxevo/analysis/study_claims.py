@@ -104,21 +104,6 @@ def _npz(path: Path, keys: tuple[str, ...]) -> dict:
   return out
 
 
-ROBUST_KEYS = (
-  'generation',
-  'controllers',
-  'seeds',
-  'saved',
-  'fitness',
-  'diverged',
-  'final_xy',
-  'time',
-  'angles',
-  'xy',
-  'dt_record',
-  'leg_names',
-  'joint_names',
-)
 HAND_KEYS = (
   'fitness',
   'diverged',
@@ -130,6 +115,7 @@ HAND_KEYS = (
   'leg_names',
   'joint_names',
 )
+ROBUST_KEYS = ('generation', 'controllers', 'seeds', 'saved', *HAND_KEYS)
 
 
 def _champion_table(run_dir: Path) -> tuple[np.ndarray, int]:
