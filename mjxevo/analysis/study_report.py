@@ -420,6 +420,15 @@ def _figure6_section(doc: Doc, study: sc.Study, out: Path):
   return fig6.name
 
 
+def _job_cells(r: dict) -> list:
+  """A table row's first cells: the experiment, the controller's name, the generation."""
+  return [
+    r['experiment'],
+    NAME.get(r['controller'], r['controller']),
+    r['generation'] if r['generation'] is not None else '–',
+  ]
+
+
 def _robust_section(doc: Doc, study: sc.Study):
   """Section 2: saved scores against the robust figures."""
   doc.section('robust', '2. Robust against saved fitness')
@@ -438,9 +447,7 @@ def _robust_section(doc: Doc, study: sc.Study):
     ],
     [
       [
-        r['experiment'],
-        NAME.get(r['controller'], r['controller']),
-        r['generation'] if r['generation'] is not None else '–',
+        *_job_cells(r),
         r['seeds'],
         fmt(r['saved_mean']),
         fmt(r['robust_mean']),
@@ -490,9 +497,7 @@ def _census_section(doc: Doc, study: sc.Study):
     ],
     [
       [
-        r['experiment'],
-        NAME.get(r['controller'], r['controller']),
-        r['generation'] if r['generation'] is not None else '–',
+        *_job_cells(r),
         *[_share(r['gaits'].get(k, 0), r['n']) for k in present],
         _share(r['locked_leg'], r['n']),
         _share(r['fixed_joint'], r['n']),
