@@ -58,6 +58,20 @@ class ChampionGait(NamedTuple):
     return d
 
 
+# The columns of the report's table of runs, in REPORT.md and index.html alike.
+RUN_COLUMNS = [
+  'run',
+  'path',
+  'experiment',
+  'controller',
+  'strategy',
+  'seeds',
+  'generations',
+  'episode (s)',
+  'hand-designed fitness',
+]
+
+
 def gait_label(rep: gait.GaitReport) -> str:
   """The gait, or its sequence where it switches ('bound→trot', §4.3 Fig. 8).
 
@@ -331,19 +345,7 @@ def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
     '',
     '## Runs',
     '',
-    _md_row(
-      [
-        'run',
-        'path',
-        'experiment',
-        'controller',
-        'strategy',
-        'seeds',
-        'generations',
-        'episode (s)',
-        'hand-designed fitness',
-      ]
-    ),
+    _md_row(RUN_COLUMNS),
     _md_row(['---'] * 9),
   ]
   for m in meta:
@@ -423,17 +425,7 @@ def _html(names, meta, hand_rows, entries, gl_note) -> str:
     f'<h1>{esc(title)}</h1>',
     '<h2>Runs</h2>',
     table(
-      [
-        'run',
-        'path',
-        'experiment',
-        'controller',
-        'strategy',
-        'seeds',
-        'generations',
-        'episode (s)',
-        'hand-designed fitness',
-      ],
+      RUN_COLUMNS,
       [
         [
           m['run'],
