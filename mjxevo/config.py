@@ -4,6 +4,12 @@ Hydra (``configs/``) is used only at the command line; its output is converted h
 :func:`from_dict`, validated at once, and never reaches jitted code. Every user mistake
 raises :class:`ConfigError` with one line naming the key, the value and what is allowed.
 
+The dataclasses are the schema: each field states its default, and its allowed values once,
+as a ``Literal`` type (names) or a :class:`Range` in its metadata (numbers, :func:`setting`);
+:func:`validate` reads them (:func:`choices`), and the YAML files of ``configs/`` hold only
+what differs from these defaults. What one field cannot say alone (a range that depends on
+another key, a rule between keys) is checked by the section's own function below.
+
 Defaults follow §4.1 of the paper (population 200, tournament 2, σ = 0.2, p = 0.5,
 500 generations, 60 s episodes at 0.01 s); robot dimensions are ours (the paper gives
 none) and are documented in README.md.
@@ -12,102 +18,170 @@ none) and are documented in README.md.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
 import re
 from dataclasses import dataclass, field, fields
-from typing import Any, Mapping
+from pathlib import Path
+from typing import Any, Literal, Mapping, get_args, get_origin, get_type_hints
 
 from mjxevo import fitness
+from mjxevo.errors import ConfigError
+
+# ---------------------------------------------------------------------------- schema
 
 
-class ConfigError(ValueError):
-  """A user's configuration mistake; its message is one line meant for the user."""
+@dataclass(frozen=True)
+class Range:
+  """The numbers a setting allows: above ``gt`` (or from ``ge``), below ``lt`` (or up to
+  ``le``); an end left None is unbounded."""
+
+  gt: float | None = None
+  ge: float | None = None
+  lt: float | None = None
+  le: float | None = None
+
+  def __contains__(self, v) -> bool:
+    return (
+      (self.gt is None or v > self.gt)
+      and (self.ge is None or v >= self.ge)
+      and (self.lt is None or v < self.lt)
+      and (self.le is None or v <= self.le)
+    )
+
+  def describe(self, integer: bool) -> str:
+    """'must be > 0', 'allowed: 1..1000' (integers), 'allowed: (0, 90]'."""
+    lo, hi = (
+      _num(self.ge if self.gt is None else self.gt),
+      _num(self.le if self.lt is None else self.lt),
+    )
+    if hi is None:
+      return f'must be {">=" if self.gt is None else ">"} {lo}'
+    if integer and self.gt is None and self.lt is None:
+      return f'allowed: {lo}..{hi}'
+    return f'allowed: {"[" if self.gt is None else "("}{lo}, {hi}{"]" if self.lt is None else ")"}'
+
+
+def _num(x) -> str | None:
+  if x is None:
+    return None
+  if isinstance(x, int) and x >= 10_000 and str(x).rstrip('0') == '1':
+    return f'10^{len(str(x)) - 1}'
+  return f'{x:g}'
+
+
+POSITIVE = Range(gt=0)
+NONNEGATIVE = Range(ge=0)
+
+
+def setting(default, allowed: Range | None = None, note: str = ''):
+  """A field with its allowed numbers; ``note`` follows what is allowed in an error."""
+  return field(default=default, metadata={'range': allowed, 'note': note})
+
+
+def choices(cls, name: str) -> tuple:
+  """The values a ``Literal`` field of section ``cls`` allows: choices(SimConfig, 'cone')."""
+  hint = get_type_hints(cls)[name]
+  if get_origin(hint) is not Literal:
+    raise TypeError(f'{cls.__name__}.{name} is not a Literal field')
+  return get_args(hint)
+
+
+def allowed(cls, name: str) -> str:
+  """ "allowed: 'a', 'b'": the one-line text of :func:`choices`."""
+  return 'allowed: ' + ', '.join(map(repr, choices(cls, name)))
 
 
 # ---------------------------------------------------------------------------- sections
-
-
-# sim.linsolve (sim/solver.spd_solve): Gauss–Jordan elimination one column per update, or
-# by blocks of 2–4 columns (one fused GPU kernel per block); 'cholesky' is jax.scipy's;
-# 'auto' (sim/mjx_rollout.solvers) is block4 on a GPU and elimination elsewhere.
-LINSOLVES = ('auto', 'elimination', 'block2', 'block3', 'block4', 'cholesky')
 
 
 @dataclass(frozen=True)
 class RobotConfig:
   """The table robot of §3.1 (Figure 3); sizes in metres, masses in kg."""
 
-  legs: int = 4  # 4 (quadruped) or 6 (hexapod, §4.4): rows of two legs along the body
-  hip: str = 'hinge'  # 'hinge' (tilted, full rotation, §3.1) or 'universal' (§4.5)
-  body_length: float = 1.0
-  body_width: float = 0.6
-  body_height: float = 0.1
-  body_mass: float = 4.0
-  leg_length: float = 0.45
-  leg_radius: float = 0.04
-  leg_mass: float = 0.25
-  tilt_deg: float = 22.5  # hinge axis tilted sideways from vertical: the leg traces a cone
-  pitch_range_deg: float = 30.0  # universal hip: forward-backward limit, ± (§4.5)
-  roll_range_deg: float = 45.0  # universal hip: sideways, vertical to outward (§4.5)
-  servo_kv: float = 8.0  # velocity-servo gain, N·m·s/rad
-  torque_limit: float = 12.0  # N·m
-  max_speed: float = 6.283185307179586  # rad/s: the networks' output range is ±max_speed
-  hand_kp: float = 10.0  # 1/s: the hand-designed angle servo, ω + kp·wrap(θ* − θ)
-  joint_damping: float = 0.05
-  armature: float = 0.01
-  friction: float = 1.0
+  # 4 (quadruped) or 6 (hexapod, §4.4): rows of two legs along the body
+  legs: Literal[4, 6, 8, 10, 12] = setting(4, note='(rows of two legs)')
+  hip: Literal['hinge', 'universal'] = 'hinge'  # tilted, full rotation (§3.1); two-axis (§4.5)
+  body_length: float = setting(1.0, POSITIVE)
+  body_width: float = setting(0.6, POSITIVE)
+  body_height: float = setting(0.1, POSITIVE)
+  body_mass: float = setting(4.0, POSITIVE)
+  leg_length: float = setting(0.45, POSITIVE)
+  leg_radius: float = setting(0.04, POSITIVE)
+  leg_mass: float = setting(0.25, POSITIVE)
+  # hinge axis tilted sideways from vertical: the leg traces a cone
+  tilt_deg: float = setting(22.5, Range(gt=0, lt=90))
+  # universal hip: forward-backward limit, ± (§4.5)
+  pitch_range_deg: float = setting(30.0, Range(gt=0, le=90))
+  # universal hip: sideways, vertical to outward (§4.5)
+  roll_range_deg: float = setting(45.0, Range(gt=0, le=90))
+  servo_kv: float = setting(8.0, POSITIVE)  # velocity-servo gain, N·m·s/rad
+  torque_limit: float = setting(12.0, POSITIVE)  # N·m
+  # rad/s: the networks' output range is ±max_speed
+  max_speed: float = setting(6.283185307179586, POSITIVE)
+  # 1/s: the hand-designed angle servo, ω + kp·wrap(θ* − θ)
+  hand_kp: float = setting(10.0, NONNEGATIVE)
+  joint_damping: float = setting(0.05, NONNEGATIVE)
+  armature: float = setting(0.01, NONNEGATIVE)
+  friction: float = setting(1.0, POSITIVE)
   # 'capsule': the leg capsule touches the floor (two contacts per leg, one at each end);
   # 'sphere': a sphere of the leg's radius at its tip touches the floor and the capsule
   # only the bumps (one floor contact per leg, benchmarks/NOTES.md §1).
-  foot: str = 'capsule'
+  foot: Literal['capsule', 'sphere'] = 'capsule'
 
 
 @dataclass(frozen=True)
 class TerrainConfig:
   """Flat ground, or the concentric square bumps of §4.3 (Figure 7)."""
 
-  kind: str = 'flat'  # 'flat' | 'bumps'
-  bump_first: float = 10.0  # distance of the first bump from the centre, m
-  bump_spacing: float = 5.0
-  bump_count: int = 5
-  bump_height: float = 0.1
-  bump_width: float = 0.2
+  kind: Literal['flat', 'bumps'] = 'flat'
+  bump_first: float = setting(10.0, POSITIVE)  # distance of the first bump from the centre, m
+  bump_spacing: float = setting(5.0, POSITIVE)
+  bump_count: int = setting(5, Range(ge=0, le=50))
+  bump_height: float = setting(0.1, POSITIVE)
+  bump_width: float = setting(0.2, POSITIVE)
   # Contact slots MJX keeps on the bumps (the deepest; it has no broad phase of its own):
   # contacts_per_leg × legs + 8 for the body. 2: 16 for the quadruped, which never had more
   # than 7 contacts within margin at once in 60 s episodes of hand-designed and random
   # controllers (sim/walls.py measurements, benchmarks/NOTES.md §2e); each slot is 4
   # pyramidal rows of every Newton iteration. Runs saved before the key used 6.
-  contacts_per_leg: int = 2
+  contacts_per_leg: int = setting(2, Range(ge=1, le=16))
 
 
 @dataclass(frozen=True)
 class SimConfig:
   """Physics and episode settings (§4.1: one minute at 0.01 s)."""
 
-  backend: str = 'mjx'  # 'mjx' (JAX: GPU or CPU) | 'mujoco' (CPU MuJoCo, mujoco.batch)
-  dt: float = 0.01
-  episode_s: float = 60.0
-  solver: str = 'newton'  # 'newton' | 'cg'
-  iterations: int = 4
-  ls_iterations: int = 4  # benchmarks/NOTES.md §2b: 8 ran 4 trips that changed nothing
+  backend: Literal['mjx', 'mujoco'] = 'mjx'  # JAX (GPU or CPU); CPU MuJoCo (mujoco.batch)
+  dt: float = setting(0.01, Range(gt=0, le=0.05))
+  episode_s: float = setting(60.0, POSITIVE)  # and at least dt, at most 10^6 steps
+  solver: Literal['newton', 'cg'] = 'newton'
+  iterations: int = setting(4, Range(ge=1, le=1000))
+  # benchmarks/NOTES.md §2b: 8 ran 4 trips that changed nothing
+  ls_iterations: int = setting(4, Range(ge=1, le=1000))
   # benchmarks/NOTES.md §2c: 'exact' (sim/solver.py) steps 3× as fast on the GPU as 'mjx'
   # (MJX's own zoom search, ls_iterations trips); linsolve applies to 'exact' only.
-  linesearch: str = 'exact'  # 'exact' | 'mjx'
-  linsolve: str = 'auto'  # LINSOLVES; 'auto': block4 on a GPU, elimination on a CPU (NOTES §2e)
+  linesearch: Literal['exact', 'mjx'] = 'exact'
+  # sim.linsolve (sim/solver.spd_solve): Gauss–Jordan elimination one column per update, or
+  # by blocks of 2–4 columns (one fused GPU kernel per block); 'cholesky' is jax.scipy's;
+  # 'auto' (sim/mjx_rollout.solvers) is block4 on a GPU and elimination elsewhere (NOTES §2e).
+  linsolve: Literal['auto', 'elimination', 'block2', 'block3', 'block4', 'cholesky'] = 'auto'
   # Which wall segments (§4.3 bumps) are collided: 'walls' picks each geom's few by arithmetic
   # (sim/walls.py), 'mjx' MJX's sort over all of them; the same contacts, flat ground unaffected.
-  broadphase: str = 'walls'  # 'walls' | 'mjx'
-  integrator: str = 'implicitfast'  # 'euler' | 'implicitfast'
-  cone: str = 'pyramidal'
+  broadphase: Literal['walls', 'mjx'] = 'walls'
+  integrator: Literal['euler', 'implicitfast'] = 'implicitfast'
+  cone: Literal['pyramidal', 'elliptic'] = 'pyramidal'
   # A name of fitness.FITNESSES: 'final' (the Chebyshev distance at the end), 'max' (its
   # maximum over the episode), or one a user registered (fitness.register).
   fitness: str = 'final'
-  diverge_speed: float = 100.0  # |qvel| beyond this (or NaN/inf) marks a robot diverged
-  diverge_height: float = 10.0  # |z| of the body beyond this marks it diverged
-  unroll: int = 1  # lax.scan unroll of the step loop (speed only)
-  threads: int = 0  # backend=mujoco: worker threads (0: all cores)
+  # |qvel| beyond this (or NaN/inf) marks a robot diverged
+  diverge_speed: float = setting(100.0, POSITIVE)
+  diverge_height: float = setting(10.0, POSITIVE)  # |z| of the body beyond this marks it diverged
+  unroll: int = setting(1, Range(ge=1, le=1000))  # lax.scan unroll of the step loop (speed only)
+  # backend=mujoco: worker threads (0: all cores)
+  threads: int = setting(0, Range(ge=0, le=4096), note='(0: all cores)')
 
   @property
   def steps(self) -> int:
@@ -118,13 +192,17 @@ class SimConfig:
 class ControllerConfig:
   """§3.2–3.4: hand-designed trot, non-modular and modular networks."""
 
-  kind: str = 'modular'  # 'modular' | 'nonmodular' | 'hand' | 'pair' (PAIR as a batch: batch.py)
-  hidden_per_output: int = 2  # Figure 5: each output reads its own two hidden units
-  hand_period: float = 1.5  # s, hand-designed gait period (§3.2), calibrated: README
+  # 'pair': the modular and non-modular controllers trained as one batch (batch.py)
+  kind: Literal['modular', 'nonmodular', 'hand', 'pair'] = 'modular'
+  # Figure 5: each output reads its own two hidden units
+  hidden_per_output: int = setting(2, Range(ge=1, le=64))
+  hand_period: float = setting(
+    1.5, POSITIVE
+  )  # s, hand-designed gait period (§3.2), calibrated: README
   hand_pattern: str = 'trot'  # a named phase pattern of the cell system (see symmetry.py)
   # How a limited joint's angle enters the network (§3.3 leaves the units open): 'range'
   # maps its range onto the hinge's chart (−π, π]; 'raw' feeds radians. Hinges: no effect.
-  input_scale: str = 'raw'
+  input_scale: Literal['range', 'raw'] = 'raw'
   # True in the configs of the runs of a batch of several (batch.py; first the pair's two
   # halves, whence the name, kept so that earlier runs keep their results hashes), never set
   # by hand: their robots were evaluated in one batch with the others', so a run alone would
@@ -132,25 +210,29 @@ class ControllerConfig:
   paired: bool = False
 
 
-# evolution.strategy: the paper's GA (§4.1, strategies/paper_ga.py) or an evosax strategy
-# on the same genomes (strategies/evosax.py).
-STRATEGIES = ('paper', 'openes', 'snes', 'cma_es', 'pgpe')
-
-
 @dataclass(frozen=True)
 class EvolutionConfig:
   """§4.1, and the strategy that evolves the genomes."""
 
-  population: int = 200
-  generations: int = 500
-  tournament: int = 2
+  population: int = setting(200, Range(ge=2, le=10**6))
+  generations: int = setting(500, Range(ge=1, le=10**7))
+  tournament: int = 2  # 1..population
   # The GA's mutation σ; an evosax strategy's initial search std (OpenES keeps it fixed).
-  sigma: float = 0.2
-  mutation_prob: float = 0.5
-  init_weight: float = 2.0  # weights uniform in [−init_weight, init_weight]; biases 0, slopes 1
-  elitism: int = 1
-  strategy: str = 'paper'  # STRATEGIES; configs/evolution/<name>.yaml
-  lr: float = 0.01  # openes: Adam's learning rate of the mean; pgpe: ClipUp's; others: unused
+  sigma: float = setting(0.2, NONNEGATIVE)
+  mutation_prob: float = setting(0.5, Range(ge=0, le=1))
+  # weights uniform in [−init_weight, init_weight]; biases 0, slopes 1
+  init_weight: float = setting(2.0, NONNEGATIVE)
+  elitism: int = 1  # 0..population-1
+  # The paper's GA (§4.1, strategies/paper_ga.py) or an evosax strategy on the same genomes
+  # (strategies/evosax.py); configs/evolution/<name>.yaml: each with its settings.
+  strategy: Literal['paper', 'openes', 'snes', 'cma_es', 'pgpe'] = setting(
+    'paper', note='(evolution=NAME: one with its settings)'
+  )
+  # openes: Adam's learning rate of the mean; pgpe: ClipUp's; others: unused
+  lr: float = setting(0.01, POSITIVE)
+
+
+MAX_PROCESSES = 100_000
 
 
 @dataclass(frozen=True)
@@ -160,49 +242,55 @@ class RunConfig:
   Config.resume_hash)."""
 
   seeds: tuple[int, ...] = (0,)
-  generations_per_call: int = 1  # generations scanned inside one compiled call
+  # generations scanned inside one compiled call
+  generations_per_call: int = setting(1, Range(ge=1, le=10**5))
   progress: bool = True
   tensorboard: bool = False
-  log_every: int = 1  # without the progress bar: a log line every this many generations
-  checkpoint_every: int = 10  # generations between checkpoints (at call boundaries), and the last
-  keep_checkpoints: int = 3  # the newest this many checkpoints are kept
+  # without the progress bar: a log line every this many generations
+  log_every: int = setting(1, Range(ge=1, le=10**7))
+  # generations between checkpoints (at call boundaries), and the last
+  checkpoint_every: int = setting(10, Range(ge=1, le=10**7))
+  # the newest this many checkpoints are kept
+  keep_checkpoints: int = setting(3, Range(ge=1, le=1000))
   resume: bool = False  # continue the run in the run folder from its newest checkpoint
-  devices: str = 'one'  # 'one' | 'all': shard the runs over every device (distributed.py)
-  shard: str = 'seeds'  # with devices=all: split whole populations ('seeds') or robots
+  devices: Literal['one', 'all'] = 'one'  # 'all': shard the runs over every device (distributed.py)
+  # with devices=all: split whole populations ('seeds') or robots
+  shard: Literal['seeds', 'population'] = 'seeds'
   # Evaluate a generation's seeds × population robots in this many equal chunks, one after
   # another on each device (k/n each on n devices): bounds device memory, and the same k
   # evaluates every robot alike on any device count dividing it, to the bit on the CPU with
   # single-threaded Eigen (train.evaluate_population; README, Scaling out). 0: one per device.
-  eval_chunks: int = 0
+  eval_chunks: int = setting(0, Range(ge=0, le=10**6))
   # Several processes (hosts) as one run, JAX's multi-controller runtime (distributed.py).
   # 'auto': when a coordinator is given (here or MJXEVO_COORDINATOR) or under an srun step
   # of several tasks; 'on': always (JAX finds the cluster: SLURM, Open MPI, ...); 'off': never.
-  distributed: str = 'auto'
+  distributed: Literal['auto', 'on', 'off'] = 'auto'
   coordinator: str = ''  # host:port of process 0's coordinator ('': MJXEVO_COORDINATOR)
-  num_processes: int = 0  # 0: MJXEVO_NUM_PROCESSES, else the cluster's task count
+  # 0: MJXEVO_NUM_PROCESSES, else the cluster's task count
+  num_processes: int = setting(0, Range(ge=0, le=MAX_PROCESSES))
   process_id: int = -1  # -1: MJXEVO_PROCESS_ID, else the cluster's task rank
+
+
+def _stock(name: str):
+  """A CellSystemConfig field whose default is configs/cell_system/quadruped.yaml's."""
+  return field(default_factory=lambda: getattr(stock_cell_system('quadruped'), name))
 
 
 @dataclass(frozen=True)
 class CellSystemConfig:
-  """A coupled cell system as data (§2.2, eq. 1, Figure 2); see mjxevo.symmetry."""
+  """A coupled cell system as data (§2.2, eq. 1, Figure 2); see mjxevo.symmetry.
 
-  name: str = 'quadruped'
-  cells: tuple[str, ...] = ('LF', 'RF', 'LR', 'RR')
+  The default is the quadruped of configs/cell_system/quadruped.yaml, which with the other
+  files there is the only statement of a shipped system and its gait patterns (Table 1):
+  :func:`stock_cell_system` reads them."""
+
+  name: str = _stock('name')
+  cells: tuple[str, ...] = _stock('cells')
   # arrow type → for each cell (in `cells` order) the cell whose state is that argument of F
-  arrows: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ('lateral', ('RF', 'LF', 'RR', 'LR')),
-    ('longitudinal', ('LR', 'RR', 'LF', 'RF')),
-    ('diagonal', ('RR', 'LR', 'RF', 'LF')),
-  )
-  legs: tuple[str, ...] = ('LF', 'RF', 'LR', 'RR')  # the leg each cell controls
+  arrows: tuple[tuple[str, tuple[str, ...]], ...] = _stock('arrows')
+  legs: tuple[str, ...] = _stock('legs')  # the leg each cell controls
   # named gaits: pattern → phase of each cell in fractions of a period (Table 1)
-  patterns: tuple[tuple[str, tuple[float, ...]], ...] = (
-    ('pronk', (0.0, 0.0, 0.0, 0.0)),
-    ('pace', (0.0, 0.5, 0.0, 0.5)),
-    ('bound', (0.0, 0.0, 0.5, 0.5)),
-    ('trot', (0.0, 0.5, 0.5, 0.0)),
-  )
+  patterns: tuple[tuple[str, tuple[float, ...]], ...] = _stock('patterns')
 
 
 @dataclass(frozen=True)
@@ -506,10 +594,34 @@ def from_dict(raw: Mapping[str, Any] | None) -> Config:
 
 _NAME = re.compile(r'[A-Za-z0-9_.-]{1,64}')
 
+# ---------------------------------------------------------------------------- stock files
+
+
+def configs_dir() -> Path:
+  """The repository's configs/ in a checkout (editable install), else the packaged copy."""
+  here = Path(__file__).resolve().parent
+  repo = here.parent / 'configs'
+  return repo if (repo / 'config.yaml').is_file() else here / 'configs'
+
+
+@functools.cache
+def stock_cell_system(name: str) -> CellSystemConfig:
+  """configs/cell_system/<name>.yaml, the shipped system ``name``: the one statement of its
+  cells, arrows, legs and gait patterns, read by CellSystemConfig's defaults and the gait
+  analysis (analysis/gait.py)."""
+  import yaml
+
+  raw = yaml.safe_load((configs_dir() / 'cell_system' / f'{name}.yaml').read_text())
+  kw = _cell_system_fields({'name': _coerce('cell_system.name', raw['name'], '')}, raw)
+  missing = {f.name for f in fields(CellSystemConfig)} - set(kw)
+  if missing:  # our file, not the user's: its fields would default to this very file
+    raise ValueError(f'configs/cell_system/{name}.yaml lacks {", ".join(sorted(missing))}')
+  return CellSystemConfig(**kw)
+
+
 # ---------------------------------------------------------------------------- validation
 
 
-MAX_PROCESSES = 100_000
 _HOST_PORT = re.compile(r'(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})')
 
 
@@ -525,16 +637,6 @@ def check_coordinator(key: str, value: str):
 def _check(ok: bool, key: str, value: Any, allowed: str):
   if not ok:
     raise ConfigError(f'{key}={short_repr(value)}: {allowed}')
-
-
-def _positive(section, obj, names):
-  for n in names:
-    v = getattr(obj, n)
-    _check(v > 0, f'{section}.{n}', v, 'must be > 0')
-
-
-def _in_range(key, value, lo, hi):
-  _check(lo <= value <= hi, key, value, f'allowed: {lo}..{hi}')
 
 
 def _check_types(cfg: Config):
@@ -568,174 +670,100 @@ def _check_types(cfg: Config):
         )
 
 
-def validate(cfg: Config) -> Config:
-  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise.
+@functools.cache
+def _schema(cls) -> tuple[tuple[str, tuple | None, Range | None, bool, str], ...]:
+  """(name, Literal choices or None, Range or None, integer, note) of each field of ``cls``."""
+  hints = get_type_hints(cls)
+  return tuple(
+    (
+      f.name,
+      get_args(hints[f.name]) if get_origin(hints[f.name]) is Literal else None,
+      f.metadata.get('range'),
+      hints[f.name] is int,
+      f.metadata.get('note', ''),
+    )
+    for f in fields(cls)
+  )
 
-  The cell system's structure and its fit to the robot are checked by
-  ``symmetry.from_config`` (it needs the robot's leg names), which ``make_experiment``
-  calls before anything is compiled.
-  """
-  _check_types(cfg)
-  r, t, s, c, e, u = cfg.robot, cfg.terrain, cfg.sim, cfg.controller, cfg.evolution, cfg.run
-  _check(
-    r.legs >= 4 and r.legs % 2 == 0 and r.legs <= 12,
-    'robot.legs',
-    r.legs,
-    'allowed: an even number from 4 to 12 (rows of two legs)',
-  )
-  _check(r.hip in ('hinge', 'universal'), 'robot.hip', r.hip, "allowed: 'hinge', 'universal'")
-  _check(r.foot in ('capsule', 'sphere'), 'robot.foot', r.foot, "allowed: 'capsule', 'sphere'")
-  _positive(
-    'robot',
-    r,
-    [
-      'body_length',
-      'body_width',
-      'body_height',
-      'body_mass',
-      'leg_length',
-      'leg_radius',
-      'leg_mass',
-      'servo_kv',
-      'torque_limit',
-      'max_speed',
-      'friction',
-    ],
-  )
-  _check(0 < r.tilt_deg < 90, 'robot.tilt_deg', r.tilt_deg, 'allowed: 0 < tilt_deg < 90')
-  _check(
-    0 < r.pitch_range_deg <= 90, 'robot.pitch_range_deg', r.pitch_range_deg, 'allowed: (0, 90]'
-  )
-  _check(0 < r.roll_range_deg <= 90, 'robot.roll_range_deg', r.roll_range_deg, 'allowed: (0, 90]')
-  for n in ('hand_kp', 'joint_damping', 'armature'):
-    _check(getattr(r, n) >= 0, f'robot.{n}', getattr(r, n), 'must be >= 0')
-  _check(t.kind in ('flat', 'bumps'), 'terrain.kind', t.kind, "allowed: 'flat', 'bumps'")
-  _positive('terrain', t, ['bump_first', 'bump_spacing', 'bump_height', 'bump_width'])
-  _in_range('terrain.bump_count', t.bump_count, 0, 50)
-  _in_range('terrain.contacts_per_leg', t.contacts_per_leg, 1, 16)
-  _check(0 < s.dt <= 0.05, 'sim.dt', s.dt, 'allowed: 0 < dt <= 0.05')
+
+def _check_fields(name: str, section):
+  """Every field's own allowed values, as its annotation and metadata state them."""
+  for key, options, interval, integer, note in _schema(type(section)):
+    value, tail = getattr(section, key), f' {note}' if note else ''
+    if options is not None:
+      _check(value in options, f'{name}.{key}', value, allowed(type(section), key) + tail)
+    if interval is not None:
+      _check(value in interval, f'{name}.{key}', value, interval.describe(integer) + tail)
+
+
+def _check_sim(s: SimConfig):
   _check(s.episode_s >= s.dt, 'sim.episode_s', s.episode_s, f'must be >= sim.dt ({s.dt})')
   _check(s.steps <= 1_000_000, 'sim.episode_s', s.episode_s, 'at most 10^6 steps')
-  _check(s.solver in ('newton', 'cg'), 'sim.solver', s.solver, "allowed: 'newton', 'cg'")
-  _in_range('sim.iterations', s.iterations, 1, 1000)
-  _in_range('sim.ls_iterations', s.ls_iterations, 1, 1000)
   _check(
-    s.linesearch in ('exact', 'mjx'), 'sim.linesearch', s.linesearch, "allowed: 'exact', 'mjx'"
-  )
-  _check(
-    s.linsolve in LINSOLVES,
-    'sim.linsolve',
-    s.linsolve,
-    'allowed: ' + ', '.join(map(repr, LINSOLVES)),
-  )
-  _check(
-    s.broadphase in ('walls', 'mjx'), 'sim.broadphase', s.broadphase, "allowed: 'walls', 'mjx'"
-  )
-  _check(
-    s.integrator in ('euler', 'implicitfast'),
-    'sim.integrator',
-    s.integrator,
-    "allowed: 'euler', 'implicitfast'",
-  )
-  _check(
-    s.cone in ('pyramidal', 'elliptic'), 'sim.cone', s.cone, "allowed: 'pyramidal', 'elliptic'"
-  )
-  _check(
-    s.fitness in fitness.FITNESSES,
+    s.fitness in fitness.FITNESSES,  # a registry users extend (fitness.register): no Literal
     'sim.fitness',
     s.fitness,
     'allowed: ' + ', '.join(map(repr, fitness.FITNESSES)),
   )
   if s.backend == 'mjx' and s.linesearch == 'exact':  # its cost is piecewise quadratic only so
-    _check(
-      s.solver == 'newton',
-      'sim.solver',
-      s.solver,
-      "sim.linesearch=exact needs 'newton' (or set sim.linesearch=mjx)",
-    )
-    _check(
-      s.cone == 'pyramidal',
-      'sim.cone',
-      s.cone,
-      "sim.linesearch=exact needs 'pyramidal' (or set sim.linesearch=mjx)",
-    )
-  _check(s.backend in ('mjx', 'mujoco'), 'sim.backend', s.backend, "allowed: 'mjx', 'mujoco'")
-  _in_range('sim.unroll', s.unroll, 1, 1000)
-  _check(0 <= s.threads <= 4096, 'sim.threads', s.threads, 'allowed: 0..4096 (0: all cores)')
-  _positive('sim', s, ['diverge_speed', 'diverge_height'])
-  _check(
-    c.kind in ('modular', 'nonmodular', 'hand', 'pair'),
-    'controller.kind',
-    c.kind,
-    "allowed: 'modular', 'nonmodular', 'hand', 'pair'",
-  )
+    for key, value, needs in (('solver', s.solver, 'newton'), ('cone', s.cone, 'pyramidal')):
+      _check(
+        value == needs,
+        f'sim.{key}',
+        value,
+        f"sim.linesearch=exact needs '{needs}' (or set sim.linesearch=mjx)",
+      )
+
+
+def _check_controller(cfg: Config):
+  c, s, u = cfg.controller, cfg.sim, cfg.run
   _check(
     not c.paired or c.kind in PAIR,
     'controller.paired',
     c.paired,
     f'marks a run ({", ".join(PAIR)}) of a batch of several; it is not set by hand',
   )
-  if c.kind == 'pair':  # batch.expand: both controllers as one batch (train.make_step)
-    _check(
-      s.backend == 'mjx',
-      'sim.backend',
-      s.backend,
-      "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
-      'the two controllers one after the other on CPU MuJoCo)',
-    )
-    _check(
-      u.devices == 'one',
-      'run.devices',
-      u.devices,
-      "controller=pair runs on one device: needs 'one'",
-    )
-    _check(
-      u.eval_chunks in (0, 1) or u.eval_chunks % 2 == 0,
-      'run.eval_chunks',
-      u.eval_chunks,
-      'controller=pair cuts each of its two runs into half of the chunks: needs 0, 1 or '
-      'an even number',
-    )
-  _in_range('controller.hidden_per_output', c.hidden_per_output, 1, 64)
-  _check(
-    c.input_scale in ('range', 'raw'),
-    'controller.input_scale',
-    c.input_scale,
-    "allowed: 'range', 'raw'",
-  )
-  _check(c.hand_period > 0, 'controller.hand_period', c.hand_period, 'must be > 0')
   _check(
     bool(c.hand_pattern),
     'controller.hand_pattern',
     c.hand_pattern,
     'expected the name of a pattern of the cell system',
   )
-  _check(2 <= e.population <= 1_000_000, 'evolution.population', e.population, 'allowed: 2..10^6')
+  if c.kind != 'pair':
+    return
+  # batch.expand: both controllers as one batch (train.make_step)
   _check(
-    1 <= e.generations <= 10_000_000, 'evolution.generations', e.generations, 'allowed: 1..10^7'
+    s.backend == 'mjx',
+    'sim.backend',
+    s.backend,
+    "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
+    'the two controllers one after the other on CPU MuJoCo)',
   )
+  _check(
+    u.devices == 'one', 'run.devices', u.devices, "controller=pair runs on one device: needs 'one'"
+  )
+  _check(
+    u.eval_chunks in (0, 1) or u.eval_chunks % 2 == 0,
+    'run.eval_chunks',
+    u.eval_chunks,
+    'controller=pair cuts each of its two runs into half of the chunks: needs 0, 1 or '
+    'an even number',
+  )
+
+
+def _check_evolution(e: EvolutionConfig):
   _check(
     1 <= e.tournament <= e.population,
     'evolution.tournament',
     e.tournament,
     f'allowed: 1..population ({e.population})',
   )
-  _check(e.sigma >= 0, 'evolution.sigma', e.sigma, 'must be >= 0')
-  _check(0 <= e.mutation_prob <= 1, 'evolution.mutation_prob', e.mutation_prob, 'allowed: [0, 1]')
-  _check(e.init_weight >= 0, 'evolution.init_weight', e.init_weight, 'must be >= 0')
   _check(
     0 <= e.elitism < e.population,
     'evolution.elitism',
     e.elitism,
     f'allowed: 0..population-1 ({e.population - 1})',
   )
-  _check(
-    e.strategy in STRATEGIES,
-    'evolution.strategy',
-    e.strategy,
-    f'allowed: {", ".join(map(repr, STRATEGIES))} (evolution=NAME: one with its settings)',
-  )
-  _check(e.lr > 0, 'evolution.lr', e.lr, 'must be > 0')
   _check(
     e.strategy == 'paper' or e.sigma > 0,
     'evolution.sigma',
@@ -748,34 +776,23 @@ def validate(cfg: Config) -> Config:
     e.population,
     f'evolution.strategy={e.strategy} draws antithetic pairs: must be even',
   )
-  _in_range('run.generations_per_call', u.generations_per_call, 1, 100_000)
-  _in_range('run.log_every', u.log_every, 1, 10_000_000)
-  _in_range('run.checkpoint_every', u.checkpoint_every, 1, 10_000_000)
-  _in_range('run.keep_checkpoints', u.keep_checkpoints, 1, 1000)
-  _check(u.devices in ('one', 'all'), 'run.devices', u.devices, "allowed: 'one', 'all'")
-  _check(u.shard in ('seeds', 'population'), 'run.shard', u.shard, "allowed: 'seeds', 'population'")
-  _in_range('run.eval_chunks', u.eval_chunks, 0, 1_000_000)
-  robots = len(u.seeds) * e.population
+
+
+def _check_run(u: RunConfig, population: int):
+  robots = len(u.seeds) * population
   _check(
     u.eval_chunks == 0 or robots % u.eval_chunks == 0,
     'run.eval_chunks',
     u.eval_chunks,
-    f'must divide the {len(u.seeds)} × {e.population} = {robots} robots of a generation',
+    f'must divide the {len(u.seeds)} × {population} = {robots} robots of a generation',
   )
   _check(
-    u.shard != 'population' or u.eval_chunks == 0 or e.population % u.eval_chunks == 0,
+    u.shard != 'population' or u.eval_chunks == 0 or population % u.eval_chunks == 0,
     'run.eval_chunks',
     u.eval_chunks,
-    f'with run.shard=population must divide evolution.population ({e.population})',
-  )
-  _check(
-    u.distributed in ('auto', 'on', 'off'),
-    'run.distributed',
-    u.distributed,
-    "allowed: 'auto', 'on', 'off'",
+    f'with run.shard=population must divide evolution.population ({population})',
   )
   check_coordinator('run.coordinator', u.coordinator)
-  _in_range('run.num_processes', u.num_processes, 0, MAX_PROCESSES)
   top = u.num_processes - 1 if u.num_processes else MAX_PROCESSES - 1
   _check(
     -1 <= u.process_id <= top,
@@ -785,7 +802,11 @@ def validate(cfg: Config) -> Config:
     + (f' (run.num_processes={u.num_processes})' if u.num_processes else ''),
   )
   _seeds(list(u.seeds))
-  cs = cfg.cell_system
+
+
+def _check_cell_system(cs: CellSystemConfig):
+  """The shapes of its fields; its structure and its fit to the robot are
+  symmetry.from_config's."""
   _check(bool(cs.name), 'cell_system.name', cs.name, 'expected a name')
   _str_tuple('cell_system.cells', cs.cells)
   _str_tuple('cell_system.legs', cs.legs)
@@ -793,4 +814,26 @@ def validate(cfg: Config) -> Config:
     _str_tuple(f'cell_system.arrows.{k}', v)
   for k, v in _pairs('cell_system.patterns', cs.patterns, 'pattern → phases'):
     _phases(f'cell_system.patterns.{k}', v)
+
+
+def validate(cfg: Config) -> Config:
+  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise.
+
+  First every field's type and its own allowed values (the schema), then the rules between
+  keys, section by section. The cell system's structure and its fit to the robot are
+  checked by ``symmetry.from_config`` (it needs the robot's leg names), which
+  ``make_experiment`` calls before anything is compiled.
+  """
+  _check_types(cfg)
+  for name in _SECTIONS:
+    _check_fields(name, getattr(cfg, name))
+  _check_sim(cfg.sim)
+  _check_controller(cfg)
+  _check_evolution(cfg.evolution)
+  _check_run(cfg.run, cfg.evolution.population)
+  _check_cell_system(cfg.cell_system)
   return cfg
+
+
+STRATEGIES = choices(EvolutionConfig, 'strategy')
+LINSOLVES = choices(SimConfig, 'linsolve')

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjxevo import networks, symmetry
-from mjxevo.config import Config, ConfigError
+from mjxevo.config import Config, ConfigError, ControllerConfig, choices
 from mjxevo.robots.table import RobotSpec
 
 # §4.5 hand-designed gait of the universal hip, as fractions of the joint ranges: the pitch
@@ -135,4 +135,5 @@ def make_controller(cfg: Config, spec: RobotSpec) -> Controller:
       'batch (mjxevo train); evaluate or benchmark one of them: '
       'controller=modular or controller=nonmodular'
     )
-  raise ConfigError(f'controller.kind={cfg.controller.kind!r}: allowed: modular, nonmodular, hand')
+  kinds = ', '.join(repr(k) for k in choices(ControllerConfig, 'kind') if k != 'pair')
+  raise ConfigError(f'controller.kind={cfg.controller.kind!r}: allowed: {kinds}')

@@ -29,7 +29,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
-from mjxevo.config import MAX_PROCESSES, ConfigError, RunConfig, check_coordinator
+from mjxevo.config import MAX_PROCESSES, ConfigError, RunConfig, allowed, check_coordinator
 
 AXIS = 'devices'
 
@@ -223,7 +223,7 @@ def state_sharding(mesh: Mesh, state, axis: str = 'seeds'):
       return NamedSharding(mesh, P(None, AXIS) if x.ndim >= 2 and x.shape[1] == pop else P())
 
     return jax.tree.map(spec, state)
-  raise ConfigError(f"run.shard={axis!r}: allowed 'seeds', 'population'")
+  raise ConfigError(f'run.shard={axis!r}: ' + allowed(RunConfig, 'shard'))
 
 
 def place(state, mesh: Mesh, axis: str = 'seeds'):

@@ -12,7 +12,8 @@ period, with the convention of the hand-designed controller and the gait analysi
 follows ``x_i(t) = X(t + φ_i·T)``, so a larger phase is ahead in time.
 
 Everything here is plain numpy at trace time: permutations are static data baked into
-the compiled network, never traced values.
+the compiled network, never traced values. The module knows nothing of the application's
+config: :func:`from_config` reads any object shaped as :class:`SystemSpec`.
 """
 
 from __future__ import annotations
@@ -20,11 +21,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from fractions import Fraction
-from typing import Iterable, Sequence
+from typing import Iterable, Protocol, Sequence
 
 import numpy as np
 
-from mjxevo.config import CellSystemConfig, ConfigError
+from mjxevo.errors import ConfigError
 
 Perm = tuple[int, ...]
 PHASE_TOL = 1e-6  # phases are exact fractions in the table; this only absorbs float input
@@ -363,7 +364,18 @@ def _frac(x: float) -> str:
 # ---------------------------------------------------------------------------- from config
 
 
-def from_config(cfg: CellSystemConfig, robot_legs: tuple[str, ...] | None = None) -> CellSystem:
+class SystemSpec(Protocol):
+  """A system as plain data (config.CellSystemConfig is one): names, then for each arrow type
+  and each pattern a (name, one entry per cell) pair."""
+
+  name: str
+  cells: Sequence[str]
+  arrows: Sequence[tuple[str, Sequence[str]]]
+  legs: Sequence[str]
+  patterns: Sequence[tuple[str, Sequence[float]]]
+
+
+def from_config(cfg: SystemSpec, robot_legs: tuple[str, ...] | None = None) -> CellSystem:
   """Builds and checks a system; a malformed one raises a one-line ConfigError.
 
   Checked: at least two distinct cells; at least one arrow type, no type given twice;

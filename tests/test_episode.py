@@ -3,15 +3,17 @@ divergence rule both simulators apply."""
 
 import ast
 import dataclasses
+import re
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 from conftest import small_config
 
 from mjxevo import config, fitness
-from mjxevo.sim import episode, solver
+from mjxevo.sim import episode, mjx_rollout, solver
 
 SIM = Path(episode.__file__).parent
 
@@ -62,6 +64,21 @@ def test_sim_does_not_import_the_config():
 
 def test_linsolve_methods_are_the_configs_less_auto():
   assert config.LINSOLVES == ('auto',) + solver.METHODS
+
+
+def test_the_rollout_takes_the_configs_solver_choices():
+  """sim/ cannot read the config's Literal fields (above): its dispatch is tied to them here."""
+  for name in config.choices(config.SimConfig, 'linesearch'):
+    assert mjx_rollout.solvers(name, 'elimination')[0] is not None
+  assert mjx_rollout.collider(None, 'mjx') is None
+  for call, key in (
+    (lambda: mjx_rollout.solvers('x'), 'linesearch'),
+    (lambda: mjx_rollout.collider(None, 'x'), 'broadphase'),
+  ):
+    with pytest.raises(ValueError) as e:
+      call()
+    named = re.findall(r"'([a-z]+)'", str(e.value).split(':', 1)[1])
+    assert sorted(named) == sorted(config.choices(config.SimConfig, key)), str(e.value)
 
 
 # A batch of five states, nq = 4 (x, y, z, a joint), nv = 3: healthy, NaN, too fast, too high,
