@@ -1,6 +1,9 @@
 # mjxevo's root config. Override on the command line, e.g.
 #   mjxevo train experiment=flat controller=nonmodular seeds=[0,1,2] generations=100
 defaults:
+  # every section's dataclass defaults (mjxevo/config.py; registered by cli.configs_dir):
+  # the files of the groups below hold only what differs from them
+  - section_defaults
   - _self_
   - robot: quadruped
   - terrain: flat
@@ -19,23 +22,6 @@ population: null
 # Continue the run in hydra.run.dir from its newest checkpoint (or: mjxevo resume RUN_DIR).
 # A changed setting that would change results is refused; generations may grow.
 resume: false
-
-run:
-  seeds: [0]
-  generations_per_call: 1
-  progress: true
-  tensorboard: false
-  log_every: 1          # without the progress bar: a log line every this many generations
-  checkpoint_every: 10  # generations; taken at the first call boundary past each multiple
-  keep_checkpoints: 3
-  devices: one          # all: shard the runs over every local (and, distributed, remote) device
-  shard: seeds          # seeds: whole populations per device; population: robots split
-  eval_chunks: 0        # evaluate in this many chunks, in turn per device (0: one per device)
-  # Several processes (hosts) as one run (README, Scaling out); none of these change results.
-  distributed: auto     # auto: with a coordinator or under a multi-task srun step; on; off
-  coordinator: ''       # host:port of process 0 ('': MJXEVO_COORDINATOR)
-  num_processes: 0      # 0: MJXEVO_NUM_PROCESSES or the cluster's task count
-  process_id: -1        # -1: MJXEVO_PROCESS_ID or the cluster's task rank
 
 hydra:
   run:

@@ -21,6 +21,7 @@ user's mistake ends with one line on stderr and exit status 2, never a traceback
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import sys
@@ -33,12 +34,29 @@ USAGE = __doc__.split('\n\n')[1]
 
 
 def configs_dir() -> str:
-  """The repository's configs/ in a checkout (editable install), else the packaged copy."""
-  here = Path(__file__).resolve().parent
-  repo = here.parent / 'configs'
-  if (repo / 'config.yaml').is_file():
-    return str(repo)
-  return str(here / 'configs')
+  """configs/ for Hydra: the repository's in a checkout, else the packaged copy
+  (config.configs_dir), with ``section_defaults`` registered in Hydra's ConfigStore first."""
+  from mjxevo import config
+
+  _register_section_defaults()
+  return str(config.configs_dir())
+
+
+@functools.cache
+def _register_section_defaults():
+  """The dataclass defaults of every section but the cell system (whose files each state a
+  whole system) as the config ``section_defaults``, which configs/config.yaml's defaults list
+  starts from: the YAML files then hold only what differs from the defaults, and every key
+  is there for an override (``sim.dt=0.005``) to replace."""
+  from hydra.core.config_store import ConfigStore
+
+  from mjxevo import config
+
+  defaults = config.Config().to_dict()
+  ConfigStore.instance().store(
+    name='section_defaults',
+    node={k: v for k, v in defaults.items() if k not in ('experiment', 'cell_system')},
+  )
 
 
 def to_config(cfg_node):

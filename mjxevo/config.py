@@ -159,7 +159,8 @@ class SimConfig:
   episode_s: float = setting(60.0, POSITIVE)  # and at least dt, at most 10^6 steps
   solver: Literal['newton', 'cg'] = 'newton'
   iterations: int = setting(4, Range(ge=1, le=1000))
-  # benchmarks/NOTES.md §2b: 8 ran 4 trips that changed nothing
+  # linesearch=mjx only: a cap, the search stops at its tolerance first; benchmarks/NOTES.md
+  # §2b: 8 ran 4 trips that changed nothing
   ls_iterations: int = setting(4, Range(ge=1, le=1000))
   # benchmarks/NOTES.md §2c: 'exact' (sim/solver.py) steps 3× as fast on the GPU as 'mjx'
   # (MJX's own zoom search, ls_iterations trips); linsolve applies to 'exact' only.

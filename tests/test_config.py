@@ -2,10 +2,14 @@
 rules of a safe resume (which keys may change)."""
 
 import dataclasses
+import hashlib
+import json
 import math
 import sys
+from pathlib import Path
 
 import pytest
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -15,6 +19,9 @@ from mjxevo.config import ConfigError
 DEFAULT = config.Config()
 LEAVES = {k: v for k, v in config.flatten(DEFAULT).items() if k != 'experiment'}
 POP = DEFAULT.evolution.population
+EXPERIMENTS = ('bumps', 'flat', 'hexapod', 'universal')
+CONTROLLERS = ('hand', 'modular', 'nonmodular', 'pair')
+STRATEGY_FILES = ('cma_es', 'openes', 'paper', 'pgpe', 'snes')
 
 # ---------------------------------------------------------------------------- bad values
 # Written from the documented ranges, not from validate()'s code, so the two check each other.
@@ -296,11 +303,67 @@ def test_valid_values_pass(population, generations, per_call, resume):
 
 
 def test_config_yaml_composes_to_the_dataclass_defaults():
-  """configs/ (Hydra) and the frozen defaults agree, including the new run settings."""
-  composed = cli.compose([])
-  assert composed.run == config.RunConfig()
-  assert composed.evolution == config.EvolutionConfig()
+  """configs/ (Hydra) and the frozen defaults agree field for field."""
+  assert cli.compose([]) == DEFAULT
   assert cli.compose(['resume=true']).run.resume is True
+
+
+# The results hashes of these compositions, recorded when every YAML file restated every
+# default (before the schema, issue 20): the files now hold only what differs, and compose
+# to the same configs.
+COMPOSED = [
+  *(
+    f'experiment={e} preset=paper controller={c} evolution=paper'
+    for e in EXPERIMENTS
+    for c in CONTROLLERS
+  ),
+  *(
+    f'experiment=flat preset={p} controller=modular evolution={v}'
+    for p in ('paper', 'quick')
+    for v in STRATEGY_FILES
+  ),
+]
+COMPOSED_DIGEST = 'b537d0ce9438bcde'
+
+
+def test_every_shipped_combination_composes_to_the_configs_recorded_before_the_schema():
+  from hydra import compose, initialize_config_dir
+
+  hashes = {}
+  with initialize_config_dir(config_dir=cli.configs_dir(), version_base=None):
+    for combo in dict.fromkeys(COMPOSED):
+      hashes[combo] = cli.to_config(compose('config', overrides=combo.split())).results_hash()
+  digest = hashlib.sha256(json.dumps(hashes, sort_keys=True).encode()).hexdigest()[:16]
+  assert digest == COMPOSED_DIGEST, hashes
+
+
+def test_shipped_files_hold_only_what_differs_from_the_defaults():
+  """A key at its default in a group file restates the schema; only the cell systems' files
+  are whole systems (the quadruped's is CellSystemConfig's default)."""
+  defaults = {
+    k: v for k, v in DEFAULT.to_dict().items() if isinstance(v, dict) and k != 'cell_system'
+  }
+  root = Path(cli.configs_dir())
+  for path in sorted(root.glob('*/*.yaml')):
+    doc = yaml.safe_load(path.read_text()) or {}
+    if path.parent.name in defaults:
+      sections = {path.parent.name: doc}
+    elif path.parent.name in ('experiment', 'preset'):
+      sections = {k: v for k, v in doc.items() if k in defaults}
+    else:
+      continue
+    for section, values in sections.items():
+      same = sorted(k for k, v in values.items() if config._plain(v) == defaults[section][k])
+      assert not same, (path.relative_to(root), section, same)
+
+
+def test_the_gait_analysis_names_the_cell_systems_patterns():
+  """configs/cell_system/ is the one statement of the shipped gait patterns."""
+  from mjxevo.analysis import gait
+
+  assert gait.QUADRUPED_PATTERNS == dict(config.stock_cell_system('quadruped').patterns)
+  assert gait.HEXAPOD_PATTERNS == dict(config.stock_cell_system('hexapod').patterns)
+  assert config.CellSystemConfig() == config.stock_cell_system('quadruped')
 
 
 def test_cli_bad_override_is_one_line_exit_2(capsys, monkeypatch, tmp_path):

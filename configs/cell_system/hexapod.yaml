@@ -24,7 +24,13 @@ legs: [LF, RF, LM, RM, LR, RR]
 # four waves and pace (symmetry.phase_table): the longitudinal waves, same-row legs in phase
 # or half a period apart, that the paper's modular controllers evolve (§4.4). The tripod
 # (hand-designed, §4.4) and the bound are not among them: with three cyclic rows, adjacent
-# rows half a period apart would need 3·(T/2) ≡ 0.
+# rows half a period apart would need 3·(T/2) ≡ 0. 'wave': rows a third of a period apart,
+# front 0, middle 1/3, rear 2/3, so in time the rear row moves first, then middle, then front
+# (a rear-to-front wave, as in insects); '-reverse' runs front to rear, '-antiphase' puts
+# same-row legs half a period apart. 'pace' and 'bound' are the quadruped gaits with three
+# rows: sides half a period apart, or adjacent rows half a period apart.
+# These are the only statement of the patterns: the gait analysis (mjxevo/analysis/gait.py)
+# reads them from here (config.stock_cell_system).
 patterns:
   pronk: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   pace: [0.0, 0.5, 0.0, 0.5, 0.0, 0.5]

@@ -15,9 +15,11 @@ legs: [LF, RF, LR, RR]
 # 'walk' is no pattern of this system (legs a quarter period apart need a symmetry of order
 # 4): the four-beat walk, legs LR, RF, RR, LF in turn, kept to show that the bumps of §4.3
 # can be crossed by an open-loop gait (experiment/bumps.yaml).
+# These are the only statement of the patterns: CellSystemConfig's defaults and the gait
+# analysis (mjxevo/analysis/gait.py) read them from here (config.stock_cell_system).
 patterns:
-  pronk: [0.0, 0.0, 0.0, 0.0]
-  pace: [0.0, 0.5, 0.0, 0.5]
-  bound: [0.0, 0.0, 0.5, 0.5]
-  trot: [0.0, 0.5, 0.5, 0.0]
+  pronk: [0.0, 0.0, 0.0, 0.0]  # θ_ρ = 0,   θ_τ = 0
+  pace: [0.0, 0.5, 0.0, 0.5]   # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
+  bound: [0.0, 0.0, 0.5, 0.5]  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
+  trot: [0.0, 0.5, 0.5, 0.0]   # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
   walk: [0.0, 0.5, 0.75, 0.25]

@@ -1,5 +1,2 @@
 # §3.4: one evolved module, replicated over the cells with permuted inputs (eq. 1).
-kind: modular
-hidden_per_output: 2
-hand_period: 1.5
-hand_pattern: trot
+# Every setting at its default (mjxevo/config.py).

@@ -2,6 +2,3 @@
 # job: both populations are evaluated in one batch, each evolves on its own. The run folder
 # holds one ordinary run folder per controller: RUN_DIR/modular and RUN_DIR/nonmodular.
 kind: pair
-hidden_per_output: 2
-hand_period: 1.5
-hand_pattern: trot

@@ -2,8 +2,3 @@
 # Gaussian perturbations (std sigma, fixed) of one mean, centred ranks, Adam on the mean.
 # The GA's budget (§4.1: 200 × 500) and initialisation (the first mean: weights in ±2).
 strategy: openes
-population: 200
-generations: 500
-sigma: 0.2
-lr: 0.01
-init_weight: 2.0

@@ -2,8 +2,3 @@
 # perturbations, per-parameter std adapted, ClipUp on the mean (lr, max speed 2·lr).
 # sigma: the initial std. The GA's budget (§4.1: 200 × 500) and initialisation.
 strategy: pgpe
-population: 200
-generations: 500
-sigma: 0.2
-lr: 0.01
-init_weight: 2.0

@@ -3,7 +3,3 @@
 # adapted by natural gradients of rank weights. sigma: the initial std.
 # The GA's budget (§4.1: 200 × 500) and initialisation (the first mean: weights in ±2).
 strategy: snes
-population: 200
-generations: 500
-sigma: 0.2
-init_weight: 2.0

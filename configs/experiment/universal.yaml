@@ -14,6 +14,5 @@ defaults:
 # joint angles and leaves their units open; benchmarks/NOTES.md §5 says why.
 experiment: universal
 controller:
-  hand_pattern: trot
   hand_period: 1.0
   input_scale: range

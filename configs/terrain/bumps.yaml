@@ -19,11 +19,4 @@
 #   generations, walls 2 m apart) crossed three 0.05 m walls in 30 s, sideways.
 # So 0.05 m: 25 % above the trot's crossing threshold, well below the walk's.
 kind: bumps
-bump_first: 10.0
-bump_spacing: 5.0
-bump_count: 5
 bump_height: 0.05
-bump_width: 0.2
-# MJX keeps contacts_per_leg × legs + 8 contacts, the deepest: 16 for the quadruped, which
-# never had more than 7 within margin at once (benchmarks/NOTES.md §2e); 32 before (6).
-contacts_per_leg: 2

@@ -3,7 +3,8 @@
 The paper reads gaits by eye from plots of leg angles over time (§3.2 Fig. 4, §4.3 Fig. 8).
 Here a gait is what §2.2 derives from the coupled cell system: one period T shared by all legs
 plus fixed phase shifts between them; a named gait is a row of per-leg phase shifts (§1 Fig. 1,
-§2.2 Table 1; §4.4 for six legs). Pure numpy, imports nothing else from mjxevo.
+§2.2 Table 1; §4.4 for six legs), read from the cell systems' files (configs/cell_system/,
+config.stock_cell_system). Pure numpy otherwise.
 
 Phase convention (§2.2, "x_3(t) = x_1(t + T/2)"): leg j has phase θ_j, a fraction of a period in
 [0, 1), when x_j(t) = x_ref(t + θ_j T), ref being the first leg that oscillates. It is measured
@@ -26,37 +27,24 @@ from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from mjxevo import config
+
 QUADRUPED_LEGS = ('LF', 'RF', 'LR', 'RR')
 HEXAPOD_LEGS = ('LF', 'RF', 'LM', 'RM', 'LR', 'RR')
 IRREGULAR = 'irregular'
 
-# §2.2, Table 1 (ρ swaps left and right legs, τ swaps front and rear pairs) and §1, Fig. 1.
-QUADRUPED_PATTERNS = {
-  'pronk': (0.0, 0.0, 0.0, 0.0),  # θ_ρ = 0,   θ_τ = 0
-  'pace': (0.0, 0.5, 0.0, 0.5),  # θ_ρ = T/2, θ_τ = 0: left legs together, right legs together
-  'bound': (0.0, 0.0, 0.5, 0.5),  # θ_ρ = 0,   θ_τ = T/2: front pair, then rear pair
-  'trot': (0.0, 0.5, 0.5, 0.0),  # θ_ρ = T/2, θ_τ = T/2: diagonals LF+RR, RF+LR
-  # Not in Table 1 (legs a quarter period apart need a symmetry of order 4): the four-beat
-  # walk, legs LR, RF, RR, LF in turn with three feet always down, which crosses the bumps
-  # of §4.3 (configs/terrain/bumps.yaml). Same phases as configs/cell_system/quadruped.yaml.
-  'walk': (0.0, 0.5, 0.75, 0.25),
-}
-# §4.4: symmetries of the hexapod are left-right swap and cycling the three rows (LF RF / LM RM /
-# LR RR). 'tripod' is the hand-designed gait; 'wave' is the longitudinal wave of evolved modular
-# controllers: rows a third of a period apart, front 0, middle 1/3, rear 2/3, so in time the rear
-# row moves first, then middle, then front (a rear-to-front wave, as in insects); '-reverse' runs
-# front to rear, '-antiphase' puts same-row legs half a period apart. 'pace' and 'bound' are the
-# quadruped gaits with three rows: sides half a period apart, or adjacent rows half a period apart.
-HEXAPOD_PATTERNS = {
-  'pronk': (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
-  'pace': (0.0, 0.5, 0.0, 0.5, 0.0, 0.5),
-  'bound': (0.0, 0.0, 0.5, 0.5, 0.0, 0.0),
-  'tripod': (0.0, 0.5, 0.5, 0.0, 0.0, 0.5),
-  'wave': (0.0, 0.0, 1 / 3, 1 / 3, 2 / 3, 2 / 3),
-  'wave-antiphase': (0.0, 0.5, 1 / 3, 5 / 6, 2 / 3, 1 / 6),
-  'wave-reverse': (0.0, 0.0, 2 / 3, 2 / 3, 1 / 3, 1 / 3),
-  'wave-antiphase-reverse': (0.0, 0.5, 2 / 3, 1 / 6, 1 / 3, 5 / 6),
-}
+
+def _leg_patterns(system: str, legs: Sequence[str]) -> dict[str, tuple[float, ...]]:
+  """The named patterns of the shipped cell system ``system`` (configs/cell_system/, their
+  only statement: §2.2 Table 1 and §1 Fig. 1 for the quadruped, §4.4 for the hexapod), as
+  phases of ``legs`` in order (each leg's is the phase of the cell that controls it)."""
+  cs = config.stock_cell_system(system)
+  cell = [cs.legs.index(leg) for leg in legs]
+  return {name: tuple(phases[c] for c in cell) for name, phases in cs.patterns}
+
+
+QUADRUPED_PATTERNS = _leg_patterns('quadruped', QUADRUPED_LEGS)
+HEXAPOD_PATTERNS = _leg_patterns('hexapod', HEXAPOD_LEGS)
 
 PHASE_TOL = 0.1  # max circular phase error (fraction of a period) to carry a pattern's name
 MIN_AMPLITUDE = 0.05  # rad peak-to-peak; a leg moving less is locked
