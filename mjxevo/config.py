@@ -154,7 +154,8 @@ class TerrainConfig:
 class SimConfig:
   """Physics and episode settings (§4.1: one minute at 0.01 s)."""
 
-  backend: Literal['mjx', 'mujoco'] = 'mjx'  # JAX (GPU or CPU); CPU MuJoCo (mujoco.batch)
+  # JAX (GPU or CPU); CPU MuJoCo (mujoco.batch); MuJoCo Warp (needs warp-lang: sim/mjx_rollout.py)
+  backend: Literal['mjx', 'mujoco', 'warp'] = 'mjx'
   dt: float = setting(0.01, Range(gt=0, le=0.05))
   episode_s: float = setting(60.0, POSITIVE)  # and at least dt, at most 10^6 steps
   solver: Literal['newton', 'cg'] = 'newton'
@@ -183,6 +184,9 @@ class SimConfig:
   unroll: int = setting(1, Range(ge=1, le=1000))  # lax.scan unroll of the step loop (speed only)
   # backend=mujoco: worker threads (0: all cores)
   threads: int = setting(0, Range(ge=0, le=4096), note='(0: all cores)')
+  # The step's tree sums in a fixed order, so that a GPU repeats it bit for bit; 'auto': on a
+  # GPU, off elsewhere (sim/deterministic.py)
+  deterministic: Literal['auto', 'on', 'off'] = 'auto'
 
   @property
   def steps(self) -> int:
@@ -348,7 +352,11 @@ PAIR = ('modular', 'nonmodular')
 # out of both hashes, so a run of the paper's GA keeps the hashes it had before evosax
 # strategies existed (tests/test_strategies.py pins them); any other value enters them, so a
 # run folder of one strategy never resumes, nor re-evaluates, as another's.
-HASHED_UNLESS_DEFAULT = {'evolution.strategy': 'paper', 'evolution.lr': 0.01}
+HASHED_UNLESS_DEFAULT = {
+  'evolution.strategy': 'paper',
+  'evolution.lr': 0.01,
+  'sim.deterministic': 'auto',
+}
 
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,
 # never the numbers of a generation (see Config.resume_hash).

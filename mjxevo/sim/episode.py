@@ -30,6 +30,10 @@ class EpisodeSpec:
   broadphase: str  # the bumps' collision: 'walls' (sim/walls.py) or 'mjx'
   unroll: int  # lax.scan unroll of the MJX step loop (speed only)
   threads: int  # CPU MuJoCo's worker threads (0: all cores)
+  # The MJX step's tree sums in a fixed order ('on', 'off'; 'auto': on a GPU), so that a GPU
+  # repeats it bit for bit (sim/deterministic.py).
+  deterministic: str = 'auto'
+  impl: str = 'jax'  # the MJX step: 'jax' (MJX's, corrected) or 'warp' (MuJoCo Warp's)
 
   @classmethod
   def from_config(cls, cfg) -> EpisodeSpec:
@@ -47,6 +51,8 @@ class EpisodeSpec:
       broadphase=s.broadphase,
       unroll=s.unroll,
       threads=s.threads,
+      deterministic=s.deterministic,
+      impl='warp' if s.backend == 'warp' else 'jax',
     )
 
   def healthy(self, qpos, qvel):

@@ -48,6 +48,7 @@ from mujoco.mjx._src import support as _mjx_support
 from mjxevo import fitness
 from mjxevo.controllers import Controller
 from mjxevo.robots import table
+from mjxevo.sim import deterministic as _deterministic
 from mjxevo.sim import solver as _solver
 from mjxevo.sim import walls as _walls
 from mjxevo.sim.episode import EpisodeSpec
@@ -84,6 +85,9 @@ class Simulator(NamedTuple):
   controller: Controller
   episode: EpisodeSpec
   step: object  # (model, data) -> data: physics_step or mjx.step
+  # n -> the initial state of a batch of n robots, where it depends on n (MuJoCo Warp's
+  # contacts are allocated for the whole batch); None: data0 serves every batch.
+  batch_data0: object = None
 
 
 def make_simulator(
@@ -97,17 +101,81 @@ def make_simulator(
   the others cannot write, so train.make_experiment passes this process's own; the model
   and initial state are constants of the compiled step, so where they are made does not
   change results (tests/test_distributed.py compares two processes with one).
+
+  ``episode.deterministic`` ('auto': on a GPU) makes the step and the initial state sum
+  the kinematic tree in a fixed order (sim/deterministic.py), so that a GPU repeats them
+  bit for bit. ``episode.impl='warp'``: MuJoCo Warp's step (:func:`make_warp_simulator`).
   """
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
+  fixed = _deterministic.resolve(
+    episode.deterministic, device.platform if device is not None else None
+  )
+  if episode.impl == 'warp':
+    return make_warp_simulator(episode, spec, controller, mj_model, device, fixed)
   model = mjx.put_model(mj_model, device=device)
   solve, _, mass = solvers(episode.linesearch, episode.linsolve)
   collide = collider(mj_model, episode.broadphase)
+  smooth = _deterministic.smooth if fixed else None
   # Jitted: run eagerly, mjx.forward dispatches its ops one by one, far slower than a compile.
-  data0 = jax.jit(functools.partial(forward, solve=solve, collide=collide, mass=mass))(
-    model, mjx.make_data(model, device=device)
-  )
-  step = make_step(mj_model, episode.linesearch, episode.linsolve, episode.broadphase)
+  data0 = jax.jit(
+    functools.partial(forward, solve=solve, collide=collide, mass=mass, smooth=smooth)
+  )(model, mjx.make_data(model, device=device))
+  step = make_step(mj_model, episode.linesearch, episode.linsolve, episode.broadphase, fixed)
   return Simulator(model, data0, spec.qpos_adr, controller, episode, step)
+
+
+WARP_MISSING = (
+  'sim.backend=warp needs the warp-lang package (MuJoCo Warp, vendored in mujoco-mjx), '
+  'which is not importable here: pip install warp-lang on a CUDA machine, or use '
+  'sim.backend=mjx'
+)
+
+
+def make_warp_simulator(
+  episode: EpisodeSpec, spec: table.RobotSpec, controller: Controller, mj_model, device, fixed
+) -> Simulator:
+  """The simulator of ``sim.backend=warp``: MuJoCo Warp's step (``mjx.put_model(m,
+  impl='warp')``, ``mjx.step``) on the same robot, controller and episode.
+
+  MuJoCo Warp is its own engine, nearer the C engine than MJX: mjxevo's corrections of MJX
+  (capsule–plane frames, clamped actuators), its exact line search and its wall broad
+  phase do not apply, so ``episode.linesearch``, ``linsolve`` and ``broadphase`` are not
+  read; the solver settings are the model's (``sim.iterations`` …). ``fixed``: MuJoCo
+  Warp's own determinism (``opt.deterministic``: sorted contacts, canonical constraint
+  rows, order-invariant atomics). Its per-step warning that the solver reached its
+  iteration cap is switched off (the cap is the setting, as for MJX). Its contacts are
+  allocated for the whole batch, so the initial state is made per batch size
+  (``batch_data0``), with room for as many contacts and constraint rows per robot as MJX
+  allots. ConfigError (one line, :data:`WARP_MISSING`) if warp-lang cannot be imported.
+  """
+  from mujoco.mjx import warp as mjxw
+
+  from mjxevo.config import ConfigError
+
+  if not mjxw.WARP_INSTALLED:
+    raise ConfigError(WARP_MISSING)
+  shape = mjx.make_data(mj_model)._impl  # MJX's slots: contacts and constraint rows per robot
+  ncon, njmax = int(shape.contact.geom.shape[0]), max(int(shape.efc_J.shape[0]), 1)
+  types = mjxw.mjwp_types
+  model = mjx.put_model(mj_model, device=device, impl='warp')
+  opt = model.opt._impl
+  model = model.tree_replace(
+    {
+      'opt._impl.warn_overflow': int(opt.warn_overflow) & ~int(types.OverflowType.ITERATIONS),
+      'opt._impl.deterministic': int(
+        types.DeterminismType.ALL if fixed else types.DeterminismType.NONE
+      ),
+    }
+  )
+
+  def batch_data0(n: int) -> mjx.Data:
+    return mjx.make_data(
+      mj_model, device=device, impl='warp', naconmax=max(n * ncon, 1), njmax=njmax
+    )
+
+  return Simulator(
+    model, batch_data0(1), spec.qpos_adr, controller, episode, mjx.step, batch_data0
+  )
 
 
 # As ints: a jax array compared with a pybind enum is a scalar False, not elementwise.
@@ -149,14 +217,22 @@ def collider(mj_model, broadphase: str = 'mjx'):
   raise ValueError(f"sim.broadphase={broadphase!r}: allowed 'walls', 'mjx'")
 
 
-def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto', broadphase: str = 'mjx'):
+def make_step(
+  mj_model,
+  linesearch: str = 'exact',
+  linsolve: str = 'auto',
+  broadphase: str = 'mjx',
+  deterministic: bool = False,
+):
   """The step (m, d) -> d of ``mj_model``: physics_step where it corrects mjx.step
   (capsule–plane contact frames; implicitfast with force-limited actuators) or where
   sim/solver.py or sim/walls.py replace MJX's pieces, else mjx.step itself.
 
   ``linesearch='exact'``: the constraint solve of sim/solver.py (exact line search, the
   Newton loop unrolled) instead of MJX's; the model must allow it (solver.supports).
-  ``broadphase='walls'``: the wall collision of sim/walls.py (:func:`collider`). Raises
+  ``broadphase='walls'``: the wall collision of sim/walls.py (:func:`collider`).
+  ``deterministic``: the tree sums in a fixed order (sim/deterministic.py: no float
+  scatter-add, so a GPU repeats the step bit for bit; always physics_step). Raises
   ValueError (one line) for a model the corrected step does not support (an integrator other
   than implicitfast or Euler, or solver.supports' reasons).
   """
@@ -170,7 +246,7 @@ def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto', broad
     why = _solver.supports(mj_model)
     if why:
       raise ValueError(why)
-  elif not (frames or clamp or collide):
+  elif not (frames or clamp or collide or deterministic):
     return mjx.step
   if integrator not in (_IMPLICITFAST, _EULER):
     raise ValueError(
@@ -178,9 +254,10 @@ def make_step(mj_model, linesearch: str = 'exact', linsolve: str = 'auto', broad
       'supports implicitfast and Euler (sim.integrator)'
     )
   lo, hi = (np.where(limited, mj_model.actuator_forcerange[:, i], np.nan) for i in (0, 1))
+  smooth = _deterministic.smooth if deterministic else None
 
   def step(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    return physics_step(m, d, lo, hi, solve, spd, collide, mass)
+    return physics_step(m, d, lo, hi, solve, spd, collide, mass, smooth)
 
   return step
 
@@ -223,7 +300,12 @@ def plane_capsule_frames(m: mjx.Model, d: mjx.Data) -> mjx.Data:
 
 
 def forward(
-  m: mjx.Model, d: mjx.Data, solve=None, collide=None, mass: str | None = None
+  m: mjx.Model,
+  d: mjx.Data,
+  solve=None,
+  collide=None,
+  mass: str | None = None,
+  smooth=None,
 ) -> mjx.Data:
   """mjx.forward (mjx/_src/forward.py, its fwd_position inlined) with the C engine's
   capsule–plane contact frames set between collision and the constraint rows.
@@ -234,21 +316,24 @@ def forward(
   else the solver.spd_solve method that gives qacc_smooth instead (no qLD is made: only
   MJX's CG solver and Euler with damping read it, and those factor M themselves or are
   not used with sim.linesearch=exact).
+  ``smooth``: MJX's ``smooth`` module (default) or one of the same functions, e.g.
+  sim/deterministic.smooth, whose tree sums run in a fixed order.
   """
-  d = _mjx_smooth.kinematics(m, d)
-  d = _mjx_smooth.com_pos(m, d)
-  d = _mjx_smooth.camlight(m, d)
-  d = _mjx_smooth.tendon(m, d)
-  d = _mjx_smooth.crb(m, d)
-  d = _mjx_smooth.tendon_armature(m, d)
+  sm = smooth or _mjx_smooth
+  d = sm.kinematics(m, d)
+  d = sm.com_pos(m, d)
+  d = sm.camlight(m, d)
+  d = sm.tendon(m, d)
+  d = sm.crb(m, d)
+  d = sm.tendon_armature(m, d)
   if mass is None:
-    d = _mjx_smooth.factor_m(m, d)
+    d = sm.factor_m(m, d)
   d = (collide or _mjx_collision.collision)(m, d)
   d = plane_capsule_frames(m, d)
   d = _mjx_constraint.make_constraint(m, d)
-  d = _mjx_smooth.transmission(m, d)
+  d = sm.transmission(m, d)
   d = _mjx_sensor.sensor_pos(m, d)
-  d = fwd_velocity(m, d)
+  d = fwd_velocity(m, d, sm)
   d = _mjx_sensor.sensor_vel(m, d)
   d = _mjx_forward.fwd_actuation(m, d)
   if mass is None:
@@ -270,7 +355,7 @@ def forward(
   return _mjx_sensor.sensor_acc(m, d)
 
 
-def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+def fwd_velocity(m: mjx.Model, d: mjx.Data, smooth=None) -> mjx.Data:
   """MJX's fwd_velocity (mjx/_src/forward.py), its inputs to the Newton–Euler forces
   materialised first.
 
@@ -279,19 +364,21 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data) -> mjx.Data:
   them for each element of its (robots, bodies, 6) output; with it they are separate
   kernels, faster on a GPU (benchmarks/NOTES.md §2g). The barrier is an identity: the same
   arithmetic (bitwise the same fitness on the CPU; test_fwd_velocity_is_mjx_s).
+  ``smooth``: as in :func:`forward`.
   """
+  sm = smooth or _mjx_smooth
   d = d.tree_replace(
     {
       '_impl.actuator_velocity': d._impl.actuator_moment @ d.qvel,
       '_impl.ten_velocity': d._impl.ten_J @ d.qvel,
     }
   )
-  d = _mjx_smooth.com_vel(m, d)
+  d = sm.com_vel(m, d)
   d = _mjx_passive.passive(m, d)
   cvel, cdof_dot, cinert = jax.lax.optimization_barrier((d.cvel, d.cdof_dot, d._impl.cinert))
   d = d.tree_replace({'cvel': cvel, 'cdof_dot': cdof_dot, '_impl.cinert': cinert})
-  d = _mjx_smooth.rne(m, d)
-  return _mjx_smooth.tendon_bias(m, d)
+  d = sm.rne(m, d)
+  return sm.tendon_bias(m, d)
 
 
 def _dense_m(m: mjx.Model, d: mjx.Data) -> jax.Array:
@@ -307,6 +394,7 @@ def physics_step(
   linsolve: str = 'cholesky',
   collide=None,
   mass: str | None = None,
+  smooth=None,
 ) -> mjx.Data:
   """mjx.step as MuJoCo's C engine steps: :func:`forward` (its contact frames, ``solve``
   its constraint solver), and implicitfast as in mjd_actuator_vel (its matrix solved by
@@ -314,9 +402,9 @@ def physics_step(
 
   A clamped actuator force (at or beyond its forcerange; NaN bounds: not limited) has no
   velocity derivative, so its row of the actuator moment is left out of qDeriv.
-  ``collide``, ``mass``: as in :func:`forward`.
+  ``collide``, ``mass``, ``smooth``: as in :func:`forward`.
   """
-  d = forward(m, d, solve, collide, mass)
+  d = forward(m, d, solve, collide, mass, smooth)
   if int(m.opt.integrator) == _EULER:
     return _mjx_forward.euler(m, d)
   f = d.actuator_force
@@ -405,6 +493,8 @@ def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome
 
 def evaluate(sim: Simulator, genomes: jax.Array, freeze: str = 'state') -> Outcome:
   """(N, G) genomes → Outcome of N robots stepped in lockstep (vmapped :func:`episode`)."""
+  if sim.batch_data0 is not None:
+    sim = sim._replace(data0=sim.batch_data0(genomes.shape[0]))
   return jax.vmap(lambda g: episode(sim, g, freeze))(genomes)
 
 
