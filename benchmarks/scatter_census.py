@@ -86,7 +86,7 @@ def scatters(lowered_text: str) -> list[Scatter]:
   return out
 
 
-def _source_names(lines: dict[str, str], frames: tuple[str, ...], depth: int) -> str:
+def _source_names(frames: tuple[str, ...], depth: int) -> str:
   """The first ``depth`` frames outside jax itself, each with its source line's text."""
   keep = [f for f in frames if not re.match(r'(api|pjit|traceback_util|linear_util)\.py', f)]
   return ' <- '.join(keep[:depth]) or '?'
@@ -98,7 +98,7 @@ def census(found: list[Scatter], depth: int = 3) -> list[tuple[int, Scatter, str
   groups = collections.Counter()
   example = {}
   for s in found:
-    key = (s.combiner, s.dtype, _source_names({}, s.where, depth))
+    key = (s.combiner, s.dtype, _source_names(s.where, depth))
     groups[key] += 1
     example.setdefault(key, s)
   rows = [(n, example[k], k[2]) for k, n in groups.items()]

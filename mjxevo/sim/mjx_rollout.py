@@ -173,9 +173,7 @@ def make_warp_simulator(
       mj_model, device=device, impl='warp', naconmax=max(n * ncon, 1), njmax=njmax
     )
 
-  return Simulator(
-    model, batch_data0(1), spec.qpos_adr, controller, episode, mjx.step, batch_data0
-  )
+  return Simulator(model, batch_data0(1), spec.qpos_adr, controller, episode, mjx.step, batch_data0)
 
 
 # As ints: a jax array compared with a pybind enum is a scalar False, not elementwise.
