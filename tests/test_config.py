@@ -86,7 +86,7 @@ BAD_RANGE = {
   },
   'terrain.bump_count': ints_outside(0, 50),
   'terrain.contacts_per_leg': ints_outside(1, 16),
-  'sim.backend': other_text('mjx', 'mujoco'),
+  'sim.backend': other_text('mjx', 'mujoco', 'warp'),
   'sim.dt': floats_outside(0, 0.05, hi_ok=True),
   'sim.episode_s': st.one_of(nonpositive(), st.floats(10_001, 1e12)),  # > 10^6 steps
   'sim.solver': other_text('newton', 'cg'),
@@ -102,6 +102,7 @@ BAD_RANGE = {
   'sim.diverge_height': nonpositive(),
   'sim.unroll': ints_outside(1, 1000),
   'sim.threads': ints_outside(0, 4096),
+  'sim.deterministic': other_text('auto', 'on', 'off'),
   'controller.kind': other_text('modular', 'nonmodular', 'hand', 'pair'),
   # True is a valid value with the default kind (a pair's half); only other types are bad
   'controller.paired': st.nothing(),

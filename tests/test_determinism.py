@@ -21,9 +21,9 @@ from mjxevo import config, train
 from mjxevo.robots import table
 from mjxevo.sim import deterministic, mjx_rollout
 
-# Config().results_hash() before sim.deterministic existed (main at eac3753): the default
+# Config().results_hash() before sim.deterministic existed (main at fa72c6d): the default
 # 'auto' must keep every recorded run's hashes.
-DEFAULT_RESULTS_HASH = 'ac132498b147f91f'
+DEFAULT_RESULTS_HASH = 'bfa76c03d949a286'
 
 
 def test_segment_sum_is_jax_s():

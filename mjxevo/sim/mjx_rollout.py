@@ -150,7 +150,7 @@ def make_warp_simulator(
   """
   from mujoco.mjx import warp as mjxw
 
-  from mjxevo.config import ConfigError
+  from mjxevo.errors import ConfigError
 
   if not mjxw.WARP_INSTALLED:
     raise ConfigError(WARP_MISSING)
