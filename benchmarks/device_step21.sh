@@ -57,7 +57,9 @@ piece() {  # name timeout sizes [ENV=VALUE ...] -- overrides...
   env ${envs[@]+"${envs[@]}"} timeout "$t" python3 -m benchmarks.step21 --label "$name" \
     --json "$ROWS" --sizes "$sizes" --steps "$STEPS" experiment="$EXP" "$@" 2>&1 | quiet \
     > "$R/$name.log"
-  grep -E '^step21 |Error|error' "$R/$name.log" | tail -6 | tee -a "$R/summary.log"
+  local rc=${PIPESTATUS[0]}
+  (( rc == 124 )) && echo "$name: timed out after $t s (rows measured before are kept)" >> "$R/$name.log"
+  grep -E '^step21 |Error|error|timed out' "$R/$name.log" | tail -6 | tee -a "$R/summary.log"
   pack
 }
 
