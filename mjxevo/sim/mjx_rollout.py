@@ -154,7 +154,8 @@ def make_warp_simulator(
 
   if not mjxw.WARP_INSTALLED:
     raise ConfigError(WARP_MISSING)
-  shape = mjx.make_data(mj_model)._impl  # MJX's slots: contacts and constraint rows per robot
+  # MJX's slots, per robot: contacts and constraint rows.
+  shape = mjx.make_data(mj_model, impl='jax')._impl
   ncon, njmax = int(shape.contact.geom.shape[0]), max(int(shape.efc_J.shape[0]), 1)
   types = mjxw.mjwp_types
   model = mjx.put_model(mj_model, device=device, impl='warp')
