@@ -185,8 +185,9 @@ class SimConfig:
   # backend=mujoco: worker threads (0: all cores)
   threads: int = setting(0, Range(ge=0, le=4096), note='(0: all cores)')
   # The step's tree sums in a fixed order, so that a GPU repeats it bit for bit; 'auto': on a
-  # GPU, off elsewhere (sim/deterministic.py)
-  deterministic: Literal['auto', 'on', 'off'] = 'auto'
+  # GPU, off elsewhere (sim/deterministic.py). Off by default until its GPU cost is measured
+  # (benchmarks/device_step21.sh, issue 21's ≤ 10 % goal).
+  deterministic: Literal['auto', 'on', 'off'] = 'off'
 
   @property
   def steps(self) -> int:
@@ -355,7 +356,7 @@ PAIR = ('modular', 'nonmodular')
 HASHED_UNLESS_DEFAULT = {
   'evolution.strategy': 'paper',
   'evolution.lr': 0.01,
-  'sim.deterministic': 'auto',
+  'sim.deterministic': 'off',
 }
 
 # Keys a resumed run may change: they alter what is reported, or how long the run goes on,

@@ -2,7 +2,7 @@
 
 The fixed-order tree sums must leave no float scatter-add in the step's program (what a
 GPU runs with atomics), agree with MJX's sums to float32 round-off, and change nothing at
-the CPU default ('auto' is off on a CPU: the results hash and the step are those of runs
+the default ('off', and 'auto' on a CPU: the results hash and the step are those of runs
 made before the option). MuJoCo Warp needs warp-lang and a GPU; here only its one-line
 error is checked.
 """
@@ -22,7 +22,7 @@ from mjxevo.robots import table
 from mjxevo.sim import deterministic, mjx_rollout
 
 # Config().results_hash() before sim.deterministic existed (main at fa72c6d): the default
-# 'auto' must keep every recorded run's hashes.
+# 'off' must keep every recorded run's hashes.
 DEFAULT_RESULTS_HASH = 'bfa76c03d949a286'
 
 
@@ -53,7 +53,7 @@ def test_resolve_by_backend():
 
 def test_config_default_keeps_hashes_and_validates():
   cfg = config.Config()
-  assert cfg.sim.deterministic == 'auto'
+  assert cfg.sim.deterministic == 'off'
   assert cfg.results_hash() == DEFAULT_RESULTS_HASH
   on = config.from_dict({'sim': {'deterministic': 'on'}})
   assert on.results_hash() != DEFAULT_RESULTS_HASH

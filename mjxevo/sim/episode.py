@@ -32,7 +32,7 @@ class EpisodeSpec:
   threads: int  # CPU MuJoCo's worker threads (0: all cores)
   # The MJX step's tree sums in a fixed order ('on', 'off'; 'auto': on a GPU), so that a GPU
   # repeats it bit for bit (sim/deterministic.py).
-  deterministic: str = 'auto'
+  deterministic: str = 'off'
   impl: str = 'jax'  # the MJX step: 'jax' (MJX's, corrected) or 'warp' (MuJoCo Warp's)
 
   @classmethod
