@@ -4,7 +4,8 @@
         state.npz    every leaf of the stacked run state (EvoState: PRNG keys, populations,
                      generation counters, champions, their fitness and lanes, the
                      strategy's state), by its pytree path
-        meta.json    format, generation, the run's config.json document (config, hashes),
+        meta.json    format, which state of the strategy it holds (STRATEGY_STATE),
+                     generation, the run's config.json document (config, hashes),
                      how far metrics.jsonl had been written (lines, bytes, sha256), and
                      shape, dtype and digest of every array
         COMMITTED    written last: the sha256 of meta.json
@@ -100,6 +101,7 @@ def save(
     }
   meta = {
     'checkpoint_format': FORMAT,
+    'strategy_state': STRATEGY_STATE,
     'generation': int(generation),
     'run': config_doc,
     'metrics': metrics,
@@ -263,6 +265,31 @@ ADDED = ('champion_lane',)
 UNREAD = ('strategy.population', 'strategy.fitness', 'strategy.told')
 
 
+# What train.EvoState.strategy holds, recorded in meta.json: 'asked', the state that the
+# strategy's ask returned with the population (strategies/base.py). A checkpoint without the
+# key holds 'told': the state after tell, which ask had drawn the population from, its own
+# update of the state dropped and redone by the next tell. The two are one state where ask
+# leaves the state as it is: the paper's GA, evosax's OpenES, SNES and PGPE
+# (tests/test_evosax.py checks), whose old checkpoints resume to the bit. CMA-ES's ask
+# loads C and takes its eigen decomposition, which its tell reads: resumed from a 'told'
+# state, it would go on otherwise than its run did, so such a checkpoint is refused.
+STRATEGY_STATE = 'asked'
+ASK_CHANGES_STATE = ('cma_es',)
+
+
+def _check_strategy_state(ckpt: Checkpoint):
+  held = ckpt.meta.get('strategy_state', 'told')
+  config = ckpt.meta['run'].get('config')
+  evolution = config.get('evolution') if isinstance(config, dict) else None
+  name = evolution.get('strategy', 'paper') if isinstance(evolution, dict) else None
+  if held != STRATEGY_STATE and name in ASK_CHANGES_STATE:
+    raise RunError(
+      f'checkpoint {ckpt.path}: its {name} state is the one after tell, as an older mjxevo '
+      f'saved it; this one resumes {name} from the state after ask, so the run would not go '
+      'on as it would have: resume it with that mjxevo, or train it afresh'
+    )
+
+
 def predates(ckpt: Checkpoint) -> list[str]:
   """The leaves of ``ADDED`` that the checkpoint was written without."""
   return [n for n in ADDED if n not in ckpt.meta['arrays']]
@@ -273,8 +300,10 @@ def restore(ckpt: Checkpoint, template):
 
   ``template`` is a freshly initialised state of the current config (train.init_states):
   a leaf missing (but one of ``ADDED`` or ``UNREAD``), extra, or of another shape (a genome
-  of the wrong size) raises RunError.
+  of the wrong size) raises RunError, as does a strategy state that this mjxevo would resume
+  otherwise than the run went on (``STRATEGY_STATE``).
   """
+  _check_strategy_state(ckpt)
   path, spec = ckpt.path, ckpt.meta['arrays']
   try:
     with np.load(io.BytesIO(_read(path, 'state.npz')), allow_pickle=False) as z:

@@ -39,9 +39,9 @@ class EvoState(NamedTuple):
 
   The run's bookkeeping (key, generation, champion: strategies/champion.py) around the
   strategy's state. ``population`` is what the strategy last asked for: the genomes the
-  next generation evaluates. ``strategy`` is the strategy's state after its last ``tell``
-  (a fresh run: after ``init``); checkpoints written before it existed restore it from a
-  fresh state (checkpoint.ADDED), which the paper's GA never reads.
+  next generation evaluates. ``strategy`` is the state that ``ask`` returned with them, the
+  one the next generation tells (strategies/base.py); checkpoints written before it existed
+  restore it from a fresh state (checkpoint.UNREAD), which the paper's GA never reads.
   """
 
   key: jax.Array
@@ -117,7 +117,7 @@ def init_state(exp: Experiment, seed: int) -> EvoState:
   s = exp.strategy.init(k_init, exp.cfg.evolution.population)
   # The first ask's key is folded from init's, so the run key is split as before there was a
   # strategy (the paper's GA draws nothing in its first ask: its init is the generation).
-  pop = exp.strategy.ask(jax.random.fold_in(k_init, 1), s)
+  pop, s = exp.strategy.ask(jax.random.fold_in(k_init, 1), s)
   return EvoState(key, pop, jnp.int32(0), *champion_lib.init(pop), s)
 
 
@@ -141,7 +141,7 @@ def make_advance(exp: Experiment):
       diverged,
     )
     told = strategy.tell(state.strategy, state.population, fit, diverged)
-    pop = strategy.ask(k_ask, told)
+    pop, asked = strategy.ask(k_ask, told)
     metrics = GenMetrics(
       fit[jnp.argmax(fit)],
       jnp.mean(fit),
@@ -149,7 +149,7 @@ def make_advance(exp: Experiment):
       jnp.sum(diverged).astype(jnp.int32),
       champ.fitness,
     )
-    return EvoState(key, pop, state.generation + 1, *champ, told), metrics
+    return EvoState(key, pop, state.generation + 1, *champ, asked), metrics
 
   return advance
 

@@ -6,6 +6,7 @@ strategy's code is the same jitted function on either backend.
 """
 
 import dataclasses
+import hashlib
 import json
 import shutil
 import signal
@@ -18,7 +19,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 from conftest import memoise_compiles
-from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint
+from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint, tree
 
 from mjxevo import checkpoint, cli, config, loop, networks, runio, symmetry, train
 from mjxevo.config import CellSystemConfig, ConfigError
@@ -71,7 +72,9 @@ def sphere(genomes):
 @pytest.mark.parametrize('name', NAMES)
 def test_strategy_is_evosax_own_ask_tell_loop_told_minus_fitness(layout, name):
   """Our init/ask/tell gives, state for state, what evosax's ask → tell loop gives when told
-  −fitness; evosax's ask updates its state without its key, and its tell draws nothing."""
+  −fitness (each of its steps once); its tell draws nothing. Only CMA-ES's ask changes the
+  state it is given (checkpoint.ASK_CHANGES_STATE: its checkpoints saved after tell, by an
+  older mjxevo, are refused; the others' resume as they were)."""
   strat = es_lib.evosax_strategy(name, layout, 8, sigma=0.3, lr=0.05)
   es, params = es_lib._algorithm(name, 16, 8, 0.3, 0.05)
   key = jax.random.PRNGKey(5)
@@ -86,12 +89,14 @@ def test_strategy_is_evosax_own_ask_tell_loop_told_minus_fitness(layout, name):
   np.testing.assert_array_equal(mean[types == networks.SLOPE], 1.0)
   for g in range(2):
     k = jax.random.PRNGKey(100 + g)
-    genomes = strat.ask(k, ours)
+    before = ours
+    genomes, ours = strat.ask(k, ours)
     pop, theirs = es.ask(k, theirs, params)
     np.testing.assert_array_equal(genomes, pop)
     assert genomes.shape == (8, 16) and genomes.dtype == jnp.float32
-    _, other = es.ask(jax.random.PRNGKey(7), ours, params)  # ask's state: key-free
-    jax.tree.map(np.testing.assert_array_equal, other, theirs)
+    jax.tree.map(np.testing.assert_array_equal, ours, theirs)
+    same = jax.tree.leaves(jax.tree.map(np.array_equal, before, ours))
+    assert all(same) == (name not in checkpoint.ASK_CHANGES_STATE)
     fit = sphere(genomes)
     ours = strat.tell(ours, genomes, fit, jnp.zeros(8, bool))
     told = [es.tell(jax.random.PRNGKey(j), pop, -fit, theirs, params)[0] for j in (1, 2)]
@@ -110,7 +115,7 @@ def test_strategy_maximises_the_fitness_jitted_in_a_scan(layout, name):
   strat = es_lib.evosax_strategy(name, layout, 16, sigma=0.3, lr=0.05)
 
   def generation(state, key):
-    genomes = strat.ask(key, state)
+    genomes, state = strat.ask(key, state)
     fit = sphere(genomes)
     return strat.tell(state, genomes, fit, jnp.zeros(16, bool)), jnp.max(fit)
 
@@ -133,7 +138,7 @@ def test_a_diverged_robot_is_told_the_worst_value(layout):
   walked, so CMA-ES's mean moves towards the walkers."""
   strat = es_lib.evosax_strategy('cma_es', layout, 8, sigma=0.3)
   state = strat.init(jax.random.PRNGKey(0), 8)
-  genomes = strat.ask(jax.random.PRNGKey(1), state)
+  genomes, state = strat.ask(jax.random.PRNGKey(1), state)
   fit = jnp.array([0.0, 0.0, 0.0, 0.0, 1.0, 2.0, 3.0, 4.0])
   diverged = fit == 0
   told = strat.tell(state, genomes, fit, diverged)
@@ -226,6 +231,39 @@ def test_resume_equals_the_uninterrupted_run(references, tmp_path, name):
   assert summary['resumed_from'] == 2
   assert_same_run(references[name], run_dir)
   assert any(k.startswith('strategy.') for k in state_of(run_dir)[1])
+
+
+def as_saved_after_tell(ckpt_dir):
+  """Rewrites a checkpoint's meta.json as mjxevo saved it before ``ask`` returned the state
+  (strategies/base.py): without ``strategy_state``, so read as the state after tell. Its
+  arrays are what that mjxevo saved where ask leaves the state as it is (checked on the
+  checkpoints of both versions, benchmarks/NOTES.md §7)."""
+  meta = json.loads((ckpt_dir / 'meta.json').read_text())
+  assert meta.pop('strategy_state') == 'asked'
+  data = json.dumps(meta, indent=1).encode()
+  (ckpt_dir / 'meta.json').write_bytes(data)
+  (ckpt_dir / 'COMMITTED').write_bytes(hashlib.sha256(data).hexdigest().encode())
+
+
+@pytest.mark.parametrize('name', ['openes', 'cma_es'])
+def test_a_checkpoint_saved_after_tell_resumes_alike_or_is_refused(references, tmp_path, name):
+  """A checkpoint that holds the strategy's state after tell (an older mjxevo's): OpenES's
+  ask leaves the state as it is, so it resumes to the uninterrupted run; CMA-ES's does
+  not (it loads C and decomposes it), so the resume is refused in one line, the run folder
+  left as it was."""
+  run_dir = tmp_path / 'run'
+  loop.run(compose(name, 'generations=2'), run_dir, **QUIET)
+  as_saved_after_tell(checkpoint.latest(run_dir).path)
+  if name in checkpoint.ASK_CHANGES_STATE:
+    before = tree(run_dir)
+    with pytest.raises(runio.RunError) as e:
+      loop.run(compose(name, 'resume=true'), run_dir, **QUIET)
+    msg = str(e.value)
+    assert '\n' not in msg and f'its {name} state is the one after tell' in msg, msg
+    assert tree(run_dir) == before
+  else:
+    assert loop.run(compose(name, 'resume=true'), run_dir, **QUIET)['resumed_from'] == 2
+    assert_same_run(references[name], run_dir)
 
 
 def test_a_run_of_one_strategy_does_not_resume_as_another(references, tmp_path):

@@ -138,6 +138,7 @@ def _as_written_before_strategies(ckpt_dir):
   np.savez(ckpt_dir / 'state.npz', **arrays)
   meta = json.loads((ckpt_dir / 'meta.json').read_text())
   meta['arrays'] = {k: v for k, v in meta['arrays'].items() if k in arrays}
+  del meta['strategy_state']  # nor did it say which
   data = json.dumps(meta, indent=1).encode()
   (ckpt_dir / 'meta.json').write_bytes(data)
   (ckpt_dir / 'COMMITTED').write_bytes(_sha(data).encode())
@@ -170,7 +171,9 @@ def test_paper_ga_first_ask_is_the_init_of_section_4_1(layout):
   state = ga.init(jax.random.PRNGKey(3), 8)
   want = networks.init_genomes(jax.random.PRNGKey(3), layout, 8, 2.0)
   for k in (0, 1):  # the first generation draws nothing from ask's key
-    np.testing.assert_array_equal(ga.ask(jax.random.PRNGKey(k), state), want)
+    genomes, asked = ga.ask(jax.random.PRNGKey(k), state)
+    np.testing.assert_array_equal(genomes, want)
+    assert asked is state  # nothing of ask's is needed again: the state passes as it is
   types = layout.param_types()
   assert np.all(np.abs(np.asarray(want)[:, types == networks.WEIGHT]) <= 2.0)
   np.testing.assert_array_equal(np.asarray(want)[:, types == networks.BIAS], 0.0)
@@ -192,8 +195,10 @@ def test_paper_ga_ask_after_tell_is_next_population_and_tell_forgets(layout):
     k, genomes, fit
   )
   for state in (a, b):
-    np.testing.assert_array_equal(ga.ask(k, state), want)
-    np.testing.assert_array_equal(jax.jit(ga.ask)(k, state), jitted)
+    np.testing.assert_array_equal(ga.ask(k, state)[0], want)
+    children, asked = jax.jit(ga.ask)(k, state)
+    np.testing.assert_array_equal(children, jitted)
+    jax.tree.map(np.testing.assert_array_equal, asked, state)
   np.testing.assert_array_equal(want[0], genomes[3])  # elitism 1: the fittest (4.0), unchanged
 
 

@@ -26,13 +26,13 @@ Which evosax pieces are used, and why (read in evosax 0.3.2's source):
   std_init ``sigma``.
 - pgpe: ``PGPE`` with ClipUp at learning rate ``lr`` and max speed 2·lr (evosax's ratio).
 
-evosax's ``ask`` returns a new state as well as the population; the protocol's ``ask``
-returns genomes only. For these four strategies that state depends on the state alone, not
-on the key (CMA-ES: the eigen decomposition of C; the others: unchanged; checked by
-tests/test_evosax.py), so ``tell`` recomputes it before telling, and the sequence of states
-is evosax's own ask → tell loop, value for value. evosax's ``tell`` takes a key that none of
-them draws from (it reaches only its metrics), so a fixed one is passed: ``tell`` draws
-nothing, as the protocol says.
+The protocol is evosax's own loop: ``ask`` returns evosax's population and the state its
+``ask`` returns, and ``tell`` tells evosax that state. So the run state between generations
+(train.EvoState.strategy) is evosax's state after its ask, the one its tell reads: for
+CMA-ES, C made symmetric and loaded and its eigen decomposition B, D, which the next
+population was drawn with; for the other three, the told state itself (their ask leaves it
+as it is). evosax's ``tell`` takes a key that none of NAMES draws from (it reaches only its
+metrics), so a fixed one is passed: ``tell`` draws nothing, as the protocol says.
 """
 
 from __future__ import annotations
@@ -103,14 +103,13 @@ def evosax_strategy(
     mean = networks.init_genomes(k_mean, layout, 1, init_weight)[0]
     return _strong(es.init(k_es, mean, params))
 
-  def ask(key: jax.Array, state) -> jax.Array:
-    genomes, _ = es.ask(key, state, params)  # the state it returns: tell recomputes it
-    return genomes.astype(jnp.float32)
+  def ask(key: jax.Array, state) -> tuple[jax.Array, Any]:
+    genomes, state = es.ask(key, state, params)
+    return genomes.astype(jnp.float32), _strong(state)
 
   def tell(state, genomes: jax.Array, fitness: jax.Array, diverged: jax.Array):
     del diverged  # scored 0 (§3.5), told 0: the worst value (see the module's docstring)
     unused = jax.random.PRNGKey(0)  # drawn from by none of NAMES (the module's docstring)
-    _, state = es.ask(unused, state, params)  # ask's own state update, key-free
     state, _ = es.tell(unused, genomes, -fitness, state, params)
     return _strong(state)
 

@@ -8,7 +8,8 @@ type with probability ``prob`` (0.5). The first generation is §4.1's initialisa
 weights uniform in [-init_weight, init_weight], biases 0, slopes 1.
 
 The offspring are drawn in ``ask`` (the one function with a key after ``init``), from the
-population and fitness that ``tell`` recorded; ``tell`` keeps nothing of the state it is
+population and fitness that ``tell`` recorded; ``ask`` returns the state it was given, as
+it is (nothing it computes is needed again), and ``tell`` keeps nothing of the state it is
 given, so the GA's memory is exactly its last evaluated generation.
 """
 
@@ -46,7 +47,7 @@ def paper_ga(
     pop = networks.init_genomes(key, layout, n, init_weight)
     return GAState(pop, jnp.zeros(n, jnp.float32), jnp.asarray(False))
 
-  def ask(key: jax.Array, state: GAState) -> jax.Array:
+  def ask(key: jax.Array, state: GAState) -> tuple[jax.Array, GAState]:
     children = evolution.next_population(
       key,
       state.population,
@@ -56,7 +57,7 @@ def paper_ga(
       tournament_size=tournament,
       elitism=elitism,
     )
-    return jnp.where(state.told, children, state.population)
+    return jnp.where(state.told, children, state.population), state
 
   def tell(state: GAState, genomes: jax.Array, fitness: jax.Array, diverged: jax.Array) -> GAState:
     del state, diverged  # a diverged robot competes with its fitness, 0 (§3.5)
