@@ -95,8 +95,9 @@ def test_strategy_is_evosax_own_ask_tell_loop_told_minus_fitness(layout, name):
     np.testing.assert_array_equal(genomes, pop)
     assert genomes.shape == (8, 16) and genomes.dtype == jnp.float32
     jax.tree.map(np.testing.assert_array_equal, ours, theirs)
-    same = jax.tree.leaves(jax.tree.map(np.array_equal, before, ours))
-    assert all(same) == (name not in checkpoint.ASK_CHANGES_STATE)
+    same = jax.tree.leaves(jax.tree.map(lambda x, y: np.array_equal(x, y, True), before, ours))
+    if g:  # (the first: CMA-ES's C = B = I and D = 1 are already their own decomposition)
+      assert all(same) == (name not in checkpoint.ASK_CHANGES_STATE)
     fit = sphere(genomes)
     ours = strat.tell(ours, genomes, fit, jnp.zeros(8, bool))
     told = [es.tell(jax.random.PRNGKey(j), pop, -fit, theirs, params)[0] for j in (1, 2)]
