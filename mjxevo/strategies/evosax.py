@@ -31,8 +31,10 @@ The protocol is evosax's own loop: ``ask`` returns evosax's population and the s
 (train.EvoState.strategy) is evosax's state after its ask, the one its tell reads: for
 CMA-ES, C made symmetric and loaded and its eigen decomposition B, D, which the next
 population was drawn with; for the other three, the told state itself (their ask leaves it
-as it is). evosax's ``tell`` takes a key that none of NAMES draws from (it reaches only its
-metrics), so a fixed one is passed: ``tell`` draws nothing, as the protocol says.
+as it is, so their checkpoints of before, which held the told state, resume alike; CMA-ES's
+are refused: checkpoint.STRATEGY_STATE). evosax's ``tell`` takes a key that none of NAMES
+draws from (it reaches only its metrics), so a fixed one is passed: ``tell`` draws nothing,
+as the protocol says.
 """
 
 from __future__ import annotations
