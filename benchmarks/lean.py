@@ -33,19 +33,19 @@ def _genomes(exp, n):
   return exp.controller.init(jax.random.PRNGKey(0), n)
 
 
-def plain(freeze='state', mjx_step=False, **sim):
+def plain(mjx_step=False, **sim):
   """jit(vmap(episode)) of n genomes: the evaluation alone (mjx_step: uncorrected step)."""
 
   def make(n, steps, gens):
     exp = _exp(steps, **sim)
     s = exp.sim._replace(step=mjx.step) if mjx_step else exp.sim
-    f = jax.jit(lambda g: mjx_rollout.evaluate(s, g, freeze))
+    f = jax.jit(lambda g: mjx_rollout.evaluate(s, g))
     return f, _genomes(exp, n), n * steps
 
   return make
 
 
-def trainstep(gens_per_call=None, donate=True, freeze='state', **sim):
+def trainstep(gens_per_call=None, donate=True, **sim):
   """train.make_step: vmap over 1 seed of scan over generations of (evaluate, advance)."""
 
   def make(n, steps, gens):
@@ -59,7 +59,7 @@ def trainstep(gens_per_call=None, donate=True, freeze='state', **sim):
     gen_fn = train.make_advance(exp)
 
     def one(state):
-      out = mjx_rollout.evaluate(exp.sim, state.population, freeze)
+      out = mjx_rollout.evaluate(exp.sim, state.population)
       return gen_fn(state, out.fitness, out.diverged)
 
     def many(state):
@@ -94,24 +94,19 @@ def makestep(gens_per_call):
 VARIANTS = {
   'make_step_1gen': makestep(1),
   'make_step_5gen': makestep(5),
-  'plain_freeze_all': plain('all'),
-  'plain_freeze_state': plain('state'),
-  'plain_unroll2': plain('state', unroll=2),
-  'plain_unroll4': plain('state', unroll=4),
-  'train_1gen_all': trainstep(1, freeze='all'),
-  'train_5gen_all': trainstep(5, freeze='all'),
-  'train_5gen_all_nodonate': trainstep(5, donate=False, freeze='all'),
-  'train_1gen_state': trainstep(1),
-  'train_5gen_state': trainstep(5),
-  'plain_iter2_ls4': plain('state', iterations=2, ls_iterations=4),
-  'plain_iter1': plain('state', iterations=1),
-  'plain_cg': plain('state', solver='cg', linesearch='mjx'),
-  'plain_mjx_step': plain('state', mjx_step=True),
-  'plain_elliptic': plain('state', cone='elliptic', linesearch='mjx'),
-  'plain_elliptic_16': plain(
-    'state', cone='elliptic', iterations=16, ls_iterations=16, linesearch='mjx'
-  ),
-  'plain_unroll8': plain('state', unroll=8),
+  'plain': plain(),
+  'plain_unroll2': plain(unroll=2),
+  'plain_unroll4': plain(unroll=4),
+  'train_1gen': trainstep(1),
+  'train_5gen': trainstep(5),
+  'train_5gen_nodonate': trainstep(5, donate=False),
+  'plain_iter2_ls4': plain(iterations=2, ls_iterations=4),
+  'plain_iter1': plain(iterations=1),
+  'plain_cg': plain(solver='cg', linesearch='mjx'),
+  'plain_mjx_step': plain(mjx_step=True),
+  'plain_elliptic': plain(cone='elliptic', linesearch='mjx'),
+  'plain_elliptic_16': plain(cone='elliptic', iterations=16, ls_iterations=16, linesearch='mjx'),
+  'plain_unroll8': plain(unroll=8),
 }
 
 

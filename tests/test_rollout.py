@@ -28,39 +28,16 @@ def genomes(exp):
 
 @pytest.fixture(scope='module')
 def outcomes(exp, genomes):
-  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g, 'state'))
-  return {'state': jax.tree.map(np.asarray, f(jnp.asarray(genomes)))}
+  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
+  return jax.tree.map(np.asarray, f(jnp.asarray(genomes)))
 
 
 def test_diverged_robot_scored_zero_and_counted(outcomes):
-  o = outcomes['state']
+  o = outcomes
   assert o.diverged.tolist() == [False, False, True, False]
   assert o.fitness[2] == 0.0
   assert np.all(np.isfinite(o.fitness)) and np.all(np.isfinite(o.final_xy))
   assert np.all(o.fitness[[0, 1, 3]] > 0)
-
-
-def test_lean_freeze_matches_whole_data_freeze(genomes):
-  """Freezing only the stepped state gives what selecting the whole Data gave. In float64:
-  the two are different programs, and float32 round-off of two programs (their fusions
-  differ) grows through 150 steps of contact dynamics to 1e-4 (measured with block4;
-  float64: 2e-15)."""
-  with jax.enable_x64(True):
-    exp = train.make_experiment(small_config(sim={'episode_s': STEPS * 0.01}))
-    out = {
-      fr: jax.tree.map(
-        np.asarray,
-        jax.jit(lambda g, fr=fr: mjx_rollout.evaluate(exp.sim, g, fr))(
-          jnp.asarray(genomes, jnp.float64)
-        ),
-      )
-      for fr in ('state', 'all')
-    }
-  a, b = out['state'], out['all']
-  assert a.fitness.dtype == np.float64
-  np.testing.assert_array_equal(a.diverged, b.diverged)
-  assert a.diverged.tolist() == [False, False, True, False]
-  np.testing.assert_allclose(a.fitness, b.fitness, rtol=1e-10, atol=1e-12)
 
 
 def test_diverged_neighbour_does_not_change_others(exp, genomes, outcomes):
@@ -68,7 +45,7 @@ def test_diverged_neighbour_does_not_change_others(exp, genomes, outcomes):
   f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
   healthy = genomes[[0, 1, 3, 3]]
   o = jax.tree.map(np.asarray, f(jnp.asarray(healthy)))
-  np.testing.assert_allclose(o.fitness[:3], outcomes['state'].fitness[[0, 1, 3]], rtol=1e-5)
+  np.testing.assert_allclose(o.fitness[:3], outcomes.fitness[[0, 1, 3]], rtol=1e-5)
 
 
 def test_absurd_state_is_divergence(exp, genomes):
@@ -86,7 +63,7 @@ def test_record_agrees_with_episode(exp, genomes, outcomes):
   capsule–plane frames, which a near-vertical leg's float32 axis sets poorly
   (mjx_rollout.plane_capsule_frames; benchmarks/NOTES.md §1)."""
   f = jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane, 10))
-  o = outcomes['state']
+  o = outcomes
   for lane in (0, 2, 3):
     tr = jax.tree.map(np.asarray, f(jnp.asarray(genomes), lane))
     assert tr.qpos.shape == (STEPS // 10, exp.sim.model.nq)

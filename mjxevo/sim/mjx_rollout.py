@@ -349,15 +349,13 @@ def _start(sim: Simulator, d0: mjx.Data):
   return d0, sim.episode.fitness.init(_observe(d0)), jnp.bool_(False)
 
 
-def _episode_step(sim: Simulator, params, freeze: str = 'state'):
+def _episode_step(sim: Simulator, params):
   """One control step of one robot: act, step, test (EpisodeSpec.healthy), freeze, update
   the fitness with the last good state. (carry, k) -> (carry, ctrl); carry as :func:`_start`.
 
-  ``freeze='state'``: a diverged robot keeps its last good state in the carry, but is
-  stepped from the initial state instead (a benign, converging solve, while re-stepping the
-  failing state would keep the batch's solver loops at their iteration limit), and its
-  result is discarded. ``'all'``: the whole Data is selected every step, the plain form of
-  the same rule, which tests/test_rollout.py holds 'state' to and benchmarks/lean.py times.
+  A diverged robot keeps its last good state in the carry, but is stepped from the initial
+  state instead (a benign, converging solve, while re-stepping the failing state would keep
+  the batch's solver loops at their iteration limit), and its result is discarded.
   """
   ep = sim.episode
 
@@ -365,14 +363,9 @@ def _episode_step(sim: Simulator, params, freeze: str = 'state'):
     d, score, bad = carry
     angles = d.qpos[sim.qpos_adr]
     ctrl = sim.controller.act(params, k * ep.dt, angles)
-    if freeze == 'all':
-      new = sim.step(sim.model, d.replace(ctrl=ctrl))
-      bad = bad | ~ep.healthy(new.qpos, new.qvel)
-      d = jax.tree.map(lambda old, n: jnp.where(bad, old, n), d, new)
-    else:
-      new = sim.step(sim.model, _select(bad, d, sim.data0).replace(ctrl=ctrl))
-      bad = bad | ~ep.healthy(new.qpos, new.qvel)
-      d = _select(bad, new, d)
+    new = sim.step(sim.model, _select(bad, d, sim.data0).replace(ctrl=ctrl))
+    bad = bad | ~ep.healthy(new.qpos, new.qvel)
+    d = _select(bad, new, d)
     score = ep.fitness.update(score, _observe(d))
     return (d, score, bad), ctrl
 
@@ -389,11 +382,11 @@ def _scan(sim: Simulator, body, init):
   return jax.lax.scan(body, init, jnp.arange(sim.episode.steps), unroll=sim.episode.unroll)
 
 
-def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome:
+def episode(sim: Simulator, genome: jax.Array) -> Outcome:
   """The Outcome of one genome's episode (§4.1: ``sim.episode.steps`` control steps from
-  ``sim.data0``); vmap it over a population. ``freeze``: as in :func:`_episode_step`."""
+  ``sim.data0``); vmap it over a population."""
   params = sim.controller.prepare(genome)
-  step = _episode_step(sim, params, freeze)
+  step = _episode_step(sim, params)
 
   def body(carry, k):
     carry, _ = step(carry, k)
@@ -403,9 +396,9 @@ def episode(sim: Simulator, genome: jax.Array, freeze: str = 'state') -> Outcome
   return _outcome(sim, *carry)
 
 
-def evaluate(sim: Simulator, genomes: jax.Array, freeze: str = 'state') -> Outcome:
+def evaluate(sim: Simulator, genomes: jax.Array) -> Outcome:
   """(N, G) genomes → Outcome of N robots stepped in lockstep (vmapped :func:`episode`)."""
-  return jax.vmap(lambda g: episode(sim, g, freeze))(genomes)
+  return jax.vmap(lambda g: episode(sim, g))(genomes)
 
 
 def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> Trajectory:
