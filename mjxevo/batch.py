@@ -227,11 +227,6 @@ class Membership:
   def root_of(self, run_dir: Path) -> Path:
     return Path(os.path.normpath(Path(run_dir).absolute() / self.root))
 
-  def folders(self, run_dir: Path) -> list[Path]:
-    """Every run folder of the batch, in order, seen from this run's folder."""
-    root = self.root_of(run_dir)
-    return [Path(os.path.normpath(root / m.dir)) for m in self.members]
-
   def describe(self) -> str:
     return f'run {self.index + 1} of a batch of {len(self.members)}'
 

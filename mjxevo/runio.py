@@ -222,11 +222,6 @@ def run_from_doc(
   return cfg, membership
 
 
-def config_from_doc(doc: Any, where: Path, formats=READABLE_FORMATS) -> Config:
-  """The Config of a config.json (or checkpoint) document; RunError if it is not one."""
-  return run_from_doc(doc, where, formats)[0]
-
-
 def read_json(path: Path) -> Any:
   try:
     return json.loads(Path(path).read_bytes())
@@ -417,13 +412,6 @@ class MetricsLog:
     self.lines += data.count(b'\n')
     self.bytes += len(data)
     self._sha.update(data)
-
-
-def append_metrics(run_dir: Path, rows: Iterable[dict[str, Any]]):
-  """Appends rows to metrics.jsonl, whatever its length (no position kept)."""
-  log = MetricsLog(run_dir)
-  log.bytes = log.path.stat().st_size if log.path.exists() else 0
-  log.append(rows)
 
 
 def read_metrics(run_dir: Path) -> list[dict[str, Any]]:

@@ -1,5 +1,6 @@
 """What the render tests read back from rendered output (test helpers, not the package's):
-a frame with and without the robot, and the brax system a viewer page carries."""
+an mp4's frames, a frame with and without the robot, and the brax system a viewer page
+carries."""
 
 import base64
 import json
@@ -9,6 +10,17 @@ import zlib
 import numpy as np
 
 from mjxevo.analysis import render
+
+
+def read_mp4(path) -> list[np.ndarray]:
+  """Decoded (H, W, 3) uint8 frames of an mp4 (render.write_mp4's)."""
+  import imageio_ffmpeg
+
+  reader = imageio_ffmpeg.read_frames(str(path))
+  with render._forking_ffmpeg():
+    meta = next(reader)
+  w, h = meta['size']
+  return [np.frombuffer(b, np.uint8).reshape(h, w, 3) for b in reader]
 
 
 def robot_pixels(

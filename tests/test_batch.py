@@ -9,6 +9,7 @@ a note. Grouping and the batch's lane layout are checked without simulation.
 """
 
 import dataclasses
+import os
 from pathlib import Path
 
 import jax
@@ -66,6 +67,11 @@ def train_sweep(sweep_dir, *extra):
   )
 
 
+def folders(m: batch.Membership, run_dir: Path) -> list[Path]:
+  """Every run folder of the batch ``m`` records, in order, seen from the run's folder."""
+  return [Path(os.path.normpath(m.root_of(run_dir) / x.dir)) for x in m.members]
+
+
 def rows(run_dir):
   return [{k: v for k, v in r.items() if k not in CLOCK} for r in runio.read_metrics(run_dir)]
 
@@ -99,7 +105,7 @@ def test_a_batched_sweep_writes_one_ordinary_run_folder_per_job(batched):
     assert cfg == batch.mark([alone, alone])[0]  # the job's own config, marked as batched
     assert member.index == i and member.root == '..'
     assert [m.dir for m in member.members] == list(JOBS)
-    assert member.folders(d) == [batched / j for j in JOBS]
+    assert folders(member, d) == [batched / j for j in JOBS]
     assert (d / '.hydra' / 'overrides.yaml').is_file()  # Hydra's record, as for any job
     assert [(r['generation'], r['seed']) for r in rows(d)] == [
       (g, s) for g in (0, 1) for s in (0, 1)
@@ -302,7 +308,7 @@ def test_a_batch_record_round_trips_and_lays_out_its_runs():
   assert [m.root for m in ms] == ['..', '../..'] and [m.index for m in ms] == [0, 1]
   for m in ms:
     assert batch.Membership.from_doc(m.to_doc()) == m
-  assert ms[1].folders(root / 'b' / '1-b') == [root / '0-a', root / 'b' / '1-b']
+  assert folders(ms[1], root / 'b' / '1-b') == [root / '0-a', root / 'b' / '1-b']
   lay = batch.layouts(cfgs[0], ms[0])
   assert [(c.controller.kind, len(c.run.seeds), c.evolution.population) for c in lay] == [
     ('modular', 2, 8),

@@ -85,7 +85,7 @@ def test_mp4_holds_the_rendered_frames(rec, tmp_path):
     height=240,
     progress=False,
   )
-  frames = render.read_mp4(out)
+  frames = render_checks.read_mp4(out)
   assert len(frames) == 15 and frames[0].shape == (240, 320, 3)
   idx = render.frame_indices(len(rec.time), rec.dt, 10, 1.5)
   with render.FrameRenderer(XML, 320, 240) as r:
@@ -207,7 +207,7 @@ def test_cli_render_writes_mp4_and_page_of_the_best_champion(run, capsys):
   cli.main(['render', str(run), '--seconds', '1', '--fps', '5'])
   out = capsys.readouterr().out.split()
   assert out == [str(run / 'videos' / 'seed1.mp4'), str(run / 'videos' / 'seed1.html')]
-  assert len(render.read_mp4(out[0])) == 5
+  assert len(render_checks.read_mp4(out[0])) == 5
   assert len(render_checks.embedded_system(open(out[1]).read())['states']['x']) == 5
 
 
@@ -229,7 +229,7 @@ def test_cli_render_seed_and_out(run, tmp_path, capsys):
     ]
   )
   assert capsys.readouterr().out.split() == [str(tmp_path / 'a.mp4')]
-  assert len(render.read_mp4(tmp_path / 'a.mp4')) == 2
+  assert len(render_checks.read_mp4(tmp_path / 'a.mp4')) == 2
 
 
 @pytest.mark.parametrize(

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planted import append_metrics
 
 from mjxevo import cli, config, runio
 from mjxevo.analysis import record, report
@@ -103,7 +104,7 @@ def fake_run(
     for g in range(generations)
     for s in seeds
   ]
-  runio.append_metrics(run_dir, rows)
+  append_metrics(run_dir, rows)
   gaits = gaits or {s: {} for s in seeds}
   recs = {s: fake_recording(cfg, s, generations, **gaits[s]) for s in seeds}
   runio.save_champions(
@@ -213,9 +214,9 @@ def test_every_image_and_video_of_the_page_exists(built):
   assert sorted(viewers) == ['videos/flat-modular-seed1.html', 'videos/flat-nonmodular-seed1.html']
   for src in imgs + videos + viewers:
     assert (out / src).stat().st_size > 1000, src
-  from mjxevo.analysis import render
+  import render_checks
 
-  assert len(render.read_mp4(out / videos[0])) == 10  # 1 s at 10 fps
+  assert len(render_checks.read_mp4(out / videos[0])) == 10  # 1 s at 10 fps
 
 
 def test_markdown_and_json_hold_the_same_table(built, runs):

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from planted import append_metrics
 
 from mjxevo import config, runio
 from mjxevo.analysis import study_claims as sc
@@ -161,7 +162,7 @@ def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
       run_dir.mkdir(parents=True)
       runio.write_config(run_dir, cfg, '<mujoco/>')
       level = levels[e, c]
-      runio.append_metrics(
+      append_metrics(
         run_dir,
         [
           {

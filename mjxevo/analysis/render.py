@@ -18,7 +18,7 @@ import os
 import sys
 import warnings
 from pathlib import Path
-from typing import Iterable, Iterator, Sequence
+from typing import Iterable, Iterator
 
 import numpy as np
 
@@ -245,14 +245,3 @@ def render_recording(
 def _chain(first, rest: Iterator) -> Iterator:
   yield first
   yield from rest
-
-
-def read_mp4(path: Path) -> Sequence[np.ndarray]:
-  """Decoded (H, W, 3) uint8 frames of an mp4 (the tests read videos back with it)."""
-  import imageio_ffmpeg
-
-  reader = imageio_ffmpeg.read_frames(str(path))
-  with _forking_ffmpeg():
-    meta = next(reader)
-  w, h = meta['size']
-  return [np.frombuffer(b, np.uint8).reshape(h, w, 3) for b in reader]
