@@ -23,7 +23,6 @@ workload of a first generation. Benchmarks, not tests: nothing here asserts a sp
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import datetime
 import hashlib
@@ -287,7 +286,9 @@ def _ints(s: str) -> list[int]:
 
 
 def parse(argv: list[str]):
-  p = argparse.ArgumentParser(prog='mjxevo bench', description=__doc__.split('\n\n')[0])
+  from mjxevo.usage import Parser  # the CLI's one-line errors, exit 2
+
+  p = Parser(prog='mjxevo bench', description=__doc__.split('\n\n')[0])
   p.add_argument('overrides', nargs='*', help='hydra-style overrides, e.g. controller=nonmodular')
   p.add_argument(
     '--quick', action='store_true', help='small sizes and few steps (1–2 min, 2 cores)'

@@ -447,6 +447,7 @@ def _print(result: dict, as_json: bool):
 
 
 def _eval_parser():
+  from mjxevo.analysis.commands import control_steps
   from mjxevo.usage import Parser
 
   p = Parser(
@@ -474,7 +475,8 @@ def _eval_parser():
   p.add_argument(
     '--every',
     nargs='?',
-    const='',
+    const='',  # given bare: control_steps says what it wants
+    type=control_steps,
     default=None,
     metavar='K',
     help='with --record: keep every K-th control step (default 1)',
@@ -487,8 +489,9 @@ def cmd_eval(argv: list[str]):
   from mjxevo.analysis import commands as analysis
 
   parsed = _eval_parser().parse_intermixed_args(argv)
-  as_json, record, args = parsed.json, parsed.record, parsed.args
-  every = analysis.record_every(parsed.every, record)
+  as_json, record, args, every = parsed.json, parsed.record, parsed.args, parsed.every
+  if every is not None and not record:
+    fail('--every sets the sampling rate of --record; add --record')
   try:
     if args and '=' not in args[0]:
       if not Path(args[0]).is_dir():
@@ -512,8 +515,7 @@ def cmd_eval(argv: list[str]):
       print(f'recorded {path}')
 
 
-STUDY_USAGE = """usage: mjxevo study [study=NAME] [study.KEY=VALUE ...] [OVERRIDES ...]
-
+STUDY_DESCRIPTION = """\
 Runs the paper's study (§4, Figure 6: every experiment × modular and non-modular × seeds,
 plus the hand-designed baselines) in study.dir, breadth first, and stops at a checkpoint
 within study.budget_s seconds; the same command continues it. study=figure6 (default) is
@@ -521,10 +523,29 @@ the paper's workload, study=toy a CPU-sized one. Other OVERRIDES (e.g. sim.linso
 go to every job and are recorded with the study. Keys: mjxevo/study.py, StudyConfig."""
 
 
+def _study_parser():
+  import argparse
+
+  from mjxevo.usage import Parser
+
+  p = Parser(
+    prog='mjxevo study',
+    usage='mjxevo study [study=NAME] [study.KEY=VALUE ...] [OVERRIDES ...]',
+    allow_abbrev=False,
+    description=STUDY_DESCRIPTION,
+    formatter_class=argparse.RawDescriptionHelpFormatter,
+  )
+  p.add_argument(
+    'overrides',
+    nargs='*',
+    metavar='OVERRIDES',
+    help="study=NAME, study.KEY=VALUE (the study's own), or KEY=VALUE for every job",
+  )
+  return p
+
+
 def cmd_study(argv: list[str]):
-  if any(a in ('-h', '--help') for a in argv):
-    print(STUDY_USAGE)
-    return
+  argv = _study_parser().parse_args(argv).overrides
   from hydra import compose as hydra_compose
   from hydra import initialize_config_dir
   from hydra.errors import HydraException
@@ -533,9 +554,6 @@ def cmd_study(argv: list[str]):
 
   from mjxevo import study
 
-  flags = [a for a in argv if a.startswith('-')]
-  if flags:
-    fail(f'{flags[0]}: no such option of mjxevo study (see mjxevo study --help)')
   own = [a for a in argv if a.split('=', 1)[0].lstrip('+~').split('.')[0] == 'study']
   jobs_extra = [a for a in argv if a not in own]
   # A study's YAML holds only what differs from StudyConfig's defaults, so `study.KEY=V`

@@ -4,7 +4,7 @@
     mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T] [--fps F] [--no-html]
     mjxevo report RUN_DIR... --out DIR [--hand FITNESS | --no-hand] [--videos best|all|none]
                   [--video-seconds T] [--fps F]
-    mjxevo eval RUN_DIR --record [--every K]     (parsed in mjxevo.cli; --every checked here)
+    mjxevo eval RUN_DIR --record [--every K]     (parsed in mjxevo.cli; --every's type here)
 
 Each records the champions first where no recording (RUN_DIR/recordings/) of the current
 champions exists. `Parser` is the argparse of every subcommand: `--help` prints its usage
@@ -77,23 +77,12 @@ def check_every(run_dir: Path, every: int | None) -> int | None:
 # ------------------------------------------------------------------------------------ eval
 
 
-def record_every(value: str | None, record: bool) -> int | None:
-  """`mjxevo eval`'s `--every K` as an int; None where not given, '' where given bare.
-
-  A mistake ends the command with one line: no number, not a positive integer, or
-  `--every` without `--record`.
-  """
-  if value is None:
-    return None
-  if not value:
-    _fail('--every: expected a number of control steps, e.g. --every 2')
-  try:
-    every = _positive_int(value)
-  except argparse.ArgumentTypeError as e:
-    _fail(f'--every {e}')
-  if not record:
-    _fail('--every sets the sampling rate of --record; add --record')
-  return every
+def control_steps(text: str) -> int:
+  """`mjxevo eval`'s `--every K` (an argparse type; ``''`` where given bare): a positive
+  number of control steps, or the one-line mistake that says what it wants."""
+  if not text:
+    raise argparse.ArgumentTypeError('expected a number of control steps, e.g. --every 2')
+  return _positive_int(text)
 
 
 def record_for_eval(run_dir: Path, every: int | None) -> list[str]:
