@@ -10,7 +10,8 @@ metrics.jsonl at that moment.
 is cut back to the checkpoint's length and the generations after it run again. The state
 holds the PRNG keys and calls keep their boundaries (multiples of generations_per_call), so
 the resumed run computes the same numbers as one never stopped: nothing lost, nothing
-doubled. A config that would compute other numbers is refused (config.resume_conflicts).
+doubled. A config that would compute other numbers is refused (config.resume_conflicts);
+resume.py plans where each run begins and brings its folder in line.
 
 One loop for one run or many: :func:`run_batch` trains the runs of a batch (batch.py) in one
 compiled generation, each in its own ordinary run folder, checkpointed together and resumed
@@ -23,13 +24,13 @@ import dataclasses
 import os
 import sys
 from pathlib import Path
-from typing import NamedTuple, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import jax
 import numpy as np
 
 from mjxevo import batch as batch_lib
-from mjxevo import checkpoint, distributed, runio, train
+from mjxevo import checkpoint, distributed, resume, runio, train
 from mjxevo import config as config_lib
 from mjxevo.batch import Membership
 from mjxevo.config import Config, ConfigError
@@ -81,203 +82,12 @@ def _tensorboard(cfg: Config, run_dir: Path, start: int):
   return SummaryWriter(str(run_dir / 'tensorboard'), purge_step=start or None)
 
 
-# ---------------------------------------------------------------------------- resume
-
-
-class Start(NamedTuple):
-  generation: int
-  checkpoint: checkpoint.Checkpoint | None
-
-
-def _describe(diff: list[str], saved: Config, new: Config) -> str:
-  a, b = config_lib.flatten(saved), config_lib.flatten(new)
-  shown = [
-    f'{k} {config_lib.short_repr(a.get(k), 24)} → {config_lib.short_repr(b.get(k), 24)}'
-    for k in diff[:4]
-  ]
-  more = f' and {len(diff) - 4} more' if len(diff) > 4 else ''
-  return '; '.join(shown) + more
-
-
-def _refuse_used(run_dir: Path):
-  """A fresh run refuses a folder that already holds one (it would overwrite it)."""
-  held = runio.holds_run(run_dir)
-  if held:
-    m = runio.membership(run_dir)
-    again = m.root_of(run_dir) if m is not None else run_dir
-    raise RunError(
-      f'{run_dir} already holds a run ({held}); continue it with resume=true '
-      f'(mjxevo resume {again}) or choose another hydra.run.dir'
-    )
-
-
-def _names(m: Membership) -> str:
-  dirs = [x.dir for x in m.members]
-  return ', '.join(dirs[:3]) + (f' and {len(dirs) - 3} more' if len(dirs) > 3 else '')
-
-
-def _check_batch(run_dir: Path, saved: Membership | None, new: Membership | None):
-  """A run resumes only in the batch it was trained in (alone: alone)."""
-  if saved == new:
-    return
-  if new is None:
-    raise RunError(
-      f'{run_dir} is {saved.describe()} trained together; resume the batch: '
-      f'mjxevo resume {saved.root_of(run_dir)}'
-    )
-  if saved is None:
-    raise RunError(
-      f'cannot resume {run_dir} in a batch: it was trained alone; resume it '
-      f'alone (mjxevo resume {run_dir})'
-    )
-  raise RunError(
-    f'cannot resume {run_dir}: it is {saved.describe()} ({_names(saved)}), not of '
-    f'this batch of {len(new.members)} ({_names(new)}); resume it with the batch '
-    'it was trained in'
-  )
-
-
-def plan_start(cfg: Config, run_dir: Path, membership: Membership | None = None) -> Start:
-  """Where the run begins, checked before anything is built or written.
-
-  A fresh run refuses a folder that already holds one (it would overwrite it). A resumed
-  run starts at its newest checkpoint, or at 0 if it died before the first one; its saved
-  config must differ from ``cfg`` only in config.RESUME_FREE keys, and it must be resumed in
-  the batch it was trained in (``membership``: this run's record of it; None: alone).
-  """
-  if not cfg.run.resume:
-    _refuse_used(run_dir)
-    return Start(0, None)
-  ckpt = checkpoint.latest(run_dir)
-  if ckpt is not None:
-    saved, was = runio.run_from_doc(
-      ckpt.meta['run'], ckpt.path / 'meta.json', formats=(runio.FORMAT_VERSION,)
-    )
-  elif (run_dir / 'config.json').exists():
-    saved, was = runio.read_run(run_dir, formats=(runio.FORMAT_VERSION,))
-  else:
-    held = runio.holds_run(run_dir)
-    if held:  # the root of a batch, resumed as one run
-      raise RunError(
-        f'cannot resume {run_dir} as a {cfg.controller.kind} run: it holds a '
-        f'batch of runs ({held}); resume them together: mjxevo resume {run_dir}'
-      )
-    saved = was = None  # killed before it wrote anything: start it afresh
-  if saved is not None:
-    _check_batch(run_dir, was, membership)
-    diff = config_lib.resume_conflicts(saved, cfg)
-    if diff:
-      raise RunError(
-        f'cannot resume {run_dir}: the config differs in {", ".join(diff)} '
-        f'({_describe(diff, saved, cfg)}); only '
-        f'{", ".join(sorted(config_lib.RESUME_FREE - {"run.resume"}))} may change'
-      )
-  start = ckpt.generation if ckpt is not None else 0
-  if start > cfg.evolution.generations:
-    raise RunError(
-      f'cannot resume {run_dir}: its checkpoint is at generation {start}, past '
-      f'generations={cfg.evolution.generations}; ask for at least {start}'
-    )
-  return Start(start, ckpt)
-
-
-def _check_root(root: Path):
-  """A batch's root folder holds its runs' folders, not a run of its own."""
-  own = [n for n in ('config.json', checkpoint.DIRNAME, runio.METRICS) if (root / n).exists()]
-  if own:
-    raise RunError(
-      f'{root} holds a run of its own ({own[0]}); a batch of runs needs a folder of its own'
-    )
-
-
-def _plan(runs: list[tuple[Config, Path]], memberships: list, log) -> list[Start]:
-  """Where each run of a batch begins: the newest generation all of them have saved.
-
-  The runs' checkpoints are written one after the other, so a batch killed between two
-  leaves some a checkpoint ahead; they go back to the others' (each run of a batch keeps at
-  least two checkpoints, so it still holds it) and the newer one is discarded in _open.
-  """
-  begins = [plan_start(c, d, m) for (c, d), m in zip(runs, memberships)]
-  g = min(b.generation for b in begins)
-  out = []
-  for (c, d), b in zip(runs, begins):
-    if b.generation > g:
-      ckpt = checkpoint.latest(d, g) if g else None
-      if g and ckpt is None:
-        raise RunError(
-          f'cannot resume {d}: it is saved at generation {b.generation} but no '
-          f'longer at {g}, where another run of its batch is; the runs cannot be '
-          'brought to one generation'
-        )
-      log(
-        f'mjxevo: {d.name} was saved at generation {b.generation}, another run of its batch '
-        f"at {g} (killed between the two): all resume at {g}, {d.name}'s newer checkpoint "
-        'is discarded'
-      )
-      b = Start(g, ckpt)
-    out.append(b)
-  return out
-
-
 # ---------------------------------------------------------------------------- the loop
 
 
 def _due(prev: int, done: int, every: int, total: int) -> bool:
   """Checkpoint after a call that reached or passed a multiple of ``every``, and at the end."""
   return done // every > prev // every or done == total
-
-
-def _restore(exp: train.Experiment, begin: Start):
-  """The state to start from: fresh, or the checkpoint's (digests and shapes checked).
-  Every process reads it; nothing is written."""
-  state = train.init_states(exp)
-  if begin.checkpoint is not None:
-    state = checkpoint.restore(begin.checkpoint, state)
-  return state
-
-
-def _open(
-  cfg: Config,
-  run_dir: Path,
-  exp: train.Experiment,
-  begin: Start,
-  state,
-  writer: bool,
-  membership: Membership | None,
-):
-  """The metrics log, the folder brought in line with the ``state`` restored for ``begin``.
-
-  The metrics prefix is checked before the first byte is changed (the checkpoint was in
-  _restore), so a refused resume leaves the folder as it was. Only the writer (process 0)
-  touches the folder and keeps the log; the others get None.
-  """
-  if not writer:
-    return None
-  metrics = runio.MetricsLog(run_dir)
-  if begin.checkpoint is not None:
-    metrics.resume(begin.checkpoint.meta['metrics'], begin.generation)
-  else:
-    metrics.start()
-  if cfg.run.resume:  # a run of a batch saved once more than another (_plan)
-    checkpoint.discard_after(run_dir, begin.generation)
-  runio.write_config(run_dir, cfg, exp.spec.xml, membership)
-  if begin.checkpoint is not None:  # champions.npz may be ahead of the checkpoint
-    runio.save_champions(
-      run_dir,
-      cfg.run.seeds,
-      np.asarray(state.champion),
-      np.asarray(state.champion_fitness),
-      begin.generation,
-      np.asarray(state.champion_lane),
-    )
-  return metrics
-
-
-def _verify_logs(runs: list[tuple[Config, Path]], begins: list[Start]):
-  """Each run's metrics prefix checked (as _open does) before any folder is changed."""
-  for (c, d), b in zip(runs, begins):
-    if b.checkpoint is not None:
-      runio.MetricsLog(d).verify(b.checkpoint.meta['metrics'], b.generation)
 
 
 def _together(what: str, fn, *args):
@@ -301,20 +111,6 @@ def _together(what: str, fn, *args):
       'why); this process stops with it'
     )
   return out
-
-
-def _check_same_start(begin: Start, run_dir: Path):
-  """Every process must resume from the same checkpoint: one run folder that all can see."""
-  seen = distributed.agree([begin.generation, begin.checkpoint is not None])
-  if (seen != seen[0]).any():
-    views = ', '.join(
-      f'process {i}: generation {g}' + ('' if c else ' (no checkpoint)')
-      for i, (g, c) in enumerate(seen.tolist())
-    )
-    raise RunError(
-      f'the processes see different checkpoints in {run_dir} ({views}); the run '
-      'folder must be one folder that every host shares'
-    )
 
 
 def _prepare_folder(run_dir: Path) -> Path:
@@ -425,6 +221,69 @@ def run_batch(
   steps its shard of the state, all of them read the checkpoint to resume from, and only
   process 0 writes the run folder and logs.
   """
+  cfgs, dirs, root, writer, log = _set_up(runs, root, log)
+  b, state = _start(cfgs, dirs, root, writer, log)
+  _announce(b)
+  compiled = _Compiled(b)
+  state, done, t_run = _generations(b, state, compiled, stop, on_saved)
+  return _finish(b, state, done, t_run, compiled.seconds)
+
+
+class _Batch(NamedTuple):
+  """What the generations of a batch need, settled before the first of them (_start).
+
+  ``runs``: (cfg, run folder) of each run, marked (batch.mark); ``root``: the batch's folder
+  (a run alone: None); ``writer``: this process writes the folders and logs (``log``: print,
+  or _quiet on the others); ``begin``: where every run starts (they start together);
+  ``logs``: each run's MetricsLog (None on the other processes).
+  """
+
+  runs: list[tuple[Config, Path]]
+  root: Path | None
+  writer: bool
+  log: Callable
+  memberships: list[Membership | None]
+  labels: list[str]
+  begin: resume.Start
+  exps: list[train.Experiment]
+  host: train.Experiment
+  logs: list[runio.MetricsLog | None]
+
+  @property
+  def cfg(self) -> Config:
+    return self.runs[0][0]
+
+  @property
+  def several(self) -> bool:
+    return len(self.runs) > 1
+
+  @property
+  def where_to(self) -> Path:
+    return self.root if self.several else self.runs[0][1]
+
+  @property
+  def robots(self) -> int:
+    """The robots one generation evaluates, of every run of the batch."""
+    return sum(len(c.run.seeds) * c.evolution.population for c, _ in self.runs)
+
+  @property
+  def robot_steps(self) -> int:
+    """One generation's robot-steps, of every run of the batch."""
+    return self.robots * self.cfg.sim.steps
+
+  @property
+  def keep(self) -> int:
+    """Checkpoints kept per run. The runs of a batch keep two at least, so that one saved
+    once more than another before a crash still holds the other's generation (resume.plan)."""
+    return max(self.cfg.run.keep_checkpoints, 2) if self.several else self.cfg.run.keep_checkpoints
+
+
+def _set_up(runs: Sequence[tuple[Config, Path]], root: Path | None, log):
+  """The batch checked, its configs marked and its folders made (run_batch's ``runs``,
+  ``root``, ``log``): (cfgs, dirs, root, writer, log), with ``log`` silenced and progress
+  bars and TensorBoard turned off on processes other than the writer. Refuses, before any
+  folder is touched, a batch that cannot be one (batch.check) or that would span processes.
+  """
   if not runs:
     raise ValueError('run_batch: no runs')
   cfgs, dirs = [c for c, _ in runs], [Path(d) for _, d in runs]
@@ -440,40 +299,45 @@ def run_batch(
         f'{jax.process_count()} processes; train its runs apart'
       )
   cfgs = batch_lib.mark(cfgs)
-  cfg, u = cfgs[0], cfgs[0].run
-  distributed.check_run(u.devices, cfg.sim.backend)
-  writer, processes = distributed.is_writer(), jax.process_count()
+  distributed.check_run(cfgs[0].run.devices, cfgs[0].sim.backend)
+  writer = distributed.is_writer()
   if not writer:  # one voice: the other processes neither log nor draw progress bars
     log = _quiet
     cfgs = [
       c.replace(run=dataclasses.replace(c.run, progress=False, tensorboard=False)) for c in cfgs
     ]
-    cfg = cfgs[0]
 
   def prepare():
     r = _prepare_folder(root) if several else None
     if several:
-      _check_root(r)
+      resume.check_root(r)
     return r, [_prepare_folder(d) for d in dirs]
 
   if writer:
     root, dirs = _together('preparing the run folder', prepare)
   else:
     _together('preparing the run folder', lambda: None)
+  return cfgs, dirs, root if several else None, writer, log
+
+
+def _start(cfgs: list[Config], dirs: list[Path], root: Path | None, writer: bool, log):
+  """The batch where it begins (resume.plan: a fresh start, or every run's newest common
+  checkpoint) and the tuple of its runs' states there, placed on the run's devices. Every
+  check is made, and every run's metrics log verified, before the first folder is changed;
+  then the writer brings each folder in line with its state (resume.open_folder)."""
   runs = list(zip(cfgs, dirs))
-  where_to = root if several else dirs[0]
+  several = len(runs) > 1
   memberships = batch_lib.memberships(cfgs, dirs, root) if several else [None]
   labels = [Path(m.members[m.index].dir).name for m in memberships] if several else ['']
-  begins = _together('checking the run folder', _plan, runs, memberships, log)
+  begins = _together('checking the run folder', resume.plan, runs, memberships, log)
   for b, d in zip(begins, dirs):
-    _check_same_start(b, d)
-  begin = begins[0]
+    resume.check_same_start(b, d)
   exps = [train.make_experiment(c) for c in cfgs]
   host_cfg = batch_lib.host(cfgs)
   host = next(
     (e for e in exps if e.cfg.controller.kind == host_cfg.controller.kind), None
   ) or train.make_experiment(host_cfg)
-  states = [_together('reading the checkpoint', _restore, e, b) for e, b in zip(exps, begins)]
+  states = [_together('reading the checkpoint', resume.restore, e, b) for e, b in zip(exps, begins)]
   for d, b in zip(dirs, begins):
     if b.checkpoint is not None and 'champion_lane' in checkpoint.predates(b.checkpoint):
       log(
@@ -482,21 +346,27 @@ def run_batch(
         'their saved fitness exactly until each is beaten'
       )
   # every run's log read and checked before any folder is changed
-  _together('checking the run folder', _verify_logs, runs, begins)
+  _together('checking the run folder', resume.verify_logs, runs, begins)
   logs = [
-    _together('opening the run folder', _open, c, d, e, b, st, writer, m)
+    _together('opening the run folder', resume.open_folder, c, d, e, b, st, writer, m)
     for (c, d), e, b, st, m in zip(runs, exps, begins, states, memberships)
   ]
   state = tuple(states)
-  total = cfg.evolution.generations
+  u = cfgs[0].run
   if u.devices != 'one':  # jit follows the data: the compiled generation runs partitioned
     state = (distributed.place(state[0], distributed.make_mesh(u.devices), u.shard),)
-  per_call = min(u.generations_per_call, total)
+  b = _Batch(runs, root, writer, log, memberships, labels, begins[0], exps, host, logs)
+  return b, state
+
+
+def _announce(b: _Batch):
+  """The run's first line: what trains, on what, into which folder, from where."""
+  cfg, u, processes = b.cfg, b.cfg.run, jax.process_count()
   where = (
     'new run'
     if not u.resume
-    else f'resuming at generation {begin.generation}'
-    if begin.checkpoint
+    else f'resuming at generation {b.begin.generation}'
+    if b.begin.checkpoint
     else 'resume: no checkpoint yet, starting at generation 0'
   )
   on = jax.default_backend() + (
@@ -504,82 +374,128 @@ def run_batch(
   )
   genomes = list(
     dict.fromkeys(
-      f'{e.cfg.controller.kind}: genome {e.controller.genome_size} floats' for e in exps
+      f'{e.cfg.controller.kind}: genome {e.controller.genome_size} floats' for e in b.exps
     )
   )
-  if several:
-    robots = sum(len(c.run.seeds) * c.evolution.population for c in cfgs)
-    what = f'a batch of {len(cfgs)} runs ({", ".join(genomes)}), {robots} robots in all'
+  if b.several:
+    what = f'a batch of {len(b.runs)} runs ({", ".join(genomes)}), {b.robots} robots in all'
   else:
     what = f'{genomes[0]}, {len(u.seeds)} seeds × {cfg.evolution.population} robots'
-  log(f'mjxevo: {cfg.experiment} / {what}, {cfg.sim.steps} steps, on {on} → {where_to} ({where})')
-  compiled, compile_s = {}, [0.0]
+  b.log(
+    f'mjxevo: {cfg.experiment} / {what}, {cfg.sim.steps} steps, on {on} → {b.where_to} ({where})'
+  )
 
-  def get(n):
-    if n not in compiled:
-      compiled[n], secs = train.compile_step(tuple(exps), state, n, host)
-      compile_s[0] += secs
-      log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
-    return compiled[n]
 
-  # The runs of a batch keep two checkpoints each at least, so that one saved once more than
-  # another before a crash still holds the other's generation (_plan).
-  keep = max(u.keep_checkpoints, 2) if several else u.keep_checkpoints
+class _Compiled:
+  """The compiled step of ``n`` generations per call, compiled at its first use (mostly
+  generations_per_call, and a shorter last call); ``seconds``: the compile time of all of
+  them, reported apart from the run time."""
 
-  def write(done, n, rows, champions, host_states):
-    if not writer:
-      return False
-    for m, r in zip(logs, rows):
-      m.append(r)
-    for (c, d), (champion, champion_fitness, lane) in zip(runs, champions):
-      runio.save_champions(
+  def __init__(self, b: _Batch):
+    self.b, self.steps, self.seconds = b, {}, 0.0
+
+  def __call__(self, n: int, state):
+    if n not in self.steps:
+      self.steps[n], secs = train.compile_step(tuple(self.b.exps), state, n, self.b.host)
+      self.seconds += secs
+      self.b.log(f'mjxevo: compiled {n} generation(s) per call in {secs:.1f} s')
+    return self.steps[n]
+
+
+class _Call(NamedTuple):
+  """One call's generations ``done`` → ``done + n``: the state after them, each run's
+  metrics rows, what the call took, and whether a checkpoint is due (``due``) or the run
+  stops after it (``stopping``)."""
+
+  state: tuple
+  done: int
+  n: int
+  rows: list[list[dict]]
+  seconds: float
+  due: bool
+  stopping: bool
+
+
+def _call(b: _Batch, compiled: _Compiled, state, done: int, stop) -> _Call:
+  """Runs the next call from generation ``done``. Calls keep their boundaries (multiples of
+  generations_per_call), so a resumed run computes what one never stopped did."""
+  u, total = b.cfg.run, b.cfg.evolution.generations
+  per_call = min(u.generations_per_call, total)
+  n = min(per_call - done % per_call, total - done)
+  res = train.run_call(compiled(n, state), state)
+  rows = [
+    list(_rows(c, done, m, res.seconds, b.robot_steps * n))
+    for (c, _), m in zip(b.runs, res.metrics)
+  ]
+  stopping = stop is not None and done + n < total and bool(stop(done + n, res.seconds))
+  due = _due(done, done + n, u.checkpoint_every, total) or stopping
+  return _Call(res.state, done, n, rows, res.seconds, due, stopping)
+
+
+def _write(b: _Batch, c: _Call, champions, host_states, on_saved) -> bool:
+  """The writer's record of call ``c``: each run's metrics appended and champions replaced,
+  ``on_saved(done + n)``, then (``host_states``, where a checkpoint is due) each run's
+  checkpoint, so that a checkpoint of a generation implies the rest was written. Other
+  processes write nothing (False)."""
+  if not b.writer:
+    return False
+  done = c.done + c.n
+  for m, r in zip(b.logs, c.rows):
+    m.append(r)
+  for (cfg, d), (champion, champion_fitness, lane) in zip(b.runs, champions):
+    runio.save_champions(
+      d,
+      cfg.run.seeds,
+      np.asarray(champion),
+      np.asarray(champion_fitness),
+      done,
+      np.asarray(lane),
+    )
+  if on_saved is not None:  # before the checkpoint: one at done + n implies it ran
+    on_saved(done)
+  if host_states is not None:
+    for (cfg, d), m, st, ms in zip(b.runs, b.logs, host_states, b.memberships):
+      checkpoint.save(
         d,
-        c.run.seeds,
-        np.asarray(champion),
-        np.asarray(champion_fitness),
-        done + n,
-        np.asarray(lane),
+        st,
+        generation=done,
+        config_doc=runio.config_doc(cfg, ms),
+        metrics=m.position(),
+        keep=b.keep,
       )
-    if on_saved is not None:  # before the checkpoint: one at done + n implies it ran
-      on_saved(done + n)
-    if host_states is not None:
-      for (c, d), m, st, ms in zip(runs, logs, host_states, memberships):
-        checkpoint.save(
-          d,
-          st,
-          generation=done + n,
-          config_doc=runio.config_doc(c, ms),
-          metrics=m.position(),
-          keep=keep,
-        )
-    return True
+  return True
 
-  done = saved_at = begin.generation
-  report, t_run = _Reporter(cfg, runs, labels, done, log), 0.0
-  robot_steps = sum(len(c.run.seeds) * c.evolution.population for c in cfgs) * cfg.sim.steps
+
+def _record(b: _Batch, c: _Call, on_saved):
+  """Call ``c`` written (_write). Collectives over processes (no-ops in one): every process
+  gathers the champions (and, where a checkpoint is due, the states), one writes."""
+  champions = [
+    distributed.gather((st.champion, st.champion_fitness, st.champion_lane)) for st in c.state
+  ]
+  host_states = [distributed.gather(st) for st in c.state] if c.due else None
+  _together(f'writing generation {c.done + c.n}', _write, b, c, champions, host_states, on_saved)
+
+
+def _generations(b: _Batch, state, compiled: _Compiled, stop, on_saved):
+  """Calls from ``b.begin`` to evolution.generations (or to the call that ``stop`` ends),
+  each recorded and reported; returns (state, generations done, seconds the calls took).
+  A write that fails ends the run with a WriteError that says which checkpoint is intact.
+  """
+  total = b.cfg.evolution.generations
+  done = saved_at = b.begin.generation
+  report, t_run = _Reporter(b.cfg, b.runs, b.labels, done, b.log), 0.0
   try:
     while done < total:
-      n = min(per_call - done % per_call, total - done)  # calls keep their boundaries
-      res = train.run_call(get(n), state)
-      state = res.state
-      rows = [
-        list(_rows(c, done, m, res.seconds, robot_steps * n)) for c, m in zip(cfgs, res.metrics)
-      ]
-      stopping = stop is not None and done + n < total and bool(stop(done + n, res.seconds))
-      due = _due(done, done + n, u.checkpoint_every, total) or stopping
-      # Collectives over processes (no-ops in one): every process gathers, one writes.
-      champions = [
-        distributed.gather((st.champion, st.champion_fitness, st.champion_lane)) for st in state
-      ]
-      host_states = [distributed.gather(st) for st in state] if due else None
-      _together(f'writing generation {done + n}', write, done, n, rows, champions, host_states)
-      prev, done = done, done + n
-      if due:
+      c = _call(b, compiled, state, done, stop)
+      state = c.state
+      _record(b, c, on_saved)
+      prev, done = done, done + c.n
+      if c.due:
         saved_at = done
-      t_run += res.seconds
-      report(prev, done, rows, robot_steps * n / res.seconds)
-      if stopping:
-        log(f'mjxevo: stopped at generation {done} (checkpoint written); resume to continue')
+      t_run += c.seconds
+      report(prev, done, c.rows, b.robot_steps * c.n / c.seconds)
+      if c.stopping:
+        b.log(f'mjxevo: stopped at generation {done} (checkpoint written); resume to continue')
         break
   except WriteError as e:
     safe = (
@@ -588,26 +504,29 @@ def run_batch(
       else 'no checkpoint was written yet'
     )
     raise WriteError(
-      f'{e}; {safe}: free space or fix the folder, then resume (mjxevo resume {where_to})'
+      f'{e}; {safe}: free space or fix the folder, then resume (mjxevo resume {b.where_to})'
     ) from None
   finally:
     report.close()
+  return state, done, t_run
+
+
+def _finish(b: _Batch, state, done: int, t_run: float, compile_s: float) -> dict:
+  """run_batch's summary: each run's (_summary, logged), or a batch's of them."""
   summaries = [
-    _summary(
-      c, d, label, distributed.gather(st.champion_fitness), begin, done, t_run, log, robot_steps
-    )
-    for (c, d), label, st in zip(runs, labels, state)
+    _summary(b, c, d, label, distributed.gather(st.champion_fitness), done, t_run)
+    for (c, d), label, st in zip(b.runs, b.labels, state)
   ]
   for x in summaries:
-    x['compile_s'] = compile_s[0]
-  if not several:
+    x['compile_s'] = compile_s
+  if not b.several:
     return summaries[0]
   return {
-    'run_dir': str(root),
+    'run_dir': str(b.root),
     'runs': summaries,
-    'generations': total,
+    'generations': b.cfg.evolution.generations,
     'reached': done,
-    'compile_s': compile_s[0],
+    'compile_s': compile_s,
     'seconds_per_generation': summaries[0]['seconds_per_generation'],
     'robot_steps_per_s': summaries[0]['robot_steps_per_s'],
   }
@@ -618,32 +537,24 @@ def _quiet(*_):
 
 
 def _summary(
-  cfg: Config,
-  run_dir: Path,
-  label: str,
-  champion_fitness,
-  begin: Start,
-  done: int,
-  t_run: float,
-  log,
-  robot_steps: float,
+  b: _Batch, cfg: Config, run_dir: Path, label: str, champion_fitness, done: int, t_run: float
 ) -> dict:
-  """``robot_steps``: a generation's, of everything the calls stepped (a batch: all its
-  runs); ``done``: the generations completed when the run ended (stopped early: fewer than
-  asked)."""
+  """One run's summary, logged. ``done``: the generations completed when the run ended
+  (stopped early: fewer than asked); its robot-steps/s count everything the calls stepped
+  (a batch: all its runs)."""
   total = cfg.evolution.generations
-  ran = done - begin.generation
+  ran = done - b.begin.generation
   summary = {
     'run_dir': str(run_dir),
     'generations': total,
     'reached': done,
-    'resumed_from': begin.generation if cfg.run.resume else None,
+    'resumed_from': b.begin.generation if cfg.run.resume else None,
     'champion_fitness': [_champion(x) for x in np.asarray(champion_fitness)],
     'seconds_per_generation': t_run / max(ran, 1),
-    'robot_steps_per_s': robot_steps * ran / max(t_run, 1e-9),
+    'robot_steps_per_s': b.robot_steps * ran / max(t_run, 1e-9),
   }
   shown = [None if x is None else round(x, 3) for x in summary['champion_fitness']]
-  log(
+  b.log(
     f'mjxevo: done: {label + " " if label else ""}champions {shown}; '
     f'{summary["seconds_per_generation"]:.2f} s/generation, '
     f'{summary["robot_steps_per_s"]:.3g} robot-steps/s'
