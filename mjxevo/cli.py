@@ -99,6 +99,50 @@ def compose(overrides: list[str]):
 
 _PREVALIDATE_JOBS = 64  # a larger sweep's later jobs are checked when Hydra starts them
 
+# Hydra's flags that take a value (hydra/_internal/utils.py, get_args_parser): `--cfg job` is
+# one flag, not a flag and an override. --info's value is optional, one of its choices.
+_HYDRA_VALUED = ('--cfg', '-c', '--package', '-p', '--config-path', '-cp', '--config-name', '-cn')
+_HYDRA_VALUED += ('--config-dir', '-cd', '--experimental-rerun')
+_HYDRA_INFO = ('all', 'config', 'defaults', 'defaults-tree', 'plugins', 'searchpath')
+
+
+def split_flags(argv: list[str]) -> tuple[list[str], list[str]]:
+  """(Hydra's flags with their values, the overrides) of ``mjxevo train``'s arguments."""
+  flags, overrides, i = [], [], 0
+  while i < len(argv):
+    a, after = argv[i], argv[i + 1 : i + 2]
+    (flags if a.startswith('-') else overrides).append(a)
+    if after and (a in _HYDRA_VALUED or (a in ('--info', '-i') and after[0] in _HYDRA_INFO)):
+      flags.append(after[0])
+      i += 1
+    i += 1
+  return flags, overrides
+
+
+def config_dir_override(argv: list[str]) -> list[str]:
+  """``argv`` with Hydra's ``--config-dir DIR`` (``-cd DIR``: a folder of the user's own
+  config files, e.g. DIR/robot/NAME.yaml for ``robot=NAME``) as the override
+  ``hydra.searchpath=[file://DIR]``, which Hydra also honours and records in the run's
+  .hydra/hydra.yaml: every command that composes (prevalidate, eval, resume) then finds the
+  files, and ``mjxevo resume`` replays it."""
+  flags, overrides = split_flags(argv)
+  given, kept = [], []
+  for i, f in enumerate(flags):
+    name, eq, value = f.partition('=')
+    if f in ('--config-dir', '-cd') and i + 1 < len(flags):
+      given.append(flags[i + 1])
+    elif name in ('--config-dir', '-cd') and eq:
+      given.append(value)
+    elif not (i and flags[i - 1] in ('--config-dir', '-cd')):
+      kept.append(f)
+  if not given:
+    return argv
+  if len(given) > 1 or any(o.startswith('hydra.searchpath=') for o in overrides):
+    fail('name your config folder once: --config-dir DIR or hydra.searchpath=[file://DIR]')
+  if not Path(given[0]).is_dir():
+    fail(f'--config-dir {given[0]}: no such folder')
+  return [*overrides, f'hydra.searchpath=[{_quoted(Path(given[0]), "file://")}]', *kept]
+
 
 def prevalidate(argv: list[str]) -> list:
   """Composes and validates every job of a (multi)run before Hydra launches any.
@@ -114,9 +158,12 @@ def prevalidate(argv: list[str]) -> list:
   from hydra.core.override_parser.overrides_parser import OverridesParser
   from hydra.errors import HydraException
 
-  flags = [a for a in argv if a.startswith('-')]
-  overrides = [a for a in argv if not a.startswith('-')]
-  keep = [o for o in overrides if not o.startswith('hydra.') and not o.startswith('hydra/')]
+  flags, overrides = split_flags(argv)
+  keep = [  # hydra.searchpath (the user's config files) does choose what they compute
+    o
+    for o in overrides
+    if o.startswith('hydra.searchpath=') or not o.startswith(('hydra.', 'hydra/'))
+  ]
   try:
     parsed = OverridesParser.create().parse_overrides(keep)
   except HydraException as e:
@@ -202,7 +249,8 @@ def _train_parser():
     epilog='config groups (GROUP=OPTION):\n'
     + '\n'.join(lines)
     + "\n\nHydra's own flags pass through, e.g. --cfg job (print the composed config "
-    'instead\nof running) and --hydra-help (all of them).',
+    'instead\nof running), --config-dir DIR (a folder of your own config files, e.g.\n'
+    'DIR/robot/NAME.yaml for robot=NAME) and --hydra-help (all of them).',
   )
   p.add_argument('overrides', nargs='*', metavar='OVERRIDES', help='GROUP=OPTION or KEY=VALUE')
   p.add_argument(
@@ -226,6 +274,7 @@ def cmd_train(argv: list[str]):
   import hydra
   from hydra.core.hydra_config import HydraConfig
 
+  argv = config_dir_override(argv)
   configs = prevalidate(argv)
   if '--multirun' not in argv and '-m' not in argv:  # a sweep's jobs join in their own process
     argv = _join_processes(configs[0], argv)
@@ -288,7 +337,8 @@ def cmd_train(argv: list[str]):
     except _user_errors() as e:
       fail(str(e))
 
-  sys.argv = ['mjxevo train', *argv]
+  flags, overrides = split_flags(argv)  # Hydra's parser takes no override after a flag
+  sys.argv = ['mjxevo train', *overrides, *flags]
   try:
     app()
   except SystemExit as e:
@@ -311,11 +361,12 @@ def _replayed(old: list[str], extra: list[str], drop: set[str]) -> list[str]:
   return [o for o in old if key(o) not in replaced] + extra
 
 
-def _quoted(path: Path) -> str:
+def _quoted(path: Path, scheme: str = '') -> str:
+  """``scheme`` + the absolute ``path``, quoted for Hydra's override grammar where needed."""
   path = str(path.resolve())
-  if not all(c.isalnum() or c in '/._-' for c in path):
-    path = "'" + path.replace('\\', '\\\\').replace("'", "\\'") + "'"
-  return path
+  if all(c.isalnum() or c in '/._-' for c in path):
+    return scheme + path
+  return "'" + (scheme + path).replace('\\', '\\\\').replace("'", "\\'") + "'"
 
 
 def _overrides(path: Path) -> list[str]:
@@ -342,6 +393,19 @@ def _sweep(path: Path) -> tuple[list[str], list[str]]:
   if not all(isinstance(x, list) and all(isinstance(o, str) for o in x) for x in (hydra_ov, task)):
     fail(f"{path}: corrupt (expected the sweep's overrides under hydra.overrides)")
   return hydra_ov, task
+
+
+def _searchpath(run_dir: Path) -> list[str]:
+  """The run's ``hydra.searchpath=…`` override (its user's config files: --config-dir), which
+  Hydra records among its own in .hydra/hydra.yaml, not in overrides.yaml; [] if none."""
+  import yaml
+
+  try:
+    doc = yaml.safe_load((run_dir / '.hydra' / 'hydra.yaml').read_text())
+    given = doc['hydra']['overrides']['hydra']
+  except (yaml.YAMLError, UnicodeDecodeError, OSError, KeyError, TypeError):
+    return []
+  return [o for o in given if isinstance(o, str) and o.startswith('hydra.searchpath=')][-1:]
 
 
 def cmd_resume(argv: list[str]):
@@ -390,7 +454,7 @@ def cmd_resume(argv: list[str]):
   saved = run_dir / '.hydra' / 'overrides.yaml'
   if saved.is_file():
     return cmd_train(
-      _replayed(_overrides(saved), extra, {'resume', 'hydra.run.dir'})
+      _replayed(_overrides(saved) + _searchpath(run_dir), extra, {'resume', 'hydra.run.dir'})
       + ['resume=true', f'hydra.run.dir={_quoted(run_dir)}']
     )
   sweep = run_dir / 'multirun.yaml'
@@ -484,6 +548,12 @@ def _eval_parser():
     help='a run folder, or KEY=VALUE overrides as for train',
   )
   p.add_argument('--json', action='store_true', help='one JSON object on stdout')
+  p.add_argument(  # cmd_eval turns it into hydra.searchpath before parsing: listed for --help
+    '-cd',
+    '--config-dir',
+    metavar='DIR',
+    help='a folder of your own config files, e.g. DIR/robot/NAME.yaml for robot=NAME',
+  )
   p.add_argument(
     '--record',
     action='store_true',
@@ -506,7 +576,7 @@ def cmd_eval(argv: list[str]):
   from mjxevo import evaluate
   from mjxevo.analysis import commands as analysis
 
-  parsed = _eval_parser().parse_intermixed_args(argv)
+  parsed = _eval_parser().parse_intermixed_args(config_dir_override(argv))
   as_json, record, args, every = parsed.json, parsed.record, parsed.args, parsed.every
   if every is not None and not record:
     fail('--every sets the sampling rate of --record; add --record')

@@ -222,3 +222,41 @@ def test_the_packages_bars_are_made_by_the_progress_helper(monkeypatch):
   bar = loop._progress(cfg, 10, 2)
   assert not isinstance(bar, progress.LogBar) and bar.n == 2
   bar.close()
+
+
+# ------------------------------------------------------------------- Hydra's own flags
+
+
+@pytest.mark.parametrize(
+  'flag, sections',
+  [
+    (['--cfg', 'job'], {'job'}),
+    (['-c', 'job'], {'job'}),
+    (['--cfg=job'], {'job'}),
+    (['--cfg', 'hydra'], {'hydra'}),
+    (['-c', 'all'], {'job', 'hydra'}),
+  ],
+)
+def test_cfg_prints_the_composed_config_and_trains_nothing(
+  capsys, monkeypatch, tmp_path, flag, sections
+):
+  """`--cfg job` as Hydra users type it: the flag's value is not an override, and overrides
+  may follow it."""
+  import yaml
+
+  monkeypatch.setattr(sys, 'argv', ['mjxevo'])
+  run = tmp_path / 'run'
+  code, out, err = _help(
+    capsys, 'train', 'robot.leg_length=0.55', *flag, 'population=6', f'hydra.run.dir={run}'
+  )
+  assert code == 0, err
+  doc = yaml.safe_load(out)
+  assert ('hydra' in doc) == ('hydra' in sections)
+  if 'job' in sections:
+    assert doc['robot']['leg_length'] == 0.55 and doc['population'] == 6
+  else:
+    assert set(doc) == {'hydra'}
+  if 'hydra' in sections:
+    assert doc['hydra']['run']['dir'] == str(run)
+    assert doc['hydra']['overrides']['task'] == ['robot.leg_length=0.55', 'population=6']
+  assert not (run / 'config.json').exists() and not (run / '.hydra').exists()
