@@ -18,7 +18,7 @@ def mjxevo(*args, timeout=120):
 @pytest.mark.parametrize(
   'override, words',
   [
-    ('robot.legs=5', ['robot.legs=5', 'even']),
+    ('robot.legs=5', ['robot.legs=5', '4, 6, 8, 10, 12']),
     ('evolution.population=-3', ['evolution.population=-3', 'allowed']),
     ('sim.solver=magic', ['sim.solver', "'newton'"]),
     ('controller=banana', ['controller/banana']),
