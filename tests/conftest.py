@@ -51,6 +51,32 @@ else:
   absl.logging.get_absl_handler().python_handler.stream = sys.__stderr__
 
 
+# The default run spreads whole files over pytest-xdist's workers (pyproject: -n auto --dist
+# loadfile), handing each worker the next file when it is free, in collection order. The
+# files that take longest go first, so that none of them starts last and leaves the other
+# workers idle at the end; the rest keep their order. Longest first, as measured (a stale
+# entry costs balance only, never a result): benchmarks/NOTES.md, "The default test run".
+LONGEST_FIRST = (
+  'test_study.py',  # its one test is the suite's longest: it goes first
+  'test_distributed.py',
+  'test_backends.py',
+  'test_pair.py',
+  'test_walls.py',
+  'test_evosax.py',
+  'test_train.py',
+  'test_cli.py',
+  'test_record.py',
+  'test_resume.py',
+  'test_batch.py',
+  'test_solver.py',
+)
+
+
+def pytest_collection_modifyitems(config, items):
+  rank = {name: i for i, name in enumerate(LONGEST_FIRST)}
+  items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: order kept
+
+
 # Tests that render (test_render, test_report) take the `gl` fixture.
 OSMESA_MISSING = 'MuJoCo rendering needs OSMesa: apt-get install libosmesa6'
 
