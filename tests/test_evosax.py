@@ -213,7 +213,9 @@ def test_strategies_hash_apart_and_the_paper_keeps_its_hash():
   paper = cfgs['paper']
   assert paper.evolution == config.EvolutionConfig() and paper.evolution.strategy == 'paper'
   d = paper.to_dict()
-  del d['evolution']['strategy'], d['evolution']['lr']
+  for key in config.HASHED_UNLESS_DEFAULT:  # at their defaults, out of the hash
+    section, name = key.split('.')
+    del d[section][name]
   d['run'] = {'seeds': d['run']['seeds']}
   assert paper.results_hash() == config._hash(d)
   lr = cfgs['openes'].replace(evolution=dataclasses.replace(cfgs['openes'].evolution, lr=0.02))

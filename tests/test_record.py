@@ -297,7 +297,7 @@ def test_cli_gait_json_and_text(copy, capsys, no_simulation):
     (['eval', '{run}', '--every', '2'], '--every sets the sampling rate of --record'),
     (['eval', '{run}', '--record', '--every', '301'], "more than the episode's 300 control"),
     (['eval', '{run}', '--record', '--every'], '--every: expected a number of control steps'),
-    (['eval', '{run}', '--record', '--every', 'x'], "--every 'x': expected a positive integer"),
+    (['eval', '{run}', '--record', '--every', 'x'], "--every: 'x': expected a positive integer"),
     (['eval', 'controller=hand', '--record'], '--record saves the champions of a run folder'),
     (['eval', '{missing}', '--record'], 'no such run folder'),
   ],
