@@ -11,8 +11,9 @@ float scatter-adds of mjxevo's step (the census of its lowered program:
 module with those three functions made to sum in a fixed order: each parent's children
 added one after another, in body order, by gathers and adds whose operands are static
 (the kinematic tree is a constant of the compiled step). That is the order a serial
-scatter takes them, so on the CPU, whose scatter is serial, the step gives the same bits
-(tests/test_determinism.py).
+scatter takes them, but XLA's CPU passes turn most of MJX's scatters into reductions of
+their own order, so on the CPU the step agrees with the plain one to float32 round-off,
+not to the bit (tests/test_determinism.py); hence sim.deterministic is off by default.
 
 Override of mujoco-mjx 4.1 internals (mjxevo.sim refuses another release at import): the
 three functions and ``scan.body_tree`` are MJX's own code objects, rebound to other
