@@ -16,6 +16,7 @@ know which backend it drives.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Sequence
@@ -122,7 +123,10 @@ def init_state(exp: Experiment, seed: int) -> EvoState:
 
 
 def init_states(exp: Experiment) -> EvoState:
-  states = [init_state(exp, s) for s in exp.cfg.run.seeds]
+  """The run's seeds' init_state, stacked (leading axis: run.seeds). One compile for every
+  seed: run op by op, init and ask would compile each of their ops (bitwise the same)."""
+  init = jax.jit(functools.partial(init_state, exp))
+  states = [init(s) for s in exp.cfg.run.seeds]
   return jax.tree.map(lambda *xs: jnp.stack(xs), *states)
 
 

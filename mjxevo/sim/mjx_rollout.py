@@ -80,7 +80,7 @@ class Simulator(NamedTuple):
   """
 
   model: mjx.Model
-  data0: mjx.Data  # the initial state, forward-computed
+  data0: mjx.Data  # the initial state: qpos0 at rest, as mjx.make_data makes it
   qpos_adr: np.ndarray  # (legs, joints): the joint angles' qpos addresses
   controller: Controller
   episode: EpisodeSpec
@@ -113,13 +113,9 @@ def make_simulator(
   if episode.impl == 'warp':
     return make_warp_simulator(episode, spec, controller, mj_model, device, fixed)
   model = mjx.put_model(mj_model, device=device)
-  solve, _, mass = solvers(episode.linesearch, episode.linsolve)
-  collide = collider(mj_model, episode.broadphase)
-  smooth = _deterministic.smooth if fixed else None
-  # Jitted: run eagerly, mjx.forward dispatches its ops one by one, far slower than a compile.
-  data0 = jax.jit(
-    functools.partial(forward, solve=solve, collide=collide, mass=mass, smooth=smooth)
-  )(model, mjx.make_data(model, device=device))
+  # The model at rest (qpos0), its derived quantities not computed: the step reads only
+  # _STATE and recomputes the rest, so a forward pass here would change no result.
+  data0 = mjx.make_data(model, device=device)
   step = make_step(mj_model, episode.linesearch, episode.linsolve, episode.broadphase, fixed)
   return Simulator(model, data0, spec.qpos_adr, controller, episode, step)
 
