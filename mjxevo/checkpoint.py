@@ -338,6 +338,9 @@ def restore(ckpt: Checkpoint, template):
       )
     if impl is not None:
       a = jax.random.wrap_key_data(a, impl=impl)
-    sharding = getattr(leaf, 'sharding', None)
+    # Committed where the template is (placed on a mesh), else not, as a fresh state: the
+    # compiled step's parameters carry the inputs' placement, so a resumed run then loads
+    # the program of a fresh one instead of compiling another.
+    sharding = leaf.sharding if getattr(leaf, 'committed', False) else None
     out.append(jax.device_put(a, sharding) if sharding is not None else jax.device_put(a))
   return jax.tree_util.tree_unflatten(treedef, out)

@@ -176,7 +176,7 @@ class SimConfig:
   integrator: Literal['euler', 'implicitfast'] = 'implicitfast'
   cone: Literal['pyramidal', 'elliptic'] = 'pyramidal'
   # A name of fitness.FITNESSES: 'final' (the Chebyshev distance at the end), 'max' (its
-  # maximum over the episode), or one a user registered (fitness.register).
+  # maximum over the episode), one a user registered (fitness.register), or module:Class.
   fitness: str = 'final'
   # |qvel| beyond this (or NaN/inf) marks a robot diverged
   diverge_speed: float = setting(100.0, POSITIVE)
@@ -709,12 +709,10 @@ def _check_fields(name: str, section):
 def _check_sim(s: SimConfig):
   _check(s.episode_s >= s.dt, 'sim.episode_s', s.episode_s, f'must be >= sim.dt ({s.dt})')
   _check(s.steps <= 1_000_000, 'sim.episode_s', s.episode_s, 'at most 10^6 steps')
-  _check(
-    s.fitness in fitness.FITNESSES,  # a registry users extend (fitness.register): no Literal
-    'sim.fitness',
-    s.fitness,
-    'allowed: ' + ', '.join(map(repr, fitness.FITNESSES)),
-  )
+  try:  # a registry users extend (fitness.register, module:Class): no Literal
+    fitness.get(s.fitness)
+  except ValueError as e:
+    raise ConfigError(str(e)) from None
   if s.backend == 'mjx' and s.linesearch == 'exact':  # its cost is piecewise quadratic only so
     for key, value, needs in (('solver', s.solver, 'newton'), ('cone', s.cone, 'pyramidal')):
       _check(

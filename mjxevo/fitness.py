@@ -16,8 +16,8 @@ over the episode (:class:`ChebyshevMax`). Chebyshev rather than Euclidean distan
 bumps of §4.3 fair: walking diagonally between the concentric square walls covers more ground
 without crossing more of them, and gains nothing under this measure.
 
-A new fitness is one small class and a name: ``register('name', MyFitness())``; then
-``sim.fitness=name`` selects it (config.validate accepts the registered names).
+A new fitness is one small class and a name: ``register('name', MyFitness())``, then
+``sim.fitness=name``; or, from the command line, ``sim.fitness=my_module:MyFitness`` (:func:`get`).
 """
 
 from __future__ import annotations
@@ -114,10 +114,40 @@ def register(name: str, fitness: Fitness) -> Fitness:
 
 
 def get(name: str) -> Fitness:
-  """The fitness ``sim.fitness=name`` selects; ValueError (one line) if none is registered."""
+  """The fitness ``sim.fitness=name`` selects: a registered name, or ``module:attr``, a
+  Fitness subclass (instantiated without arguments) or instance in an importable module,
+  found as ``python -m`` finds one (the current directory, then ``sys.path``), so that the
+  command line, resume and eval reach a user's fitness by its config value alone. ValueError
+  (one line) for an unknown name, a module that does not import, or an attribute that is
+  not a fitness."""
   if name not in FITNESSES:
-    raise ValueError(f'sim.fitness={name!r}: allowed: ' + ', '.join(map(repr, FITNESSES)))
+    if ':' not in name:
+      raise ValueError(
+        f'sim.fitness={name!r}: allowed: '
+        + ', '.join(map(repr, FITNESSES))
+        + ', or module:Class (a fitness.Fitness in your own module)'
+      )
+    FITNESSES[name] = _imported(name)
   return FITNESSES[name]
+
+
+def _imported(name: str) -> Fitness:
+  import importlib
+  import os
+  import sys
+
+  module, _, attr = name.partition(':')
+  if os.getcwd() not in sys.path and '' not in sys.path:
+    sys.path.append(os.getcwd())
+  try:
+    obj = getattr(importlib.import_module(module), attr)
+  except Exception as e:  # not found, or the module's own error
+    raise ValueError(f'sim.fitness={name!r}: cannot import it ({type(e).__name__}: {e})') from None
+  if isinstance(obj, type) and issubclass(obj, Fitness):
+    obj = obj()
+  if not isinstance(obj, Fitness):
+    raise ValueError(f'sim.fitness={name!r}: {obj!r} is not a fitness.Fitness')
+  return obj
 
 
 def scored(value, diverged):

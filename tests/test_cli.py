@@ -26,24 +26,30 @@ def mjxevo(*args, timeout=120):
     ('seeds=[0,0]', ['run.seeds', 'distinct']),
   ],
 )
-def test_bad_value_gives_one_line_and_exit_2(override, words):
-  r = mjxevo('train', override)
-  assert r.returncode == 2, r.stderr
-  lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-  assert len(lines) == 1, r.stderr
+def test_bad_value_gives_one_line_and_exit_2(capsys, override, words):
+  code, _, err = _help(capsys, 'train', override)  # in this process: the shell's below
+  lines = [ln for ln in err.splitlines() if ln.strip()]
+  assert code == 2 and len(lines) == 1, err
   assert lines[0].startswith('mjxevo: error: ')
   for w in words:
     assert w in lines[0]
-  assert 'Traceback' not in r.stderr
 
 
-def test_unknown_command_and_missing_run_folder(tmp_path):
-  r = mjxevo('fly')
-  assert r.returncode == 2 and "unknown command 'fly'" in r.stderr
-  r = mjxevo('eval', str(tmp_path / 'nope'))
-  assert r.returncode == 2 and 'no such run folder' in r.stderr
-  r = mjxevo('eval', str(tmp_path))
-  assert r.returncode == 2 and 'not a run folder' in r.stderr
+def test_a_bad_value_from_the_shell_is_one_line_and_exit_2():
+  r = mjxevo('train', 'robot.legs=5')
+  assert r.returncode == 2 and 'Traceback' not in r.stderr, r.stderr
+  assert [ln for ln in r.stderr.splitlines() if ln.strip()] == [
+    'mjxevo: error: robot.legs=5: allowed: 4, 6, 8, 10, 12 (rows of two legs)'
+  ]
+
+
+def test_unknown_command_and_missing_run_folder(tmp_path, capsys):
+  code, _, err = _help(capsys, 'fly')
+  assert code == 2 and "unknown command 'fly'" in err
+  code, _, err = _help(capsys, 'eval', str(tmp_path / 'nope'))
+  assert code == 2 and 'no such run folder' in err
+  code, _, err = _help(capsys, 'eval', str(tmp_path))
+  assert code == 2 and 'not a run folder' in err
 
 
 def test_train_then_eval_json(tmp_path):

@@ -85,7 +85,7 @@ def test_scored_zeroes_a_diverged_robot_whatever_its_value():
 
 
 def test_unknown_fitness_is_one_line_naming_the_registered_ones():
-  with pytest.raises(ConfigError, match=r"sim\.fitness='north': allowed: 'final', 'max'$"):
+  with pytest.raises(ConfigError, match=r"sim\.fitness='north': allowed: 'final', 'max', or mod"):
     config.from_dict({'sim': {'fitness': 'north'}})
   with pytest.raises(TypeError, match='fitness.Fitness'):
     fitness.register('north', lambda obs: 0.0)
@@ -143,3 +143,65 @@ def test_a_new_fitness_is_one_class_and_a_config_value(x_distance):
     assert np.all(np.abs(o.fitness[ok]) > 1e-3)  # the robots moved: a real comparison
     out[backend] = o
   np.testing.assert_allclose(out['mjx'].fitness, out['mujoco'].fitness, atol=1e-4)
+
+
+MY_FITNESS = """
+from mjxevo import fitness
+
+
+class XDistance(fitness.Fitness):  # distance along +x
+  def init(self, start):
+    return start.qpos[..., 0]
+
+  def update(self, x0, obs):
+    return x0
+
+  def final(self, x0, obs):
+    return obs.qpos[..., 0] - x0
+"""
+
+
+def test_a_fitness_in_the_users_own_file_is_a_command_line_value(tmp_path):
+  """README, "A fitness": my_fitness.py in the folder a user works in, and
+  ``sim.fitness=my_fitness:XDistance``: train, resume and eval find it by the config value
+  (CPU MuJoCo: no episode to compile); a module that does not import is one line."""
+  import json
+  import os
+  import subprocess
+  import sys
+
+  (tmp_path / 'my_fitness.py').write_text(MY_FITNESS)
+  env = {**os.environ, 'JAX_PLATFORMS': 'cpu'}
+  env.pop('PYTHONPATH', None)  # found in the working directory, as `python -m` finds it
+
+  def mjxevo(*args):
+    r = subprocess.run(
+      [sys.executable, '-m', 'mjxevo.cli', *args],
+      cwd=tmp_path,
+      env=env,
+      capture_output=True,
+      text=True,
+      timeout=300,
+    )
+    return r
+
+  tiny = ['population=4', 'generations=1', 'sim.episode_s=0.2', 'seeds=[0]', 'sim.backend=mujoco']
+  r = mjxevo(
+    'train', 'sim.fitness=my_fitness:XDistance', *tiny, 'run.progress=false', 'hydra.run.dir=run'
+  )
+  assert r.returncode == 0, r.stderr[-2000:]
+  r = mjxevo('resume', 'run', 'generations=2')
+  assert r.returncode == 0, r.stderr[-2000:]
+  r = mjxevo('eval', 'run', '--json')
+  assert r.returncode == 0, r.stderr[-2000:]
+  out = json.loads(r.stdout)
+  assert out['generation'] == 2 and out['fitness'] == out['saved_fitness']
+  assert (
+    json.loads((tmp_path / 'run' / 'config.json').read_text())['config']['sim']['fitness']
+    == 'my_fitness:XDistance'
+  )
+  bad = mjxevo('train', 'sim.fitness=no_such_module:XDistance', *tiny)
+  assert bad.returncode == 2 and bad.stderr.strip() == (
+    "mjxevo: error: sim.fitness='no_such_module:XDistance': cannot import it "
+    "(ModuleNotFoundError: No module named 'no_such_module')"
+  )

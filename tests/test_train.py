@@ -125,11 +125,13 @@ def test_hand_designed_trot_moves_forward():
   assert x > 1.5 and abs(y) < x / 2, (x, y)  # forward (+x), mostly straight
 
 
-def test_run_loop_writes_the_run_folder(tmp_path):
-  cfg = small_config(evolution={'generations': 2, 'population': 4}, sim={'episode_s': 1.0})
+def test_run_loop_writes_the_run_folder(tmp_path, step):
+  """The module's run in one call of its three generations: the program of ``step``, loaded
+  from the compilation cache (conftest) instead of compiled again."""
+  cfg = small_config(run={'generations_per_call': 3})
   summary = loop.run(cfg, tmp_path, log=lambda *_: None)
   rows = runio.read_metrics(tmp_path)
-  assert len(rows) == 2 * 2  # generations × seeds
+  assert len(rows) == 3 * 2  # generations × seeds
   for r in rows:
     assert {
       'generation',
@@ -141,7 +143,7 @@ def test_run_loop_writes_the_run_folder(tmp_path):
       'seconds',
       'steps_per_s',
     } <= set(r)
-  assert [r['generation'] for r in rows] == [0, 0, 1, 1]
+  assert [r['generation'] for r in rows] == [0, 0, 1, 1, 2, 2]
   champs = runio.load_champions(tmp_path, 16)
   assert champs['genomes'].shape == (2, 16)
   np.testing.assert_allclose(champs['fitness'], summary['champion_fitness'])
