@@ -145,32 +145,19 @@ def test_a_new_fitness_is_one_class_and_a_config_value(x_distance):
   np.testing.assert_allclose(out['mjx'].fitness, out['mujoco'].fitness, atol=1e-4)
 
 
-MY_FITNESS = """
-from mjxevo import fitness
-
-
-class XDistance(fitness.Fitness):  # distance along +x
-  def init(self, start):
-    return start.qpos[..., 0]
-
-  def update(self, x0, obs):
-    return x0
-
-  def final(self, x0, obs):
-    return obs.qpos[..., 0] - x0
-"""
-
-
 def test_a_fitness_in_the_users_own_file_is_a_command_line_value(tmp_path):
   """README, "A fitness": my_fitness.py in the folder a user works in, and
   ``sim.fitness=my_fitness:XDistance``: train, resume and eval find it by the config value
   (CPU MuJoCo: no episode to compile); a module that does not import is one line."""
+  import inspect
   import json
   import os
   import subprocess
   import sys
 
-  (tmp_path / 'my_fitness.py').write_text(MY_FITNESS)
+  # XDistance above, as a file of the user's own
+  source = 'from mjxevo import fitness\n\n\n' + inspect.getsource(XDistance)
+  (tmp_path / 'my_fitness.py').write_text(source)
   env = {**os.environ, 'JAX_PLATFORMS': 'cpu'}
   env.pop('PYTHONPATH', None)  # found in the working directory, as `python -m` finds it
 
