@@ -13,7 +13,7 @@ import pytest
 from conftest import small_config
 
 from mjxevo import config, fitness
-from mjxevo.sim import episode, mjx_rollout, solver
+from mjxevo.sim import deterministic, episode, mjx_rollout, solver
 
 SIM = Path(episode.__file__).parent
 
@@ -71,9 +71,12 @@ def test_the_rollout_takes_the_configs_solver_choices():
   for name in config.choices(config.SimConfig, 'linesearch'):
     assert mjx_rollout.solvers(name, 'elimination')[0] is not None
   assert mjx_rollout.collider(None, 'mjx') is None
+  for name in config.choices(config.SimConfig, 'deterministic'):
+    assert deterministic.resolve(name, 'cpu') in (True, False)
   for call, key in (
     (lambda: mjx_rollout.solvers('x'), 'linesearch'),
     (lambda: mjx_rollout.collider(None, 'x'), 'broadphase'),
+    (lambda: deterministic.resolve('x', 'cpu'), 'deterministic'),
   ):
     with pytest.raises(ValueError) as e:
       call()
