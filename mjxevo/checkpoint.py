@@ -341,6 +341,5 @@ def restore(ckpt: Checkpoint, template):
     # Committed where the template is (placed on a mesh), else not, as a fresh state: the
     # compiled step's parameters carry the inputs' placement, so a resumed run then loads
     # the program of a fresh one instead of compiling another.
-    sharding = leaf.sharding if getattr(leaf, 'committed', False) else None
-    out.append(jax.device_put(a, sharding) if sharding is not None else jax.device_put(a))
+    out.append(jax.device_put(a, leaf.sharding if getattr(leaf, 'committed', False) else None))
   return jax.tree_util.tree_unflatten(treedef, out)

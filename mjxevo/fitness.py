@@ -22,6 +22,7 @@ A new fitness is one small class and a name: ``register('name', MyFitness())``, 
 
 from __future__ import annotations
 
+import functools
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -120,17 +121,18 @@ def get(name: str) -> Fitness:
   command line, resume and eval reach a user's fitness by its config value alone. ValueError
   (one line) for an unknown name, a module that does not import, or an attribute that is
   not a fitness."""
-  if name not in FITNESSES:
-    if ':' not in name:
-      raise ValueError(
-        f'sim.fitness={name!r}: allowed: '
-        + ', '.join(map(repr, FITNESSES))
-        + ', or module:Class (a fitness.Fitness in your own module)'
-      )
-    FITNESSES[name] = _imported(name)
-  return FITNESSES[name]
+  if name in FITNESSES:
+    return FITNESSES[name]
+  if ':' in name:
+    return _imported(name)
+  raise ValueError(
+    f'sim.fitness={name!r}: allowed: '
+    + ', '.join(map(repr, FITNESSES))
+    + ', or module:Class (a fitness.Fitness in your own module)'
+  )
 
 
+@functools.cache  # imported once: the config's check and the simulators get the same object
 def _imported(name: str) -> Fitness:
   import importlib
   import os

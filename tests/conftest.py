@@ -69,7 +69,7 @@ LONGEST_FIRST = (
   'test_resume.py',
   'test_batch.py',
   'test_solver.py',
-  'test_determinism.py',  # new this session, not yet timed on its own: placed by its compiles
+  'test_determinism.py',
 )
 
 

@@ -162,7 +162,7 @@ def test_a_fitness_in_the_users_own_file_is_a_command_line_value(tmp_path):
   env.pop('PYTHONPATH', None)  # found in the working directory, as `python -m` finds it
 
   def mjxevo(*args):
-    r = subprocess.run(
+    return subprocess.run(
       [sys.executable, '-m', 'mjxevo.cli', *args],
       cwd=tmp_path,
       env=env,
@@ -170,7 +170,6 @@ def test_a_fitness_in_the_users_own_file_is_a_command_line_value(tmp_path):
       text=True,
       timeout=300,
     )
-    return r
 
   tiny = ['population=4', 'generations=1', 'sim.episode_s=0.2', 'seeds=[0]', 'sim.backend=mujoco']
   r = mjxevo(

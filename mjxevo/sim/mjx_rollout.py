@@ -102,9 +102,9 @@ def make_simulator(
   and initial state are constants of the compiled step, so where they are made does not
   change results (tests/test_distributed.py compares two processes with one).
 
-  ``episode.deterministic`` ('auto': on a GPU) makes the step and the initial state sum
-  the kinematic tree in a fixed order (sim/deterministic.py), so that a GPU repeats them
-  bit for bit. ``episode.impl='warp'``: MuJoCo Warp's step (:func:`make_warp_simulator`).
+  ``episode.deterministic`` ('auto': on a GPU) makes the step sum the kinematic tree in a
+  fixed order (sim/deterministic.py), so that a GPU repeats it bit for bit.
+  ``episode.impl='warp'``: MuJoCo Warp's step (:func:`make_warp_simulator`).
   """
   mj_model = table.compile_model(spec) if mj_model is None else mj_model
   fixed = _deterministic.resolve(
