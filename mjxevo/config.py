@@ -572,7 +572,10 @@ def _cell_system_fields(kw, raw):
 
 
 def from_dict(raw: Mapping[str, Any] | None) -> Config:
-  """Builds and validates a Config from plain (YAML/Hydra) data."""
+  """Builds and validates a Config from plain data: a composed Hydra config, a run folder's
+  config.yaml, or a dict of sections and shorthands (``population``, ``seeds``, …) over the
+  defaults. ``experiment`` and ``preset`` are recorded as names only: the groups' files
+  (configs/experiment/, configs/preset/) are applied by ``mjxevo.compose``, not here."""
   if raw is not None and not isinstance(raw, Mapping):
     raise ConfigError(f'config={short_repr(raw)}: expected a mapping of settings')
   raw = dict(raw or {})

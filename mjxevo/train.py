@@ -256,11 +256,6 @@ def batch_lanes(cfgs: Sequence[Config], run: int, robots: Sequence[int]) -> tupl
   return b, [where[int(ids[run][s, int(r)])] for s, r in enumerate(robots)]
 
 
-def champion_lanes(cfg: Config, robots: Sequence[int]) -> tuple[int, list[int]]:
-  """:func:`batch_lanes` of a run alone."""
-  return batch_lanes([cfg], 0, robots)
-
-
 def evaluate_batch(exp: Experiment, genomes: jax.Array) -> mjx_rollout.Outcome:
   """Outcome (fitness §3.5, diverged, final position) of each of (n, G) ``genomes``: their
   episodes stepped on MJX as one vmapped batch; pure and jittable (``mjxevo.evaluate_batch``).

@@ -303,6 +303,16 @@ def test_valid_values_pass(population, generations, per_call, resume):
   assert cfg.evolution.population == population and cfg.run.resume is resume
 
 
+def test_from_dict_records_the_experiment_and_compose_applies_it():
+  """from_dict reads plain data (a run folder's config.yaml keeps its experiment's values):
+  ``experiment`` is the name recorded; the group's file is applied by compose."""
+  named = config.from_dict({'experiment': 'bumps'})
+  assert named.experiment == 'bumps' and named.terrain == DEFAULT.terrain
+  composed = cli.compose(['experiment=bumps'])
+  assert composed.experiment == 'bumps' and composed.terrain.kind == 'bumps'
+  assert config.from_dict(composed.to_dict()) == composed
+
+
 def test_config_yaml_composes_to_the_dataclass_defaults():
   """configs/ (Hydra) and the frozen defaults agree field for field."""
   assert cli.compose([]) == DEFAULT

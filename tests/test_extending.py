@@ -19,7 +19,16 @@ LONGLEG = """\
 leg_length: 0.6
 leg_mass: 0.33
 """
-TINY = ['population=4', 'generations=1', 'sim.episode_s=0.1', 'seeds=[0]', 'run.progress=false']
+# On CPU MuJoCo: the robot variant, not the physics backend, is under test, and the C engine
+# has no episode to compile (MJX takes any robot alike: tests/test_robot.py).
+TINY = [
+  'population=4',
+  'generations=1',
+  'sim.episode_s=0.1',
+  'seeds=[0]',
+  'run.progress=false',
+  'sim.backend=mujoco',
+]
 
 
 @pytest.fixture
@@ -61,7 +70,7 @@ def test_a_new_robot_variant_is_one_yaml_in_the_users_folder(user, capsys, monke
   assert [r['generation'] for r in runio.read_metrics(run)] == [0, 1]
 
   # eval composes with it too: the hand-designed trot on the user's robot and on the stock
-  # one (on CPU MuJoCo: no second compile), 0.1 s each
+  # one, 0.1 s each
   hand = ['controller=hand', 'sim.episode_s=0.1', 'sim.backend=mujoco', '--json']
   fitness = []
   for robot in (['robot=longleg', '-cd', 'my_configs'], []):

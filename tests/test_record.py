@@ -314,8 +314,9 @@ def test_cli_mistakes_are_one_line(run_dir, recs, tmp_path, capsys, argv, messag
   assert len(err) == 1 and err[0].startswith('mjxevo: error: ') and message in err[0], err
 
 
-def test_hand_designed_trot_is_labelled_trot():
-  """§3.2, Fig. 4: the hand-designed controller (default period) on flat ground trots."""
+def test_hand_designed_trot_is_labelled_trot_and_walks_forward():
+  """§3.2, Fig. 4: the hand-designed controller (default period) on flat ground trots, and
+  walks forward (+x), mostly straight."""
   cfg = record.hand_config(config.from_dict({'sim': {'episode_s': 10.0}}))
   rec = record.record_config(cfg)
   report = gait.analyze(rec.angles, rec.dt, rec.leg_names)
@@ -325,7 +326,8 @@ def test_hand_designed_trot_is_labelled_trot():
   assert all(w.label == 'trot' for w in report.windows)
   rel = (np.array(report.phases) - np.array([0.0, 0.5, 0.5, 0.0]) + 0.5) % 1.0 - 0.5
   assert np.max(np.abs(rel)) < 0.05  # diagonal pairs together, half a period apart
-  assert rec.fitness > 1.0 and not rec.diverged  # and it walks
+  x, y = rec.final_xy
+  assert rec.fitness > 1.0 and not rec.diverged and x > 1.5 and abs(y) < x / 2, (x, y)
 
 
 def test_run_trained_on_cpu_mujoco_is_recorded_on_cpu_mujoco(tmp_path):

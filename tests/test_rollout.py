@@ -1,7 +1,5 @@
 """MJX episodes (mjxevo.sim.mjx_rollout): divergence, freezing, determinism, recording."""
 
-import dataclasses
-
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -27,9 +25,15 @@ def genomes(exp):
 
 
 @pytest.fixture(scope='module')
-def outcomes(exp, genomes):
+def evaluate(exp):
+  """The module's one evaluation program (a batch of 4)."""
   f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
-  return jax.tree.map(np.asarray, f(jnp.asarray(genomes)))
+  return lambda g: jax.tree.map(np.asarray, f(jnp.asarray(g)))
+
+
+@pytest.fixture(scope='module')
+def outcomes(evaluate, genomes):
+  return evaluate(genomes)
 
 
 def test_diverged_robot_scored_zero_and_counted(outcomes):
@@ -40,19 +44,14 @@ def test_diverged_robot_scored_zero_and_counted(outcomes):
   assert np.all(o.fitness[[0, 1, 3]] > 0)
 
 
-def test_diverged_neighbour_does_not_change_others(exp, genomes, outcomes):
-  """Robots are independent: the healthy ones score as they do without the NaN one."""
-  f = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g))
-  healthy = genomes[[0, 1, 3, 3]]
-  o = jax.tree.map(np.asarray, f(jnp.asarray(healthy)))
+def test_diverged_neighbour_does_not_change_others(evaluate, genomes, outcomes):
+  """Robots are independent: the healthy ones score as they do without the NaN one.
+
+  (A NaN state is one case of the divergence rule, EpisodeSpec.healthy, which the episode
+  applies after every step; its other cases, too fast and too high, are checked on the rule
+  itself: tests/test_episode.py.)"""
+  o = evaluate(genomes[[0, 1, 3, 3]])
   np.testing.assert_allclose(o.fitness[:3], outcomes.fitness[[0, 1, 3]], rtol=1e-5)
-
-
-def test_absurd_state_is_divergence(exp, genomes):
-  """A robot beyond diverge_speed is frozen and scored 0, as a NaN one is."""
-  sim = exp.sim._replace(episode=dataclasses.replace(exp.sim.episode, diverge_speed=1e-3))
-  o = jax.jit(lambda g: mjx_rollout.evaluate(sim, g))(jnp.asarray(genomes))
-  assert np.all(np.asarray(o.diverged)) and np.all(np.asarray(o.fitness) == 0)
 
 
 def test_record_agrees_with_episode(exp, genomes, outcomes):

@@ -116,15 +116,6 @@ def test_eval_of_a_trained_run_reproduces_its_saved_fitness(exp, result, tmp_pat
   )
 
 
-def test_hand_designed_trot_moves_forward():
-  cfg = small_config(controller={'kind': 'hand'}, sim={'episode_s': 8.0})
-  exp = train.make_experiment(cfg)
-  res = evaluate.evaluate_genomes(exp, np.zeros((1, 0), np.float32))
-  x, y = res['final_xy'][0]
-  assert not res['diverged'][0]
-  assert x > 1.5 and abs(y) < x / 2, (x, y)  # forward (+x), mostly straight
-
-
 def test_run_loop_writes_the_run_folder(tmp_path, step):
   """The module's run in one call of its three generations: the program of ``step``, loaded
   from the compilation cache (conftest) instead of compiled again."""

@@ -11,7 +11,7 @@ Recordings are made on the backend that trained the run (`sim.backend`). On MJX 
 is re-simulated in the batch it was scored in: XLA's float32 round-off differs by batch
 size and lane, and a chaotic episode amplifies it (a champion that scored 1.19 m in
 training walked 0.58 m recorded alone). So, as `mjxevo eval` does, a batch of the training
-chunk's size (train.champion_lanes) is filled with copies of the champion and the lane of
+chunk's size (train.batch_lanes) is filled with copies of the champion and the lane of
 the robot that scored its saved fitness (champions.npz `lanes`: its population index, not
 always the elite's 0) is recorded — a run of a batch (batch.py) in its batch's chunk — and
 the recorded episode is the one that earned the saved fitness of a run trained on one device.
