@@ -7,6 +7,7 @@ made before the option). MuJoCo Warp needs warp-lang and a GPU; here only its on
 error is checked.
 """
 
+
 import jax
 import jax.numpy as jnp
 import mujoco
@@ -65,25 +66,29 @@ def test_config_default_keeps_hashes_and_validates():
 @pytest.fixture(scope='module')
 def experiments():
   """Bumps (walls and floor contacts), 0.03 s: {sim.deterministic: Experiment} for the
-  CPU default 'auto' and 'on'."""
+  CPU default 'auto', 'off' and 'on'."""
   return {
     det: train.make_experiment(
       small_config(terrain={'kind': 'bumps'}, sim={'episode_s': 0.03, 'deterministic': det})
     )
-    for det in ('auto', 'on')
+    for det in ('auto', 'off', 'on')
   }
 
 
-def _scatters(exp):
-  g = exp.controller.init(jax.random.PRNGKey(0), 4)
-  lowered = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g)).lower(g)
-  return scatter_census.scatters(lowered.as_text(debug_info=True))
+@pytest.fixture(scope='module')
+def lowered(experiments):
+  """{sim.deterministic: the lowered text of its episode of 4 robots} (traced, not compiled)."""
+  out = {}
+  for det, exp in experiments.items():
+    g = exp.controller.init(jax.random.PRNGKey(0), 4)
+    out[det] = jax.jit(lambda g: mjx_rollout.evaluate(exp.sim, g)).lower(g).as_text(debug_info=True)
+  return out
 
 
-def test_fixed_sums_leave_no_float_scatter_add(experiments):
+def test_fixed_sums_leave_no_float_scatter_add(lowered):
   """The census finds MJX's tree sums in the plain step (so it can fail) and none once
   they are fixed; the other scatters (integer adds, overwrites) stay."""
-  found = {k: _scatters(exp) for k, exp in experiments.items()}
+  found = {k: scatter_census.scatters(lowered[k]) for k in ('auto', 'on')}
   plain = [s for s in found['auto'] if s.float_add]
   assert len(plain) >= 3
   assert {f.split(':')[0] for s in plain for f in s.where} >= {'scan.py', 'smooth.py'}
@@ -120,20 +125,13 @@ def test_fixed_step_is_the_plain_step_to_round_off():
   np.testing.assert_allclose(b, a, rtol=2e-5, atol=2e-5 * np.abs(a).max(), err_msg='crb')
 
 
-def test_cpu_default_is_the_plain_step(experiments):
-  """'auto' on the CPU builds the step without the fixed sums (MJX's own smooth module in
-  the step's closure, as before the option), 'on' with them; so CPU results are unchanged
-  (tests/test_strategies.py pins them)."""
+def test_cpu_default_is_the_plain_step(experiments, lowered):
+  """'auto' on the CPU builds the program of 'off' (MJX's own tree sums, as before the
+  option), op for op; so CPU results are unchanged (tests/test_strategies.py pins them)."""
   if jax.default_backend() == 'gpu':
     pytest.skip('the CPU default is checked on the CPU backend')
-
-  def smooth(exp):
-    step = exp.sim.step
-    return step.__closure__[step.__code__.co_freevars.index('smooth')].cell_contents
-
   assert experiments['auto'].sim.episode.deterministic == 'auto'
-  assert smooth(experiments['auto']) is None
-  assert smooth(experiments['on']) is deterministic.smooth
+  assert lowered['auto'] == lowered['off'] != lowered['on']
 
 
 @pytest.mark.skipif(mjxw.WARP_INSTALLED, reason='warp-lang is installed: no error to check')
