@@ -80,16 +80,7 @@ class Experiment:
 
 def make_experiment(cfg: Config) -> Experiment:
   s = cfg.sim
-  spec = table.build(
-    cfg.robot,
-    cfg.terrain,
-    dt=s.dt,
-    solver=s.solver,
-    iterations=s.iterations,
-    ls_iterations=s.ls_iterations,
-    integrator=s.integrator,
-    cone=s.cone,
-  )
+  spec = table.build(cfg.robot, cfg.terrain, **{k: getattr(s, k) for k in table.SIM_OPTIONS})
   controller = controllers.make_controller(cfg, spec)
   episode = EpisodeSpec.from_config(cfg)
   if s.backend == 'mujoco':

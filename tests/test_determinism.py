@@ -7,7 +7,6 @@ made before the option). MuJoCo Warp needs warp-lang and a GPU; here only its on
 error is checked.
 """
 
-
 import jax
 import jax.numpy as jnp
 import mujoco

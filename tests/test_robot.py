@@ -341,3 +341,16 @@ def test_universal_joints_stay_in_their_ranges_under_random_controllers():
   outside = (np.abs(pitch) > 32) | (roll < -2) | (roll > 47)
   assert outside.mean() < 0.05
   assert pitch.max() > 29 and pitch.min() < -29 and roll.max() > 44  # the stops are reached
+
+
+def test_build_takes_the_sim_options_it_names():
+  """table.SIM_OPTIONS (what make_experiment passes from the config's sim section) are
+  build's keyword options, each a setting of SimConfig of the same name."""
+  import dataclasses
+  import inspect
+
+  from mjxevo.config import SimConfig
+
+  params = inspect.signature(table.build).parameters.values()
+  assert set(table.SIM_OPTIONS) == {p.name for p in params if p.kind is p.KEYWORD_ONLY}
+  assert set(table.SIM_OPTIONS) <= {f.name for f in dataclasses.fields(SimConfig)}

@@ -132,6 +132,12 @@ def cmd_gait(argv: list[str]):
 # ---------------------------------------------------------------------------------- render
 
 
+def _video_options(p: argparse.ArgumentParser, seconds: str, help: str):
+  """A video's length (``seconds``, the flag's name) and frame rate, for render and report."""
+  p.add_argument(seconds, type=_positive_float, default=None, help=help)
+  p.add_argument('--fps', type=_positive_float, default=30.0)
+
+
 def cmd_render(argv: list[str]):
   p = Parser(
     prog='mjxevo render', description="mp4 and interactive 3D page of a champion's episode."
@@ -144,13 +150,7 @@ def cmd_render(argv: list[str]):
     default=None,
     help='mp4 path (default RUN_DIR/videos/seed{S}.mp4); the page goes beside it',
   )
-  p.add_argument(
-    '--seconds',
-    type=_positive_float,
-    default=None,
-    help='render the first T seconds (default: the whole episode)',
-  )
-  p.add_argument('--fps', type=_positive_float, default=30.0)
+  _video_options(p, '--seconds', 'render the first T seconds (default: the whole episode)')
   p.add_argument('--no-html', action='store_true', help='skip the 3D viewer page')
   args = p.parse_args(argv)
   from mjxevo.analysis import render
@@ -212,13 +212,7 @@ def cmd_report(argv: list[str]):
     default='best',
     help='champions to film: best of each run (default), all, none',
   )
-  p.add_argument(
-    '--video-seconds',
-    type=_positive_float,
-    default=None,
-    help='length of each video (default: the whole episode)',
-  )
-  p.add_argument('--fps', type=_positive_float, default=30.0)
+  _video_options(p, '--video-seconds', 'length of each video (default: the whole episode)')
   args = p.parse_args(argv)
   from mjxevo.analysis import render
 

@@ -335,6 +335,21 @@ def _title(names) -> str:
   return f'mjxevo report: {", ".join(names)}'
 
 
+def _run_cells(m: dict, path: str) -> list:
+  """The cells of RUN_COLUMNS for one run's meta (``path`` as the page shows it)."""
+  return [
+    m['run'],
+    path,
+    m['experiment'],
+    m['controller'],
+    m['strategy'],
+    m['seeds'],
+    m['generations'],
+    f'{m["episode_s"]:g}',
+    _fmt(m['hand']),
+  ]
+
+
 def _md_row(cells) -> str:
   return '| ' + ' | '.join(str(c).replace('|', '\\|') for c in cells) + ' |'
 
@@ -349,21 +364,7 @@ def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
     _md_row(['---'] * 9),
   ]
   for m in meta:
-    lines.append(
-      _md_row(
-        [
-          m['run'],
-          f'`{m["path"]}`',
-          m['experiment'],
-          m['controller'],
-          m['strategy'],
-          m['seeds'],
-          m['generations'],
-          f'{m["episode_s"]:g}',
-          _fmt(m['hand']),
-        ]
-      )
-    )
+    lines.append(_md_row(_run_cells(m, f'`{m["path"]}`')))
   lines += [
     '',
     '## Learning curves (Fig. 6)',
@@ -424,23 +425,7 @@ def _html(names, meta, hand_rows, entries, gl_note) -> str:
     '<body>',
     f'<h1>{esc(title)}</h1>',
     '<h2>Runs</h2>',
-    table(
-      RUN_COLUMNS,
-      [
-        [
-          m['run'],
-          m['path'],
-          m['experiment'],
-          m['controller'],
-          m['strategy'],
-          m['seeds'],
-          m['generations'],
-          f'{m["episode_s"]:g}',
-          _fmt(m['hand']),
-        ]
-        for m in meta
-      ],
-    ),
+    table(RUN_COLUMNS, [_run_cells(m, m['path']) for m in meta]),
     '<h2>Learning curves (Fig. 6)</h2>',
     '<img src="learning_curves.png" alt="champion fitness per generation"/>',
     '<h2>Gaits of the champions</h2>',

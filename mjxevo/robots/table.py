@@ -184,6 +184,10 @@ def _mjx_culling(cfg: RobotConfig, t: TerrainConfig) -> str:
   )
 
 
+# build's solver options, each a setting of the config's sim section of the same name.
+SIM_OPTIONS = ('dt', 'solver', 'iterations', 'ls_iterations', 'integrator', 'cone')
+
+
 def build(
   cfg: RobotConfig,
   terrain: TerrainConfig | None = None,

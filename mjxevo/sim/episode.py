@@ -9,7 +9,7 @@ MuJoCo model (robots/table.py compiles it), which the simulators read.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -37,23 +37,12 @@ class EpisodeSpec:
 
   @classmethod
   def from_config(cls, cfg) -> EpisodeSpec:
-    """The spec of a validated Config's ``sim`` section (the fitness: ``sim.fitness``'s,
-    fitness.get)."""
+    """The spec of a validated Config's ``sim`` section: its settings of the same names, the
+    fitness of ``sim.fitness`` (fitness.get) and the step of ``sim.backend``."""
     s = cfg.sim
-    return cls(
-      steps=s.steps,
-      dt=s.dt,
-      fitness=fitness_lib.get(s.fitness),
-      diverge_speed=s.diverge_speed,
-      diverge_height=s.diverge_height,
-      linesearch=s.linesearch,
-      linsolve=s.linsolve,
-      broadphase=s.broadphase,
-      unroll=s.unroll,
-      threads=s.threads,
-      deterministic=s.deterministic,
-      impl='warp' if s.backend == 'warp' else 'jax',
-    )
+    same = {f.name: getattr(s, f.name) for f in fields(cls) if f.name not in ('fitness', 'impl')}
+    impl = 'warp' if s.backend == 'warp' else 'jax'
+    return cls(**same, fitness=fitness_lib.get(s.fitness), impl=impl)
 
   def healthy(self, qpos, qvel):
     """The divergence rule, the one both simulators apply after every step: a state is
