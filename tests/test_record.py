@@ -138,8 +138,8 @@ def test_recording_and_eval_are_the_episode_that_training_scored(recs, run_dir, 
 @pytest.mark.parametrize('shard', ['seeds', 'population'])
 @pytest.mark.parametrize('chunks', [0, 1, 2, 4])
 def test_champion_lanes_are_where_training_evaluates_those_robots(monkeypatch, shard, chunks):
-  """train.champion_lanes against evaluate_population itself, its episodes replaced by one
-  that reports each robot's lane and batch size: no simulation."""
+  """train.batch_lanes of a run alone against evaluate_population itself, its episodes
+  replaced by one that reports each robot's lane and batch size: no simulation."""
   from mjxevo.sim import mjx_rollout
 
   cfg = config.from_dict(
@@ -158,11 +158,11 @@ def test_champion_lanes_are_where_training_evaluates_those_robots(monkeypatch, s
   out = train.evaluate_population(train.Experiment(cfg, None, None, None), robots)
   np.testing.assert_array_equal(out.fitness, robots[..., 0])  # every robot back in place
   for at in ([0, 0, 0], [5, 0, 7], [3, 6, 1]):
-    b, where = train.champion_lanes(cfg, at)
+    b, where = train.batch_lanes([cfg], 0, at)
     assert b == 24 // (chunks or 1) and np.all(np.asarray(out.diverged) == b)
     assert where == np.asarray(out.final_xy)[[0, 1, 2], at].tolist()
   with pytest.raises(ValueError, match=r'robot 8: a population index must be in 0\.\.7'):
-    train.champion_lanes(cfg, [0, 8, 0])
+    train.batch_lanes([cfg], 0, [0, 8, 0])
 
 
 def test_recordings_are_saved_atomically_and_load_back(recs, run_dir):

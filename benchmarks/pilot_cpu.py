@@ -1,0 +1,77 @@
+"""A CPU pilot of §4.2's first claim while no GPU is to be had: modular against non-modular
+evolution on flat ground at the quick preset's budget (population 64, 20 s episodes, 30
+generations: a third of the paper's population and episode, 6 % of its generations), on CPU
+MuJoCo, six seeds each, with the hand-designed trot's 20 s fitness beside them.
+
+A direction, not the reproduction: the study (`mjxevo study`, benchmarks/reproduction/)
+runs the paper's budget on a GPU and judges on robust figures. On CPU MuJoCo (float64, one
+simulation per robot) a champion's saved score is its episode's, with no lane to be lucky in.
+
+  python -m benchmarks.pilot_cpu OUT_DIR        # trains what is missing, then prints the table
+"""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+SEEDS = [0, 1, 2, 3, 4, 5]
+CONTROLLERS = ('modular', 'nonmodular')
+COMMON = ['experiment=flat', 'preset=quick', 'sim.backend=mujoco', 'run.progress=false']
+AT = (10, 20, 30)  # generations completed
+
+
+def mjxevo(*args) -> str:
+  out = subprocess.run(
+    [sys.executable, '-m', 'mjxevo.cli', *args], capture_output=True, text=True, check=True
+  )
+  return out.stdout
+
+
+def train(root: Path, controller: str) -> Path:
+  run = root / controller
+  if not (run / 'champions.npz').is_file():
+    seeds = ','.join(map(str, SEEDS))
+    mjxevo('train', *COMMON, f'controller={controller}', f'seeds=[{seeds}]', f'hydra.run.dir={run}')
+  return run
+
+
+def champion_curves(run: Path) -> np.ndarray:
+  """(seeds, generations) champion fitness from metrics.jsonl."""
+  rows = [json.loads(x) for x in (run / 'metrics.jsonl').read_text().splitlines()]
+  g = max(r['generation'] for r in rows) + 1
+  out = np.full((len(SEEDS), g), np.nan)
+  for r in rows:
+    out[SEEDS.index(r['seed']), r['generation']] = r['champion']
+  return out
+
+
+def main(root: Path):
+  from mjxevo.analysis.study_claims import mwu
+
+  root.mkdir(parents=True, exist_ok=True)
+  curves = {c: champion_curves(train(root, c)) for c in CONTROLLERS}
+  hand = json.loads(
+    mjxevo('eval', 'controller=hand', *COMMON[:-1], '--json').strip().splitlines()[-1]
+  )['fitness'][0]
+  print(f'hand-designed trot, 20 s on CPU MuJoCo: {hand:.2f} m')
+  print('| generations | modular: median [min, max] | non-modular: median [min, max] | p (MWU) |')
+  print('| --- | --- | --- | --- |')
+  for g in AT:
+    m, n = (curves[c][:, g - 1] for c in CONTROLLERS)
+    p, sign = mwu(m, n)
+    cells = [f'{np.median(x):.2f} [{x.min():.2f}, {x.max():.2f}]' for x in (m, n)]
+    higher = {1: 'modular', -1: 'non-modular', 0: 'neither'}[sign]
+    print(f'| {g} | {cells[0]} | {cells[1]} | {p:.3f} ({higher} higher) |')
+  for c in CONTROLLERS:
+    print(f'{c} champions at generation {AT[-1]}:', np.round(curves[c][:, AT[-1] - 1], 2).tolist())
+    gaits = json.loads(mjxevo('gait', str(root / c), '--json'))
+    print(
+      f'{c} gaits:', [(r['seed'], r['label'], (r['report'] or {}).get('locked')) for r in gaits]
+    )
+
+
+if __name__ == '__main__':
+  main(Path(sys.argv[1]))
