@@ -1,13 +1,14 @@
-"""A CPU pilot of §4.2's first claim while no GPU is to be had: modular against non-modular
-evolution on flat ground at the quick preset's budget (population 64, 20 s episodes, 30
-generations: a third of the paper's population and episode, 6 % of its generations), on CPU
-MuJoCo, six seeds each, with the hand-designed trot's 20 s fitness beside them.
+"""A CPU pilot of §4's first claims while no GPU is to be had: modular against non-modular
+evolution on one experiment (flat ground by default) at the quick preset's budget
+(population 64, 20 s episodes, 30 generations: a third of the paper's population and
+episode, 6 % of its generations), on CPU MuJoCo, six seeds each, with the hand-designed
+controller's 20 s fitness and the champions' gaits beside them.
 
 A direction, not the reproduction: the study (`mjxevo study`, benchmarks/reproduction/)
 runs the paper's budget on a GPU and judges on robust figures. On CPU MuJoCo (float64, one
 simulation per robot) a champion's saved score is its episode's, with no lane to be lucky in.
 
-  python -m benchmarks.pilot_cpu OUT_DIR        # trains what is missing, then prints the table
+  python -m benchmarks.pilot_cpu OUT_DIR [EXPERIMENT]   # trains what is missing, then tables
 """
 
 import json
@@ -19,7 +20,7 @@ import numpy as np
 
 SEEDS = [0, 1, 2, 3, 4, 5]
 CONTROLLERS = ('modular', 'nonmodular')
-COMMON = ['experiment=flat', 'preset=quick', 'sim.backend=mujoco', 'run.progress=false']
+COMMON = ['preset=quick', 'sim.backend=mujoco', 'run.progress=false']
 AT = (10, 20, 30)  # generations completed
 
 
@@ -30,11 +31,12 @@ def mjxevo(*args) -> str:
   return out.stdout
 
 
-def train(root: Path, controller: str) -> Path:
+def train(root: Path, experiment: str, controller: str) -> Path:
   run = root / controller
   if not (run / 'champions.npz').is_file():
     seeds = ','.join(map(str, SEEDS))
-    mjxevo('train', *COMMON, f'controller={controller}', f'seeds=[{seeds}]', f'hydra.run.dir={run}')
+    args = [f'experiment={experiment}', f'controller={controller}', f'seeds=[{seeds}]']
+    mjxevo('train', *COMMON, *args, f'hydra.run.dir={run}')
   return run
 
 
@@ -48,15 +50,14 @@ def champion_curves(run: Path) -> np.ndarray:
   return out
 
 
-def main(root: Path):
+def main(root: Path, experiment: str = 'flat'):
   from mjxevo.analysis.study_claims import mwu
 
   root.mkdir(parents=True, exist_ok=True)
-  curves = {c: champion_curves(train(root, c)) for c in CONTROLLERS}
-  hand = json.loads(
-    mjxevo('eval', 'controller=hand', *COMMON[:-1], '--json').strip().splitlines()[-1]
-  )['fitness'][0]
-  print(f'hand-designed trot, 20 s on CPU MuJoCo: {hand:.2f} m')
+  curves = {c: champion_curves(train(root, experiment, c)) for c in CONTROLLERS}
+  hand = mjxevo('eval', f'experiment={experiment}', 'controller=hand', *COMMON[:-1], '--json')
+  hand = json.loads(hand.strip().splitlines()[-1])['fitness'][0]
+  print(f'{experiment}: hand-designed controller, 20 s on CPU MuJoCo: {hand:.2f} m')
   print('| generations | modular: median [min, max] | non-modular: median [min, max] | p (MWU) |')
   print('| --- | --- | --- | --- |')
   for g in AT:
@@ -74,4 +75,4 @@ def main(root: Path):
 
 
 if __name__ == '__main__':
-  main(Path(sys.argv[1]))
+  main(Path(sys.argv[1]), *sys.argv[2:3])
