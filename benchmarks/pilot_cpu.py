@@ -42,7 +42,9 @@ def train(root: Path, experiment: str, controller: str) -> Path:
 
 def champion_curves(run: Path) -> np.ndarray:
   """(seeds, generations) champion fitness from metrics.jsonl."""
-  rows = [json.loads(x) for x in (run / 'metrics.jsonl').read_text().splitlines()]
+  from mjxevo import runio
+
+  rows = runio.read_metrics(run)
   g = max(r['generation'] for r in rows) + 1
   out = np.full((len(SEEDS), g), np.nan)
   for r in rows:
