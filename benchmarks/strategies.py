@@ -11,7 +11,8 @@ without OVERRIDES the paper's budget, population 200 × 500 generations of 60 s 
 for every strategy alike. The runs advance breadth first over the milestones 25, 50, 100,
 250 and the last generation, each resumed where the previous piece left it
 (``loop.run``'s resume: the same numbers as a run never stopped); with ``--budget-s`` a
-piece stops at a checkpoint when its time is spent, so a series of 10-minute GPU jobs
+piece stops at a checkpoint when its time is spent (after at least one generation, so that
+every piece makes progress), and a series of 10-minute GPU jobs
 (benchmarks/device_strategies.sh) completes the comparison.
 
 Written to DIR after every piece (``--table-only``: only that, from the folders as they are):
@@ -102,10 +103,13 @@ def targets(total: int) -> list[int]:
 
 def advance(jobs: list[Job], cfgs: dict, out: Path, budget_s: float | None, log=print) -> bool:
   """Runs every job to each milestone in turn, within ``budget_s`` (None: no limit);
-  returns whether every job reached its last generation."""
+  returns whether every job reached its last generation. The first call of a piece always
+  runs (at least one generation, however small the budget): the budget is checked after
+  it, never before, so a piece's progress does not depend on the machine's speed."""
   from mjxevo import loop
 
   t0 = time.monotonic()
+  started = False
 
   def left() -> float:
     return float('inf') if budget_s is None else budget_s - (time.monotonic() - t0)
@@ -117,7 +121,7 @@ def advance(jobs: list[Job], cfgs: dict, out: Path, budget_s: float | None, log=
       run_dir = out / 'runs' / job.name
       if target_of >= len(ts) or reached(run_dir) >= ts[target_of]:
         continue
-      if left() <= 0:
+      if started and left() <= 0:
         log(f'strategies: budget spent before {job.name} reached {ts[target_of]}')
         return False
       goal = cfg.replace(
@@ -125,6 +129,7 @@ def advance(jobs: list[Job], cfgs: dict, out: Path, budget_s: float | None, log=
         run=dataclasses.replace(cfg.run, resume=True),
       )
       log(f'strategies: {job.name} → generation {ts[target_of]} ({left():.0f} s left)')
+      started = True
       summary = loop.run(goal, run_dir, log=log, stop=lambda done, call_s: left() < call_s)
       if summary['reached'] < ts[target_of]:
         return False
