@@ -8,7 +8,14 @@ A direction, not the reproduction: the study (`mjxevo study`, benchmarks/reprodu
 runs the paper's budget on a GPU and judges on robust figures. On CPU MuJoCo (float64, one
 simulation per robot) a champion's saved score is its episode's, with no lane to be lucky in.
 
-  python -m benchmarks.pilot_cpu OUT_DIR [EXPERIMENT]   # trains what is missing, then tables
+  python -m benchmarks.pilot_cpu OUT_DIR [EXPERIMENT [OVERRIDES...]]
+
+trains what is missing, then tables. OVERRIDES change the budget for both controllers and
+the hand-designed one alike (e.g. ``evolution.generations=100``, ``sim.episode_s=60``,
+``evolution.population=200``); a run folder that holds fewer generations than asked is
+resumed to them (``loop.run``'s resume: the numbers of a run never stopped), so one
+OUT_DIR grows with its budget. The table lists generations 10, 20, 30, 50, 100, 250 and
+the last one reached.
 """
 
 import json
@@ -21,7 +28,7 @@ import numpy as np
 SEEDS = [0, 1, 2, 3, 4, 5]
 CONTROLLERS = ('modular', 'nonmodular')
 COMMON = ['preset=quick', 'sim.backend=mujoco', 'run.progress=false']
-AT = (10, 20, 30)  # generations completed
+MILESTONES = (10, 20, 30, 50, 100, 250)  # generations completed, tabled with the last
 
 
 def mjxevo(*args) -> str:
@@ -31,12 +38,13 @@ def mjxevo(*args) -> str:
   return out.stdout
 
 
-def train(root: Path, experiment: str, controller: str) -> Path:
+def train(root: Path, experiment: str, controller: str, overrides: list[str]) -> Path:
+  """Trains (or resumes) ``root/controller`` to the budget the overrides ask for."""
   run = root / controller
-  if not (run / 'champions.npz').is_file():
-    seeds = ','.join(map(str, SEEDS))
-    args = [f'experiment={experiment}', f'controller={controller}', f'seeds=[{seeds}]']
-    mjxevo('train', *COMMON, *args, f'hydra.run.dir={run}')
+  seeds = ','.join(map(str, SEEDS))
+  args = [f'experiment={experiment}', f'controller={controller}', f'seeds=[{seeds}]']
+  resume = ['resume=true'] if (run / 'config.json').is_file() else []
+  mjxevo('train', *COMMON, *args, *overrides, *resume, f'hydra.run.dir={run}')
   return run
 
 
@@ -52,24 +60,32 @@ def champion_curves(run: Path) -> np.ndarray:
   return out
 
 
-def main(root: Path, experiment: str = 'flat'):
+def main(root: Path, experiment: str = 'flat', overrides: list[str] = ()):
   from mjxevo.analysis.study_claims import mwu
 
   root.mkdir(parents=True, exist_ok=True)
-  curves = {c: champion_curves(train(root, experiment, c)) for c in CONTROLLERS}
-  hand = mjxevo('eval', f'experiment={experiment}', 'controller=hand', *COMMON[:-1], '--json')
+  runs = {c: train(root, experiment, c, list(overrides)) for c in CONTROLLERS}
+  curves = {c: champion_curves(run) for c, run in runs.items()}
+  cfg = json.loads((runs['modular'] / 'config.json').read_text())['config']
+  episode_s, population = cfg['sim']['episode_s'], cfg['evolution']['population']
+  last = curves['modular'].shape[1]
+  at = [g for g in MILESTONES if g < last] + [last]
+  hand = mjxevo(
+    'eval', f'experiment={experiment}', 'controller=hand', *COMMON[:-1], *overrides, '--json'
+  )
   hand = json.loads(hand.strip().splitlines()[-1])['fitness'][0]
-  print(f'{experiment}: hand-designed controller, 20 s on CPU MuJoCo: {hand:.2f} m')
+  print(f'{experiment}: population {population}, {episode_s:g} s episodes, {last} generations')
+  print(f'{experiment}: hand-designed controller, {episode_s:g} s on CPU MuJoCo: {hand:.2f} m')
   print('| generations | modular: median [min, max] | non-modular: median [min, max] | p (MWU) |')
   print('| --- | --- | --- | --- |')
-  for g in AT:
+  for g in at:
     m, n = (curves[c][:, g - 1] for c in CONTROLLERS)
     p, sign = mwu(m, n)
     cells = [f'{np.median(x):.2f} [{x.min():.2f}, {x.max():.2f}]' for x in (m, n)]
     higher = {1: 'modular', -1: 'non-modular', 0: 'neither'}[sign]
     print(f'| {g} | {cells[0]} | {cells[1]} | {p:.3f} ({higher} higher) |')
   for c in CONTROLLERS:
-    print(f'{c} champions at generation {AT[-1]}:', np.round(curves[c][:, AT[-1] - 1], 2).tolist())
+    print(f'{c} champions at generation {last}:', np.round(curves[c][:, last - 1], 2).tolist())
     gaits = json.loads(mjxevo('gait', str(root / c), '--json'))
     print(
       f'{c} gaits:', [(r['seed'], r['label'], (r['report'] or {}).get('locked')) for r in gaits]
@@ -77,4 +93,4 @@ def main(root: Path, experiment: str = 'flat'):
 
 
 if __name__ == '__main__':
-  main(Path(sys.argv[1]), *sys.argv[2:3])
+  main(Path(sys.argv[1]), *sys.argv[2:3], sys.argv[3:])
