@@ -1,8 +1,9 @@
 """A CPU pilot of §4's first claims while no GPU is to be had: modular against non-modular
 evolution on one experiment (flat ground by default) at the quick preset's budget
 (population 64, 20 s episodes, 30 generations: a third of the paper's population and
-episode, 6 % of its generations), on CPU MuJoCo, six seeds each, with the hand-designed
-controller's 20 s fitness and the champions' gaits beside them.
+episode, 6 % of its generations) unless OVERRIDES say otherwise, on CPU MuJoCo, six seeds
+each, with the hand-designed controller's fitness over the same episodes and the
+champions' gaits beside them.
 
 A direction, not the reproduction: the study (`mjxevo study`, benchmarks/reproduction/)
 runs the paper's budget on a GPU and judges on robust figures. On CPU MuJoCo (float64, one
@@ -24,6 +25,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+from mjxevo import runio
 
 SEEDS = [0, 1, 2, 3, 4, 5]
 CONTROLLERS = ('modular', 'nonmodular')
@@ -50,8 +53,6 @@ def train(root: Path, experiment: str, controller: str, overrides: list[str]) ->
 
 def champion_curves(run: Path) -> np.ndarray:
   """(seeds, generations) champion fitness from metrics.jsonl."""
-  from mjxevo import runio
-
   rows = runio.read_metrics(run)
   g = max(r['generation'] for r in rows) + 1
   out = np.full((len(SEEDS), g), np.nan)
@@ -66,8 +67,8 @@ def main(root: Path, experiment: str = 'flat', overrides: list[str] = ()):
   root.mkdir(parents=True, exist_ok=True)
   runs = {c: train(root, experiment, c, list(overrides)) for c in CONTROLLERS}
   curves = {c: champion_curves(run) for c, run in runs.items()}
-  cfg = json.loads((runs['modular'] / 'config.json').read_text())['config']
-  episode_s, population = cfg['sim']['episode_s'], cfg['evolution']['population']
+  cfg = runio.read_config(runs['modular'])
+  episode_s, population = cfg.sim.episode_s, cfg.evolution.population
   last = curves['modular'].shape[1]
   at = [g for g in MILESTONES if g < last] + [last]
   hand = mjxevo(
@@ -86,7 +87,7 @@ def main(root: Path, experiment: str = 'flat', overrides: list[str] = ()):
     print(f'| {g} | {cells[0]} | {cells[1]} | {p:.3f} ({higher} higher) |')
   for c in CONTROLLERS:
     print(f'{c} champions at generation {last}:', np.round(curves[c][:, last - 1], 2).tolist())
-    gaits = json.loads(mjxevo('gait', str(root / c), '--json'))
+    gaits = json.loads(mjxevo('gait', str(runs[c]), '--json'))
     print(
       f'{c} gaits:', [(r['seed'], r['label'], (r['report'] or {}).get('locked')) for r in gaits]
     )
