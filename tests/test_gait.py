@@ -4,6 +4,7 @@ Table 1, §4.3 Fig. 8, §4.4)."""
 import dataclasses
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -226,6 +227,21 @@ def test_leg_locked_for_a_while_gives_two_changes(make, period):
   ]
   assert abs(report.changes[0].time - stop) < period
   assert abs(report.changes[1].time - restart) < period
+
+
+def test_a_one_window_gait_switches_in_and_out_in_time_order():
+  # A champion's leg angles (CPU pilot, flat ground, 60 s episode, modular, seed 0; 13 s of
+  # it): one window reads trot between irregular ones, and the two switches' fits overlap.
+  data = np.load(Path(__file__).parent / 'data' / 'gait_brief_trot.npz')
+  report = analyze(data['angles'], float(data['dt']), list(data['leg_names']))
+  labels = [w.label for w in report.windows]
+  assert labels.count('trot') == 1 and labels[0] == labels[-1] == 'irregular'
+  changes = [(c.from_label, c.to_label) for c in report.changes]
+  assert changes == [('irregular', 'trot'), ('trot', 'irregular')]
+  into, out_of = (c.time for c in report.changes)
+  trot = report.windows[labels.index('trot')]
+  assert trot.start <= into <= out_of <= trot.end
+  assert into == pytest.approx(6.11, abs=0.01)  # the first fit is not moved
 
 
 def test_windows_default_length_and_step():

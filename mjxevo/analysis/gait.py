@@ -335,17 +335,23 @@ def _runs(labels, max_transition):
   return kept
 
 
-def _refine_switch(x, dt, before, after, pattern_a, pattern_b):
+def _refine_switch(x, dt, before, after, pattern_a, pattern_b, not_before=None):
   """Switch time inside the span of windows `before` and `after`, by a change-point fit.
 
   Each leg's phasor at the gait frequency is averaged over a sliding period (complex
   demodulation); a pattern's cost at each instant is 1 - |mean_j u_j exp(-2πi p_j)|, which
   ignores a common phase drift. The curve cost_A - cost_B (a missing pattern, 'irregular',
-  counts 0) is fitted by two constants; the best split is the switch.
+  counts 0) is fitted by two constants; the best split is the switch. With `not_before`
+  (s) the fit starts late enough that the switch is at or after it; if less than a
+  period's room is left, the switch is `not_before` itself.
   """
   i0, i1 = int(round(before.start / dt)), int(round(after.end / dt))
   period = float(np.nanmean([before.period, after.period]))
   p = max(2, int(round(period / dt)))  # boxcar of exactly one period cancels the 2f image
+  if not_before is not None:
+    i0 = max(i0, math.ceil(not_before / dt - 1 - (p - 1) / 2))
+    if i1 - i0 < p + 2:
+      return not_before
   seg = x[i0:i1]
   carrier = np.exp(-2j * np.pi * np.arange(seg.shape[0]) / p)
   units = []
@@ -363,16 +369,24 @@ def _refine_switch(x, dt, before, after, pattern_a, pattern_b):
       curve += sign * (1.0 - np.abs(np.mean(units * phasor, axis=1)))
   cum, k = np.cumsum(curve), np.arange(1, curve.size)
   score = cum[:-1] ** 2 / k + (cum[-1] - cum[:-1]) ** 2 / (curve.size - k)
-  return (i0 + 1 + int(np.argmax(score)) + (p - 1) / 2) * dt  # centre of first new boxcar
+  time = (i0 + 1 + int(np.argmax(score)) + (p - 1) / 2) * dt  # centre of first new boxcar
+  return time if not_before is None else max(time, not_before)
 
 
 def _changes(x, dt, windows, window_s, step_s, patterns):
-  """(time, from, to) for each label change, refined by `_refine_switch`."""
+  """(time, from, to) for each label change, refined by `_refine_switch`, in time order.
+
+  The two switches around a run of one window are fitted over overlapping spans; where
+  the second would fall before the first, it is fitted again from the first on.
+  """
   runs = _runs([w.label for w in windows], int(math.ceil(window_s / step_s)))
   out = []
   for (label_a, _, last_a), (label_b, first_b, _) in zip(runs, runs[1:]):
     wa, wb = windows[last_a], windows[first_b]
-    time = _refine_switch(x, dt, wa, wb, patterns.get(label_a), patterns.get(label_b))
+    pa, pb = patterns.get(label_a), patterns.get(label_b)
+    time = _refine_switch(x, dt, wa, wb, pa, pb)
+    if out and time < out[-1].time:
+      time = _refine_switch(x, dt, wa, wb, pa, pb, not_before=out[-1].time)
     out.append(GaitChange(float(time), label_a, label_b))
   return out
 
