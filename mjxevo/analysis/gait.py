@@ -376,8 +376,9 @@ def _refine_switch(x, dt, before, after, pattern_a, pattern_b, not_before=None):
 def _changes(x, dt, windows, window_s, step_s, patterns):
   """(time, from, to) for each label change, refined by `_refine_switch`, in time order.
 
-  The two switches around a run of one window are fitted over overlapping spans; where
-  the second would fall before the first, it is fitted again from the first on.
+  Each switch is fitted over the span of the two windows around it, so the spans of two
+  switches around a short run overlap; where the second would fall before the first, it
+  is fitted again from the first on.
   """
   runs = _runs([w.label for w in windows], int(math.ceil(window_s / step_s)))
   out = []
