@@ -339,6 +339,26 @@ def test_cpu_divergence_scored_zero():
   np.testing.assert_array_equal(again.fitness, out.fitness[[0, 2]])
 
 
+def test_cpu_perturbed_starts_add_to_the_start_s_velocities():
+  """evaluate(..., dqvel): the robust figure's starts (mjx_rollout.from_starts) on CPU
+  MuJoCo. A zero perturbation is the plain episode to the bit; a push of the body along +x
+  carries the robot forward, by no more than the push's speed times the episode."""
+  exp = make_exp(episode_s=0.5, backend='mujoco')
+  g = np.array(exp.controller.init(jax.random.PRNGKey(3), 3))
+  nv = exp.sim.model.nv
+  plain = mujoco_cpu.evaluate(exp.sim, g)
+  zero = mujoco_cpu.evaluate(exp.sim, g, dqvel=np.zeros((3, nv)))
+  np.testing.assert_array_equal(zero.final_xy, plain.final_xy)
+  np.testing.assert_array_equal(zero.fitness, plain.fitness)
+  push = np.zeros((3, nv))
+  push[:, 0] = 0.4  # m/s: the free joint's first velocity, the body's along x
+  pushed = mujoco_cpu.evaluate(exp.sim, g, dqvel=push)
+  dx = pushed.final_xy[:, 0] - plain.final_xy[:, 0]
+  assert np.all(dx > 0.01) and np.all(dx < 0.4 * 0.5), dx
+  again = mujoco_cpu.evaluate(exp.sim, g)  # the batch is reset: no push left over
+  np.testing.assert_array_equal(again.final_xy, plain.final_xy)
+
+
 def test_train_on_cpu_mujoco():
   """backend=mujoco: the loop's interface (compile_step, run_call, EvoState) unchanged."""
   cfg = small_config(

@@ -115,25 +115,28 @@ class Trajectory(NamedTuple):
   outcome: Outcome
 
 
-def evaluate(sim: CpuSimulator, genomes, steps: int | None = None) -> Outcome:
-  """(N, G) genomes → Outcome of N robots, each for ``steps`` (default episode.steps) steps."""
-  return _episodes(sim, genomes, sim.episode.steps if steps is None else steps)[0]
+def evaluate(sim: CpuSimulator, genomes, steps: int | None = None, dqvel=None) -> Outcome:
+  """(N, G) genomes → Outcome of N robots, each for ``steps`` (default episode.steps) steps,
+  started with joint velocities ``qvel + dqvel`` ((N, nv); None: the model's start), the
+  perturbed starts of mjx_rollout.from_starts."""
+  return _episodes(sim, genomes, sim.episode.steps if steps is None else steps, 0, dqvel)[0]
 
 
-def record(sim: CpuSimulator, genomes, every: int = 1) -> Trajectory:
+def record(sim: CpuSimulator, genomes, every: int = 1, dqvel=None) -> Trajectory:
   """The episodes of ``genomes`` (N, G), sampled after every ``every``-th step as on MJX
-  (mjx_rollout.record), with their outcome (as :func:`evaluate`'s). A run trained on CPU
-  MuJoCo is recorded on CPU MuJoCo: the two engines' float32 round-off sends chaotic
-  episodes apart."""
-  out, (qpos, ctrl) = _episodes(sim, genomes, sim.episode.steps, every)
+  (mjx_rollout.record), with their outcome (as :func:`evaluate`'s; ``dqvel`` as there). A
+  run trained on CPU MuJoCo is recorded on CPU MuJoCo: the two engines' float32 round-off
+  sends chaotic episodes apart."""
+  out, (qpos, ctrl) = _episodes(sim, genomes, sim.episode.steps, every, dqvel)
   time = np.arange(1, qpos.shape[1] + 1) * every * sim.episode.dt
   time = np.broadcast_to(time, qpos.shape[:2])
   return Trajectory(time, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
 
 
-def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
+def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0, dqvel=None):
   """(Outcome, samples): samples are (qpos (N, T, nq), ctrl (N, T, nu)) after every
-  ``every``-th step when every > 0 (a diverged robot's: its last good state), else None."""
+  ``every``-th step when every > 0 (a diverged robot's: its last good state), else None.
+  ``dqvel`` (N, nv): added to the start's joint velocities."""
   import mujoco.batch
 
   ep = sim.episode
@@ -146,6 +149,8 @@ def _episodes(sim: CpuSimulator, genomes, steps: int, every: int = 0):
   b = _batch(sim, n)
   b.reset()
   qpos, qvel, ctrl = b.bind('qpos'), b.bind('qvel'), b.bind('ctrl')
+  if dqvel is not None:
+    qvel += np.asarray(dqvel, np.float64).reshape(qvel.shape)
   bad = np.zeros(n, bool)
   warn0 = b.warning[..., 1].sum(-1).copy()  # (lastinfo, number) per warning type
   alive = np.arange(n)

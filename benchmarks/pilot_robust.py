@@ -1,0 +1,169 @@
+"""The pilot's champions on the study's robust figure (issue 18, item 2), on CPU MuJoCo.
+
+A CPU MuJoCo episode has no float32 lane to be lucky in, but it is chaotic all the same: a
+champion's saved score is the episode of one start. Here each pilot champion (the last
+generation of ``ROOT/EXPERIMENT/CONTROLLER``, benchmarks/pilot_cpu.py's folders) and the
+experiment's hand-designed controller run from the study's starts
+(``study.starts_noise``: start 0 the model's own, the others with joint velocities
+perturbed by 1e-6 rad/s, the same starts as the study's), in float64 on the run's own
+backend and episode, and the table gives each seed's median and interquartile range over
+the starts, the controllers' medians of those medians, and a two-sided Mann–Whitney U
+test of the two controllers' per-seed medians. It counts, too, the champions whose start-0
+episode ends on the robot's mirror plane (y = 0): an equivariant (modular) network can keep
+a mirror-symmetric robot exactly symmetric in float64, walking a perfectly straight line
+that a 1e-6 perturbation may leave (benchmarks/NOTES.md §12f).
+
+  python -m benchmarks.pilot_robust ROOT [EXPERIMENT ...] [--json OUT.json]
+
+Writes nothing into ROOT; ``--json`` keeps every score.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+CONTROLLERS = ('modular', 'nonmodular')
+EXPERIMENTS = ('flat', 'bumps', 'hexapod', 'universal')
+
+
+def robust_scores(cfg, genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+  """Fitness (n, S) and final (x, y) (n, S, 2) of each genome (n, G) from each of the
+  study's S starts under ``cfg`` (its backend must be CPU MuJoCo), in one batch of n·S
+  robots; a diverged episode scores 0."""
+  from mjxevo import study, train
+  from mjxevo.sim import mujoco_cpu
+
+  exp = train.make_experiment(cfg)
+  if not exp.on_host:
+    raise SystemExit(f'pilot_robust: sim.backend={cfg.sim.backend}, not CPU MuJoCo')
+  noise = study.starts_noise(study.from_dict({}), exp.sim.model.nv)
+  n, S = len(genomes), len(noise)
+  batch = np.repeat(np.asarray(genomes, np.float32), S, axis=0)
+  out = mujoco_cpu.evaluate(exp.sim, batch, dqvel=np.tile(noise, (n, 1)))
+  return np.where(out.diverged, 0.0, out.fitness).reshape(n, S), out.final_xy.reshape(n, S, 2)
+
+
+def experiment(root: Path, name: str) -> dict:
+  """Both controllers' champions and the hand-designed controller of ``root/name`` on the
+  study's starts."""
+  import mjxevo
+  from mjxevo import runio, study
+
+  runs = {c: root / name / c for c in CONTROLLERS}
+  cfgs = {c: runio.read_config(r) for c, r in runs.items()}
+  s = study.from_dict({})
+  doc = {'experiment': name, 'starts': s.robust_starts, 'eps': s.robust_eps}
+  for c, run in runs.items():
+    with np.load(run / 'champions.npz') as z:
+      genomes, seeds, saved, gen = z['genomes'], z['seeds'], z['fitness'], int(z['generation'])
+    scores, xy = robust_scores(cfgs[c], genomes)
+    doc[c] = {
+      'generation': gen,  # generations completed
+      'seeds': seeds.tolist(),
+      'saved': saved.tolist(),
+      'scores': scores.tolist(),
+      'final_xy': xy.tolist(),
+    }
+  m = cfgs['modular']
+  # as pilot_cpu evaluates it
+  hand = [f'experiment={name}', 'controller=hand', 'preset=quick', 'sim.backend=mujoco']
+  hand = mjxevo.compose([*hand, f'sim.episode_s={m.sim.episode_s:g}'])
+  scores, xy = robust_scores(hand, np.zeros((1, 0), np.float32))
+  doc['hand'] = {'scores': scores.tolist(), 'final_xy': xy.tolist()}
+  doc['episode_s'] = m.sim.episode_s
+  doc['population'] = m.evolution.population
+  return doc
+
+
+MIRROR_M = 0.01  # m: |y| at the end below which an episode stayed on the mirror plane y = 0
+
+
+def table(docs: list[dict]) -> str:
+  """Markdown: per experiment, each controller's median [min, max] over seeds of the saved
+  score and of the seed's median over the starts, the two-sided MWU p of both, the hand's
+  median [IQR] over the starts, each controller's median IQR over a champion's starts, and
+  how many champions' start-0 episodes end on the mirror plane (|y| < MIRROR_M)."""
+  from mjxevo.analysis.study_claims import mwu
+
+  def span(x):
+    return f'{np.median(x):.2f} [{x.min():.2f}, {x.max():.2f}]'
+
+  rows = [
+    '| experiment | generation | modular: saved → robust (m) | non-modular: saved → robust (m) '
+    '| p saved → robust | hand-designed: median [IQR] (m) '
+    "| a champion's IQR, median: modular / non-modular (m) "
+    '| start 0 on the mirror plane: modular / non-modular |',
+    '| --- | --- | --- | --- | --- | --- | --- | --- |',
+  ]
+  for d in docs:
+    saved = [np.asarray(d[c]['saved']) for c in CONTROLLERS]
+    robust = [np.median(d[c]['scores'], axis=1) for c in CONTROLLERS]
+    ps = []
+    for m, n in (saved, robust):
+      p, sign = mwu(m, n)
+      ps.append(f'{p:.3f}' + {1: '+', -1: '−', 0: ''}[sign])
+    h = np.asarray(d['hand']['scores'])[0]
+    q = np.percentile(h, [25, 75])
+    iqr = [
+      np.median(np.subtract(*np.percentile(d[c]['scores'], [75, 25], axis=1))) for c in CONTROLLERS
+    ]
+    plane = [
+      int((np.abs(np.asarray(d[c]['final_xy'])[:, 0, 1]) < MIRROR_M).sum()) for c in CONTROLLERS
+    ]
+    k = len(saved[0])
+    rows.append(
+      f'| {d["experiment"]} | {d["modular"]["generation"]} '
+      f'| {span(saved[0])} → {span(robust[0])} | {span(saved[1])} → {span(robust[1])} '
+      f'| {ps[0]} → {ps[1]} | {np.median(h):.2f} [{q[0]:.2f}, {q[1]:.2f}] '
+      f'| {iqr[0]:.2f} / {iqr[1]:.2f} | {plane[0]}/{k} / {plane[1]}/{k} |'
+    )
+  rows.append(
+    '\np: two-sided Mann–Whitney U of the six seeds; + modular higher, − non-modular higher.'
+  )
+  return '\n'.join(rows)
+
+
+def _rounded(doc):
+  """``doc`` with its floats to 0.1 mm (metres) and 1e-9 (the perturbation's size)."""
+  if isinstance(doc, dict):
+    return {k: _rounded(v) for k, v in doc.items()}
+  if isinstance(doc, list):
+    return [_rounded(v) for v in doc]
+  if isinstance(doc, float):
+    return round(doc, 9 if abs(doc) < 1e-3 else 4)
+  return doc
+
+
+def main(argv: list[str]) -> int:
+  ap = argparse.ArgumentParser(prog='python -m benchmarks.pilot_robust', description=__doc__)
+  ap.add_argument('root', type=Path)
+  ap.add_argument('experiments', nargs='*', default=list(EXPERIMENTS))
+  ap.add_argument('--json', type=Path)
+  a = ap.parse_args(argv)
+  docs = []
+  for name in a.experiments:
+    docs.append(experiment(a.root, name))
+    d = docs[-1]
+    for c in CONTROLLERS:
+      s = np.asarray(d[c]['scores'])
+      print(
+        f'{name} {c}: saved',
+        np.round(d[c]['saved'], 2).tolist(),
+        'robust median',
+        np.round(np.median(s, axis=1), 2).tolist(),
+        flush=True,
+      )
+    print(f'{name} hand: median {np.median(d["hand"]["scores"]):.2f}', flush=True)
+  print(table(docs))
+  if a.json:
+    a.json.write_text(json.dumps(_rounded(docs)) + '\n')
+  return 0
+
+
+if __name__ == '__main__':
+  sys.exit(main(sys.argv[1:]))
