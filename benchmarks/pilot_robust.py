@@ -13,9 +13,10 @@ episode ends on the robot's mirror plane (y = 0): an equivariant (modular) netwo
 a mirror-symmetric robot exactly symmetric in float64, walking a perfectly straight line
 that a 1e-6 perturbation may leave (benchmarks/NOTES.md §12f).
 
-  python -m benchmarks.pilot_robust ROOT [EXPERIMENT ...] [--json OUT.json]
+  python -m benchmarks.pilot_robust ROOT [EXPERIMENT ...] [--json OUT.json] [--plot OUT.png]
 
-Writes nothing into ROOT; ``--json`` keeps every score.
+Writes nothing into ROOT; ``--json`` keeps every score, ``--plot`` draws each champion's
+saved score against its scores over the starts (median and IQR), one panel per experiment.
 """
 
 from __future__ import annotations
@@ -128,6 +129,43 @@ def table(docs: list[dict]) -> str:
   return '\n'.join(rows)
 
 
+def plot(docs: list[dict], out: Path) -> Path:
+  """Saved score (x) against the starts' median with its IQR (y) of every champion, one
+  panel per experiment, the hand-designed controller's median as a line; a point under
+  the diagonal lost on the robust figure."""
+  from matplotlib.backends.backend_agg import FigureCanvasAgg
+  from matplotlib.figure import Figure
+
+  from mjxevo.analysis import plots
+
+  fig = Figure(figsize=(3.2 * len(docs), 3.4), dpi=plots.DPI)
+  FigureCanvasAgg(fig)
+  for i, d in enumerate(docs):
+    ax = fig.add_subplot(1, len(docs), i + 1)
+    top = 0.0
+    for c in CONTROLLERS:
+      saved = np.asarray(d[c]['saved'])
+      q = np.percentile(d[c]['scores'], [25, 50, 75], axis=1)
+      ax.errorbar(
+        saved, q[1], yerr=[q[1] - q[0], q[2] - q[1]], fmt='o', ms=4, capsize=2,
+        color=plots.CONTROLLER_COLORS[c], label=c,
+      )  # fmt: skip
+      top = max(top, saved.max(), q[2].max())
+    hand = float(np.median(d['hand']['scores']))
+    ax.axhline(hand, color=plots.CONTROLLER_COLORS['hand'], ls=':', lw=1, label='hand-designed')
+    ax.plot([0, top * 1.05], [0, top * 1.05], color='0.6', lw=0.8)
+    ax.set(
+      title=f'{d["experiment"]} (generation {d["modular"]["generation"]})',
+      xlabel='saved score, start 0 (m)', xlim=(0, top * 1.05), ylim=(0, top * 1.05),
+    )  # fmt: skip
+    if i == 0:
+      ax.set_ylabel(f'over {d["starts"]} starts: median, IQR (m)')
+      ax.legend(fontsize=7, loc='upper left')
+  fig.tight_layout()
+  fig.mjxevo_title = 'pilot champions: saved score against the robust figure'
+  return plots.save(fig, out)
+
+
 def _rounded(doc):
   """``doc`` with its floats to 0.1 mm (metres) and 1e-9 (the perturbation's size)."""
   if isinstance(doc, dict):
@@ -144,6 +182,7 @@ def main(argv: list[str]) -> int:
   ap.add_argument('root', type=Path)
   ap.add_argument('experiments', nargs='*', default=list(EXPERIMENTS))
   ap.add_argument('--json', type=Path)
+  ap.add_argument('--plot', type=Path)
   a = ap.parse_args(argv)
   docs = []
   for name in a.experiments:
@@ -162,6 +201,8 @@ def main(argv: list[str]) -> int:
   print(table(docs))
   if a.json:
     a.json.write_text(json.dumps(_rounded(docs)) + '\n')
+  if a.plot:
+    print('wrote', plot(docs, a.plot))
   return 0
 
 
