@@ -56,6 +56,9 @@ def experiment(root: Path, name: str) -> dict:
   from mjxevo import runio, study
 
   runs = {c: root / name / c for c in CONTROLLERS}
+  for run in runs.values():
+    if not (run / 'champions.npz').is_file():
+      raise SystemExit(f'pilot_robust: {run}: no champions.npz (a pilot_cpu run folder?)')
   cfgs = {c: runio.read_config(r) for c, r in runs.items()}
   s = study.from_dict({})
   doc = {'experiment': name, 'starts': s.robust_starts, 'eps': s.robust_eps}
