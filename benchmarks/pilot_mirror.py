@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-CONTROLLERS = ('modular', 'nonmodular')
-EXPERIMENTS = ('flat', 'bumps', 'hexapod', 'universal')
+from benchmarks.pilot_robust import CONTROLLERS, EXPERIMENTS, champions
+
 SYMMETRIC_DOFS = (0, 2, 4)  # the free joint's x, z and pitch velocities: even under y → −y
 LATERAL_DOF = 1  # its y velocity: odd
 PUSHES, EPS = 8, 1e-6
@@ -40,11 +40,9 @@ def run(root: Path, name: str, controller: str, plane: float):
   from mjxevo.sim import mujoco_cpu
 
   folder = root / name / controller
-  if not (folder / 'champions.npz').is_file():
-    raise SystemExit(f'pilot_mirror: {folder}: no champions.npz (a pilot_cpu run folder?)')
+  z = champions(folder)
+  genomes, seeds, saved = z['genomes'], z['seeds'], z['fitness']
   exp = train.make_experiment(runio.read_config(folder))
-  with np.load(folder / 'champions.npz') as z:
-    genomes, seeds, saved = z['genomes'], z['seeds'], z['fitness']
   nv, n = exp.sim.model.nv, len(genomes)
   starts = study.starts_noise(study.from_dict({}), nv)[:2]
   tr = mujoco_cpu.record(

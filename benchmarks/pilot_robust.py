@@ -28,14 +28,23 @@ from pathlib import Path
 
 import numpy as np
 
-CONTROLLERS = ('modular', 'nonmodular')
+from benchmarks.pilot_cpu import COMMON, CONTROLLERS
+
 EXPERIMENTS = ('flat', 'bumps', 'hexapod', 'universal')
+
+
+def champions(folder: Path) -> dict:
+  """A pilot_cpu run folder's champions.npz as arrays; one line if it has none."""
+  if not (folder / 'champions.npz').is_file():
+    raise SystemExit(f'{folder}: no champions.npz (a pilot_cpu run folder?)')
+  with np.load(folder / 'champions.npz') as z:
+    return {k: z[k] for k in z.files}
 
 
 def robust_scores(cfg, genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   """Fitness (n, S) and final (x, y) (n, S, 2) of each genome (n, G) from each of the
   study's S starts under ``cfg`` (its backend must be CPU MuJoCo), in one batch of n·S
-  robots; a diverged episode scores 0."""
+  robots; a diverged episode scores 0 (as mujoco_cpu.evaluate scores it)."""
   from mjxevo import study, train
   from mjxevo.sim import mujoco_cpu
 
@@ -46,7 +55,7 @@ def robust_scores(cfg, genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   n, S = len(genomes), len(noise)
   batch = np.repeat(np.asarray(genomes, np.float32), S, axis=0)
   out = mujoco_cpu.evaluate(exp.sim, batch, dqvel=np.tile(noise, (n, 1)))
-  return np.where(out.diverged, 0.0, out.fitness).reshape(n, S), out.final_xy.reshape(n, S, 2)
+  return out.fitness.reshape(n, S), out.final_xy.reshape(n, S, 2)
 
 
 def experiment(root: Path, name: str) -> dict:
@@ -56,26 +65,22 @@ def experiment(root: Path, name: str) -> dict:
   from mjxevo import runio, study
 
   runs = {c: root / name / c for c in CONTROLLERS}
-  for run in runs.values():
-    if not (run / 'champions.npz').is_file():
-      raise SystemExit(f'pilot_robust: {run}: no champions.npz (a pilot_cpu run folder?)')
+  champs = {c: champions(r) for c, r in runs.items()}
   cfgs = {c: runio.read_config(r) for c, r in runs.items()}
   s = study.from_dict({})
   doc = {'experiment': name, 'starts': s.robust_starts, 'eps': s.robust_eps}
-  for c, run in runs.items():
-    with np.load(run / 'champions.npz') as z:
-      genomes, seeds, saved, gen = z['genomes'], z['seeds'], z['fitness'], int(z['generation'])
-    scores, xy = robust_scores(cfgs[c], genomes)
+  for c, z in champs.items():
+    scores, xy = robust_scores(cfgs[c], z['genomes'])
     doc[c] = {
-      'generation': gen,  # generations completed
-      'seeds': seeds.tolist(),
-      'saved': saved.tolist(),
+      'generation': int(z['generation']),  # generations completed
+      'seeds': z['seeds'].tolist(),
+      'saved': z['fitness'].tolist(),
       'scores': scores.tolist(),
       'final_xy': xy.tolist(),
     }
   m = cfgs['modular']
   # as pilot_cpu evaluates it
-  hand = [f'experiment={name}', 'controller=hand', 'preset=quick', 'sim.backend=mujoco']
+  hand = [f'experiment={name}', 'controller=hand', *COMMON[:-1]]
   hand = mjxevo.compose([*hand, f'sim.episode_s={m.sim.episode_s:g}'])
   scores, xy = robust_scores(hand, np.zeros((1, 0), np.float32))
   doc['hand'] = {'scores': scores.tolist(), 'final_xy': xy.tolist()}
