@@ -128,6 +128,13 @@ def small_cfg() -> config.Config:
   return small_config()
 
 
+@pytest.fixture(scope='module')
+def shared():
+  """One compile per program for the module that asks for it (memoise_compiles)."""
+  with pytest.MonkeyPatch.context() as mp:
+    yield memoise_compiles(mp)
+
+
 def memoise_compiles(mp: pytest.MonkeyPatch) -> dict:
   """Patches (through ``mp``) train.make_experiment and train.compile_step to memoise: one
   experiment per program (its resume hash: not generations or logging), one compile per

@@ -15,7 +15,8 @@ from pathlib import Path
 import jax
 import numpy as np
 import pytest
-from conftest import memoise_compiles, small_config
+from conftest import small_config
+from same_run import assert_same_run, metrics
 
 from mjxevo import batch, checkpoint, cli, config, evaluate, loop, runio, train
 from mjxevo.config import ConfigError
@@ -37,18 +38,10 @@ JOBS = {
   '2-flat-nonmodular': ['controller=nonmodular', 'evolution.sigma=0.1'],
   '3-flat-nonmodular': ['controller=nonmodular', 'evolution.sigma=0.4'],
 }
-CLOCK = ('seconds', 'steps_per_s')
 
 
 def quiet(*_):
   pass
-
-
-@pytest.fixture(scope='module')
-def shared():
-  """One compile per program for the module (conftest.memoise_compiles)."""
-  with pytest.MonkeyPatch.context() as mp:
-    yield memoise_compiles(mp)
 
 
 def train_sweep(sweep_dir, *extra):
@@ -72,24 +65,6 @@ def folders(m: batch.Membership, run_dir: Path) -> list[Path]:
   return [Path(os.path.normpath(m.root_of(run_dir) / x.dir)) for x in m.members]
 
 
-def rows(run_dir):
-  return [{k: v for k, v in r.items() if k not in CLOCK} for r in runio.read_metrics(run_dir)]
-
-
-def assert_same_run(a, b):
-  """The same metrics, champions and newest checkpointed state."""
-  assert rows(a) == rows(b)
-  ca, cb = runio.load_champions(a), runio.load_champions(b)
-  for k in ('seeds', 'genomes', 'fitness', 'generation', 'lanes'):
-    np.testing.assert_array_equal(ca[k], cb[k])
-  ka, kb = checkpoint.latest(a), checkpoint.latest(b)
-  assert ka.generation == kb.generation
-  sa, sb = np.load(ka.path / 'state.npz'), np.load(kb.path / 'state.npz')
-  assert sorted(sa.files) == sorted(sb.files)
-  for k in sa.files:
-    np.testing.assert_array_equal(sa[k], sb[k], err_msg=k)
-
-
 @pytest.fixture(scope='module')
 def batched(shared, tmp_path_factory):
   sweep_dir = tmp_path_factory.mktemp('batched') / 'sweep'
@@ -107,7 +82,7 @@ def test_a_batched_sweep_writes_one_ordinary_run_folder_per_job(batched):
     assert [m.dir for m in member.members] == list(JOBS)
     assert folders(member, d) == [batched / j for j in JOBS]
     assert (d / '.hydra' / 'overrides.yaml').is_file()  # Hydra's record, as for any job
-    assert [(r['generation'], r['seed']) for r in rows(d)] == [
+    assert [(r['generation'], r['seed']) for r in metrics(d)] == [
       (g, s) for g in (0, 1) for s in (0, 1)
     ]
     assert checkpoint.generations(d) == [1, 2]  # a batch keeps 2 whatever keep_checkpoints
@@ -204,7 +179,7 @@ def test_jobs_that_cannot_share_a_batch_run_alone_with_a_note(tmp_path, capsys):
   for job in ('0-flat-modular', '1-flat-nonmodular'):
     cfg, member = runio.read_run(tmp_path / 'sweep' / job)
     assert member is None and not cfg.controller.paired
-    assert len(rows(tmp_path / 'sweep' / job)) == 4
+    assert len(metrics(tmp_path / 'sweep' / job)) == 4
 
 
 # ---------------------------------------------------------------------------- no simulation

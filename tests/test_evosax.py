@@ -18,7 +18,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from conftest import memoise_compiles
 from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint, tree
 
 from mjxevo import checkpoint, cli, config, loop, networks, runio, symmetry, train
@@ -152,13 +151,7 @@ def test_a_diverged_robot_is_told_the_worst_value(layout):
 
 
 @pytest.fixture(scope='module')
-def shared_compiles():
-  with pytest.MonkeyPatch.context() as mp:
-    yield memoise_compiles(mp)
-
-
-@pytest.fixture(scope='module')
-def references(shared_compiles, tmp_path_factory):
+def references(shared, tmp_path_factory):
   """One uninterrupted tiny run per strategy: 2 seeds × 8 robots × 4 generations."""
   root = tmp_path_factory.mktemp('evosax')
   out = {}
@@ -294,7 +287,7 @@ CPU_ARGS = [
 
 
 @pytest.mark.parametrize('name', [pytest.param('openes', marks=pytest.mark.slow), 'cma_es'])
-def test_cli_train_sigkill_resume_equals_uninterrupted(shared_compiles, tmp_path, name):
+def test_cli_train_sigkill_resume_equals_uninterrupted(shared, tmp_path, name):
   """`mjxevo train evolution=NAME` SIGKILLed after its first checkpoint, then `mjxevo resume`:
   the same run as one left alone (that one trained in this process, on the same config)."""
   args = [f'evolution={name}', *CPU_ARGS]

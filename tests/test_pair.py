@@ -11,7 +11,8 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import memoise_compiles, small_config
+from conftest import small_config
+from same_run import assert_same_run, metrics
 
 from mjxevo import batch, checkpoint, config, evaluate, loop, runio, train
 from mjxevo.runio import RunError
@@ -21,39 +22,14 @@ RUN = {'generations_per_call': 2, 'checkpoint_every': 2, 'keep_checkpoints': 1}
 # Two evaluation chunks: the modular seeds' robots, then the non-modular ones', each batch
 # shaped as a run of one controller evaluates its own (train.evaluate_population).
 PAIR = small_config(controller={'kind': 'pair'}, run={**RUN, 'eval_chunks': 2}, **SIZES)
-CLOCK = ('seconds', 'steps_per_s')
 
 
 def quiet(*_):
   pass
 
 
-@pytest.fixture(scope='module')
-def shared():
-  """One compile per program for the module (conftest.memoise_compiles)."""
-  with pytest.MonkeyPatch.context() as mp:
-    yield memoise_compiles(mp)
-
-
 def run(cfg, run_dir, **run_kw):
   return loop.run(cfg.replace(run=dataclasses.replace(cfg.run, **run_kw)), run_dir, log=quiet)
-
-
-def rows(run_dir):
-  return [{k: v for k, v in r.items() if k not in CLOCK} for r in runio.read_metrics(run_dir)]
-
-
-def assert_same_half(a, b):
-  assert rows(a) == rows(b)
-  ca, cb = runio.load_champions(a), runio.load_champions(b)
-  for k in ('seeds', 'genomes', 'fitness', 'generation', 'lanes'):
-    np.testing.assert_array_equal(ca[k], cb[k])
-  ka, kb = checkpoint.latest(a), checkpoint.latest(b)
-  assert ka.generation == kb.generation
-  sa, sb = np.load(ka.path / 'state.npz'), np.load(kb.path / 'state.npz')
-  assert sorted(sa.files) == sorted(sb.files)
-  for k in sa.files:
-    np.testing.assert_array_equal(sa[k], sb[k])
 
 
 @pytest.fixture(scope='module')
@@ -99,8 +75,7 @@ def test_each_half_equals_its_controller_run_alone_to_the_bit(reference, tmp_pat
   root, _ = reference
   alone = small_config(controller={'kind': half}, run=RUN, **SIZES)
   run(alone, tmp_path / half)
-  assert rows(root / half) == rows(tmp_path / half)
-  assert_same_half(root / half, tmp_path / half)
+  assert_same_run(root / half, tmp_path / half)
 
 
 class Crash(BaseException):
@@ -139,7 +114,7 @@ def test_killed_between_the_halves_then_resumed_equals_uninterrupted(
   summary = run(PAIR, tmp_path / 'run', resume=True)
   assert [s['resumed_from'] for s in summary['runs']] == [min(g[-1] if g else 0 for g in saved)] * 2
   for k in config.PAIR:
-    assert_same_half(root / k, tmp_path / 'run' / k)
+    assert_same_run(root / k, tmp_path / 'run' / k)
 
 
 def test_a_refused_pair_resume_leaves_both_halves_as_they_were(reference, tmp_path, monkeypatch):
@@ -327,7 +302,7 @@ def test_cli_resume_of_a_pair_and_of_a_half(reference, tmp_path, capsys):
   shutil.copytree(root, copy)
   cli.main(['resume', str(copy)])  # finished: resumes at 4 of 4, runs nothing, rewrites nothing
   for k in config.PAIR:
-    assert_same_half(root / k, copy / k)
+    assert_same_run(root / k, copy / k)
   with pytest.raises(SystemExit) as e:
     cli.main(['resume', str(copy / 'nonmodular'), 'generations=6'])
   assert e.value.code == 2
@@ -358,7 +333,7 @@ def test_pair_logs_both_halves_and_writes_tensorboard_beside_each(reference, tmp
   assert [line.split(':')[1] for line in lines if 'done:' in line] == [' done'] * 2
   for k in config.PAIR:
     assert any((tmp_path / 'run' / k / 'tensorboard').iterdir())
-    assert rows(tmp_path / 'run' / k) == rows(root / k)  # TensorBoard changes no number
+    assert metrics(tmp_path / 'run' / k) == metrics(root / k)  # TensorBoard changes no number
   assert (
     summary['runs'][0]['champion_fitness']
     == runio.load_champions(root / 'modular')['fitness'].tolist()
@@ -417,7 +392,7 @@ def test_a_pair_folder_from_before_batches_reads_and_resumes_as_its_batch(refere
   for d in (old, new):
     run(longer, d, resume=True)
   for k in config.PAIR:
-    assert_same_half(new / k, old / k)
+    assert_same_run(new / k, old / k)
     assert runio.read_run(old / k) == runio.read_run(new / k)  # now with its batch record
 
 

@@ -22,16 +22,12 @@ import numpy as np
 import pytest
 from conftest import memoise_compiles
 from mujoco import mjx
+from same_run import assert_same_run, metrics
 
 from mjxevo import checkpoint, config, loop, runio
 from mjxevo.runio import RunError, WriteError
 
-CLOCK = ('seconds', 'steps_per_s')
 MJXEVO = [sys.executable, '-m', 'mjxevo.cli']
-
-
-def metrics(run_dir):
-  return [{k: v for k, v in r.items() if k not in CLOCK} for r in runio.read_metrics(run_dir)]
 
 
 def champions(run_dir):
@@ -41,18 +37,6 @@ def champions(run_dir):
 def final_state(run_dir):
   ck = checkpoint.latest(run_dir)
   return ck.generation, dict(np.load(ck.path / 'state.npz'))
-
-
-def assert_same_run(a, b):
-  """Same metrics (bit for bit, as JSON floats), champions and final checkpoint state."""
-  assert metrics(a) == metrics(b)
-  ca, cb = champions(a), champions(b)
-  for k in ('seeds', 'genomes', 'fitness', 'generation', 'lanes'):
-    np.testing.assert_array_equal(ca[k], cb[k])
-  (ga, sa), (gb, sb) = final_state(a), final_state(b)
-  assert ga == gb and sorted(sa) == sorted(sb)
-  for k in sa:
-    np.testing.assert_array_equal(sa[k], sb[k])
 
 
 def tree(run_dir):
