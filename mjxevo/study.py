@@ -42,6 +42,7 @@ import datetime
 import io
 import json
 import os
+import platform
 import socket
 import subprocess
 import time
@@ -439,8 +440,25 @@ def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path
 # ---------------------------------------------------------------------------- pieces
 
 
+def host_cpu() -> str:
+  """The host CPU's vendor and widest x86 vector extension, e.g. 'AuthenticAMD avx2'
+  (Linux; elsewhere platform.processor()). XLA's CPU code and numpy's kernels are chosen
+  for it, so two CPUs of different classes round float32 (and float64) work differently,
+  and a chaotic episode ends elsewhere: CPU results are bit-identical only on one class."""
+  try:
+    info = Path('/proc/cpuinfo').read_text()
+  except OSError:
+    return platform.processor() or platform.machine()
+  fields = dict(
+    (k.strip(), v.strip()) for k, _, v in (line.partition(':') for line in info.splitlines())
+  )
+  flags = set(fields.get('flags', '').split())
+  isa = next((f for f in ('avx512f', 'avx2', 'avx', 'sse4_2') if f in flags), 'other')
+  return f'{fields.get("vendor_id", platform.machine())} {isa.replace("avx512f", "avx512")}'
+
+
 def environment() -> dict:
-  """Where this piece runs: device, software versions, code revision, host."""
+  """Where this piece runs: device, software versions, code revision, host and its CPU."""
   import importlib.metadata as md
 
   import jax
@@ -473,6 +491,7 @@ def environment() -> dict:
     'mujoco_mjx': version('mujoco-mjx'),
     'revision': rev or 'unknown',
     'host': socket.gethostname(),
+    'cpu': host_cpu(),
   }
 
 

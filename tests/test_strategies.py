@@ -1,7 +1,8 @@
 """Strategies (mjxevo/strategies/): the paper's GA as init/ask/tell, champion tracking.
 
 The pinned digests were recorded from runs of the hard-wired GA (commit c792c99) before it
-became a strategy: the refactor must reproduce today's runs bit for bit on the CPU.
+became a strategy: the refactor must reproduce today's runs bit for bit on the CPU, on each
+class of host CPU that digests are recorded for (PINNED).
 """
 
 import hashlib
@@ -12,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxevo import checkpoint, cli, evolution, loop, networks, symmetry
+from mjxevo import checkpoint, cli, evolution, loop, networks, study, symmetry
 from mjxevo.config import CellSystemConfig
 from mjxevo.robots.table import leg_names
 from mjxevo.strategies import champion, paper_ga
@@ -31,62 +32,138 @@ DEFAULT = ('flat-modular',)  # the rest are marked slow (the pair's bits: tests/
 # The run state's leaves before EvoState.strategy, which the digest of a checkpoint covers.
 OLD_LEAVES = ('key', 'population', 'generation', 'champion', 'champion_fitness', 'champion_lane')
 
-PINNED = {  # recorded at c792c99 (`python tests/test_strategies.py`), before strategies/
-  'flat-modular': {
-    '.': {
-      'results_hash': '0eed3af17fe88ef0',
-      'metrics': 'e447d5665a81db2c230d49643a08a50b3cc6431e9f50884834b537a4a4e74db4',
-      'champions': '11e409014924ad4f49fd7713beed8de5aaa9775f078e69ef41192574c50b01b4',
-      'state': '9937a8604f3da1f64a842c1e2a6fb7517f498c9fbca323c871088f5596793a5f',
+# Digests by the host CPU's class (study.host_cpu): XLA's CPU code is built for the host's
+# vector extensions, so a run's float32 bits are the same only on CPUs of one class
+# (benchmarks/NOTES.md §13). Each class's digests are of code whose results are those of
+# c792c99, the commit before strategies/.
+PINNED = {
+  # recorded at c792c99 (`python tests/test_strategies.py`) on AVX-512 Xeons
+  'GenuineIntel avx512': {
+    'flat-modular': {
+      '.': {
+        'results_hash': '0eed3af17fe88ef0',
+        'metrics': 'e447d5665a81db2c230d49643a08a50b3cc6431e9f50884834b537a4a4e74db4',
+        'champions': '11e409014924ad4f49fd7713beed8de5aaa9775f078e69ef41192574c50b01b4',
+        'state': '9937a8604f3da1f64a842c1e2a6fb7517f498c9fbca323c871088f5596793a5f',
+      },
+    },
+    'flat-nonmodular': {
+      '.': {
+        'results_hash': '06e8ef0dd55a9096',
+        'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
+        'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
+        'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
+      },
+    },
+    'flat-pair': {
+      'modular': {
+        'results_hash': '2fb0b8e51032fda7',
+        'metrics': 'd073e5bd17229b349140ba0ffcb0cef11468b906f464b2fcbab3d33c072c38b5',
+        'champions': '7b631f5f4af08c7c08da9fb14bd5ee814d3d796ad7e27ce3ccbc49f7c6d625fd',
+        'state': '7ec101a79ba051671b58be84658af5d7afcdbee46fad3c418090264535e88fa0',
+      },
+      'nonmodular': {
+        'results_hash': '04ecef3af1abc772',
+        'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
+        'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
+        'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
+      },
+    },
+    'bumps-modular': {
+      '.': {
+        'results_hash': '0e1a43eed0d695f2',
+        'metrics': '6dded2eba7241c7c9152869a5c655f29bf807a736f223ca7fa7cf7a899cf937b',
+        'champions': '5971e4f6c2b1566273971372d6af25ccc55c4d73c2b592db592f2ecd2d41aedc',
+        'state': 'f26cdc55f48b8a668c5677ac3e20d8d6a0931e9b13085ea861df928bd3f15a84',
+      },
+    },
+    'hexapod-modular': {
+      '.': {
+        'results_hash': '2952dbefcaa4cad8',
+        'metrics': 'f0b40d4b806a3fb1690fa1166c678e1556a9cf0c548e3eb526d91cabc84ff65d',
+        'champions': 'f4f3188d1b3c7c81bd5d4e87eb64115d7861361524caaa94295a8c730dfc094e',
+        'state': '077d84d9af137acfb21c5faef27d58f28840595c2f538536577c51b7e8e50598',
+      },
+    },
+    'universal-modular': {
+      '.': {
+        'results_hash': '4985cf8abf6e5c6b',
+        'metrics': '10e4d352e527fc745e09500841d4d1e4e48e79301bf0a06e34f0c986e68c523b',
+        'champions': 'c1f465b4ea4440b0c93262545348f050d387377e0648b4b32b7e376be9386cf1',
+        'state': 'ddeabf6ddf51124fc3099a14c6fee61cef432209b1ca6c8945f23df92d700bc5',
+      },
     },
   },
-  'flat-nonmodular': {
-    '.': {
-      'results_hash': '06e8ef0dd55a9096',
-      'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
-      'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
-      'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
+  # recorded at 7dc1159 (2026-12-18) on an AMD EPYC (Zen 3, AVX2); that commit gives
+  # c792c99's digests above on AVX-512 Xeons (its physics is d0e4728's, which CI passed)
+  'AuthenticAMD avx2': {
+    'flat-modular': {
+      '.': {
+        'results_hash': '0eed3af17fe88ef0',
+        'metrics': '1ec8b3bdf3df6afff3c923205028f3196f2ed24e09ade462cdc5293df769daac',
+        'champions': 'c2440b4344be29fd277f41a126dfd1bd555d83edb62b9bed89e36ff1b2a6bc26',
+        'state': '5f80613d12610845caddb4d643e04f4a709b971d9654a0228b4ea10b3c27c585',
+      }
     },
-  },
-  'flat-pair': {
-    'modular': {
-      'results_hash': '2fb0b8e51032fda7',
-      'metrics': 'd073e5bd17229b349140ba0ffcb0cef11468b906f464b2fcbab3d33c072c38b5',
-      'champions': '7b631f5f4af08c7c08da9fb14bd5ee814d3d796ad7e27ce3ccbc49f7c6d625fd',
-      'state': '7ec101a79ba051671b58be84658af5d7afcdbee46fad3c418090264535e88fa0',
+    'flat-nonmodular': {
+      '.': {
+        'results_hash': '06e8ef0dd55a9096',
+        'metrics': 'ee2f940529b233979250b38e9d942ddec7052e78bb8d8a6998f81007767839ea',
+        'champions': '5cacd1b843d1e9647dfd664f4fd5b3585ef8e1e80116c028cbcfa91c00959bb2',
+        'state': 'c793a71988c60010a74036b4feb1949d1bd89812875334ce5f8a0de92c9e06b8',
+      }
     },
-    'nonmodular': {
-      'results_hash': '04ecef3af1abc772',
-      'metrics': '17a4b0e02cac78cc5d1e280e858284c9e40e029901466b647ee878c9ef9c8eef',
-      'champions': '93a26f52fe2d7a72d58fa613be27fb980d5228e4a5257879b83c8b6e6000de13',
-      'state': 'b280113674444a1989d423e321c841304538b8436f559643a1cf042c59c3adcd',
+    'flat-pair': {
+      'modular': {
+        'results_hash': '2fb0b8e51032fda7',
+        'metrics': '1ec8b3bdf3df6afff3c923205028f3196f2ed24e09ade462cdc5293df769daac',
+        'champions': 'c2440b4344be29fd277f41a126dfd1bd555d83edb62b9bed89e36ff1b2a6bc26',
+        'state': '5f80613d12610845caddb4d643e04f4a709b971d9654a0228b4ea10b3c27c585',
+      },
+      'nonmodular': {
+        'results_hash': '04ecef3af1abc772',
+        'metrics': 'ee2f940529b233979250b38e9d942ddec7052e78bb8d8a6998f81007767839ea',
+        'champions': '5cacd1b843d1e9647dfd664f4fd5b3585ef8e1e80116c028cbcfa91c00959bb2',
+        'state': 'c793a71988c60010a74036b4feb1949d1bd89812875334ce5f8a0de92c9e06b8',
+      },
     },
-  },
-  'bumps-modular': {
-    '.': {
-      'results_hash': '0e1a43eed0d695f2',
-      'metrics': '6dded2eba7241c7c9152869a5c655f29bf807a736f223ca7fa7cf7a899cf937b',
-      'champions': '5971e4f6c2b1566273971372d6af25ccc55c4d73c2b592db592f2ecd2d41aedc',
-      'state': 'f26cdc55f48b8a668c5677ac3e20d8d6a0931e9b13085ea861df928bd3f15a84',
+    'bumps-modular': {
+      '.': {
+        'results_hash': '0e1a43eed0d695f2',
+        'metrics': '198638aed52719d080fe7c36a4aa5cfa0bd7ec7b7b1c203feb801cc601c066a5',
+        'champions': '68f351ea544e5eed1b482c1979c70f98c7c221e3abf3b51eeb99bcf170fe06a9',
+        'state': 'f36a04c4a810214ab22523a51de38e80171a2d144b48b279481ee24083b13224',
+      }
     },
-  },
-  'hexapod-modular': {
-    '.': {
-      'results_hash': '2952dbefcaa4cad8',
-      'metrics': 'f0b40d4b806a3fb1690fa1166c678e1556a9cf0c548e3eb526d91cabc84ff65d',
-      'champions': 'f4f3188d1b3c7c81bd5d4e87eb64115d7861361524caaa94295a8c730dfc094e',
-      'state': '077d84d9af137acfb21c5faef27d58f28840595c2f538536577c51b7e8e50598',
+    'hexapod-modular': {
+      '.': {
+        'results_hash': '2952dbefcaa4cad8',
+        'metrics': '2fe405ec20b0331e5f16a877ab1a69eb405da63608e30864edee2e285fb14f00',
+        'champions': '3c92d2ddc031631c66094d2e70d4d41b1d7f9e9e0b9c79fc3db95c0beb4388a5',
+        'state': '1dc9bd53f24ee24418fd03703a4d8ebda9c31328fd152a82144a50917df54630',
+      }
     },
-  },
-  'universal-modular': {
-    '.': {
-      'results_hash': '4985cf8abf6e5c6b',
-      'metrics': '10e4d352e527fc745e09500841d4d1e4e48e79301bf0a06e34f0c986e68c523b',
-      'champions': 'c1f465b4ea4440b0c93262545348f050d387377e0648b4b32b7e376be9386cf1',
-      'state': 'ddeabf6ddf51124fc3099a14c6fee61cef432209b1ca6c8945f23df92d700bc5',
+    'universal-modular': {
+      '.': {
+        'results_hash': '4985cf8abf6e5c6b',
+        'metrics': 'a23a4a16f259a0deafad38460a4158fa410605c32cdd2395aed344fa52de85da',
+        'champions': '52c698c7a8e56cf5db09fce53a2ec7cebdccc6505d219d865564e6d3caa11bfb',
+        'state': '70379f7b75f513a8545b83772d52144e43e01324603d38578122216e135667f9',
+      }
     },
   },
 }
+
+
+def pinned(name: str) -> dict:
+  """RUNS[name]'s digests on this host's CPU class; a class with none recorded skips."""
+  cpu = study.host_cpu()
+  if cpu not in PINNED:
+    pytest.skip(
+      f'no digests recorded on a {cpu!r} CPU (have: {", ".join(PINNED)}): record them with '
+      '`python tests/test_strategies.py` at a commit that gives the pinned ones on another'
+    )
+  return PINNED[cpu][name]
 
 
 def _sha(b: bytes) -> str:
@@ -127,7 +204,7 @@ def digests(name: str, tmp_path) -> dict:
   'name', [pytest.param(n, marks=() if n in DEFAULT else pytest.mark.slow) for n in RUNS]
 )
 def test_paper_ga_reproduces_the_runs_recorded_before_the_strategy_protocol(name, tmp_path):
-  assert digests(name, tmp_path) == PINNED[name]
+  assert digests(name, tmp_path) == pinned(name)
 
 
 def _as_written_before_strategies(ckpt_dir):
@@ -154,7 +231,7 @@ def test_a_checkpoint_from_before_the_strategy_state_resumes_to_the_pinned_run(t
   ck = checkpoint.latest(tmp_path)
   assert sorted(ck.meta['arrays']) == sorted(OLD_LEAVES) and checkpoint.predates(ck) == []
   loop.run(cli.compose(base + ['generations=3', 'resume=true']), tmp_path, **quiet)
-  assert {'.': _digest(tmp_path)} == PINNED['flat-modular']
+  assert {'.': _digest(tmp_path)} == pinned('flat-modular')
 
 
 # ---------------------------------------------------------------------------- no simulation

@@ -613,7 +613,7 @@ def _jobs_section(doc: Doc, study: sc.Study, jobs: list):
       'device',
       'jax / mujoco / mjx',
       'revision',
-      'host',
+      'host (CPU)',
       'jobs',
       'stopped',
     ],
@@ -634,7 +634,7 @@ def _piece_row(i: int, p: dict) -> list:
     f'{p.get("device", "?")} ({p.get("backend", "?")})',
     f'{p.get("jax", "?")} / {p.get("mujoco", "?")} / {p.get("mujoco_mjx", "?")}',
     str(p.get('revision', 'unknown'))[:12],
-    p.get('host', '?'),
+    p.get('host', '?') + (f' ({p["cpu"]})' if p.get('cpu') else ''),
     '; '.join(_job_text(j) for j in p.get('jobs', [])),
     p.get('stopped', '?'),
   ]
