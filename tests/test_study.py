@@ -149,6 +149,7 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   pieces = [json.loads(x) for x in (root / 'pieces.jsonl').read_text().splitlines()]
   assert [p['stopped'] for p in pieces] == ['running', 'done']
   assert pieces[1]['device'] == 'cpu' and pieces[1]['mujoco_mjx']
+  assert pieces[1]['cpu'] == study.host_cpu() and pieces[1]['cpu']  # e.g. 'AuthenticAMD avx2'
   for e in experiments:
     assert study.reached_generation(root, e) == 2
     for c in study.CONTROLLERS:

@@ -139,6 +139,7 @@ def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
     'mujoco_mjx': '3.3',
     'revision': 'abc123',
     'host': 'testhost',
+    'cpu': 'GenuineIntel avx512',
     'stopped': 'budget',
     'jobs': [
       {
@@ -409,6 +410,7 @@ def test_report_files(report_dir):
   md = (out / 'REPORT.md').read_text()
   assert 'INCOMPLETE' in md and 'flat/modular 4' in md and 'bumps/non-modular 3' in md
   assert md.count('not measured') >= 10 and 'abc123' in md
+  assert 'testhost (GenuineIntel avx512)' in md  # the host's CPU class (NOTES §13)
   for section in (
     '1. Figure 6',
     '2. Robust',
