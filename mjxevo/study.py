@@ -440,6 +440,10 @@ def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path
 # ---------------------------------------------------------------------------- pieces
 
 
+# /proc/cpuinfo flag → the name host_cpu gives it, widest first
+_ISAS = (('avx512f', 'avx512'), ('avx2', 'avx2'), ('avx', 'avx'), ('sse4_2', 'sse4_2'))
+
+
 def host_cpu() -> str:
   """The host CPU's vendor and widest x86 vector extension, e.g. 'AuthenticAMD avx2'
   (Linux; elsewhere platform.processor()). XLA's CPU code and numpy's kernels are chosen
@@ -453,8 +457,8 @@ def host_cpu() -> str:
     (k.strip(), v.strip()) for k, _, v in (line.partition(':') for line in info.splitlines())
   )
   flags = set(fields.get('flags', '').split())
-  isa = next((f for f in ('avx512f', 'avx2', 'avx', 'sse4_2') if f in flags), 'other')
-  return f'{fields.get("vendor_id", platform.machine())} {isa.replace("avx512f", "avx512")}'
+  isa = next((name for flag, name in _ISAS if flag in flags), 'other')
+  return f'{fields.get("vendor_id", platform.machine())} {isa}'
 
 
 def environment() -> dict:

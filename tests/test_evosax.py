@@ -18,7 +18,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from test_resume import MJXEVO, assert_same_run, env, kill_after_first_checkpoint, tree
+from same_run import assert_same_run
+from test_resume import MJXEVO, env, kill_after_first_checkpoint, tree
 
 from mjxevo import checkpoint, cli, config, loop, networks, runio, symmetry, train
 from mjxevo.config import CellSystemConfig, ConfigError

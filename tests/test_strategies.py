@@ -292,7 +292,7 @@ def test_champion_is_the_best_non_diverged_and_keeps_its_lane_on_ties():
   assert int(same.lane) == 1 and np.array_equal(same.genome, g[1])  # equal is not better
 
 
-if __name__ == '__main__':  # records PINNED (run on the commit whose numbers are the truth)
+if __name__ == '__main__':  # records PINNED of this host's class (on a commit whose bits are true)
   import sys
   import tempfile
   from pathlib import Path
@@ -302,4 +302,4 @@ if __name__ == '__main__':  # records PINNED (run on the commit whose numbers ar
     with tempfile.TemporaryDirectory() as d:
       out[name] = digests(name, Path(d))
     print(name, json.dumps(out[name]), flush=True)
-  print(json.dumps(out, indent=1))
+  print(f'PINNED[{study.host_cpu()!r}] =', json.dumps(out, indent=1))
