@@ -13,7 +13,8 @@ simulation per robot) a champion's saved score is its episode's, with no lane to
 
 trains what is missing, then tables. OVERRIDES change the budget for both controllers and
 the hand-designed one alike (e.g. ``evolution.generations=100``, ``sim.episode_s=60``,
-``evolution.population=200``); a run folder that holds fewer generations than asked is
+``evolution.population=200``; ``seeds=[6,7,8,9]`` trains other seeds than 0–5, into a
+folder of their own); a run folder that holds fewer generations than asked is
 resumed to them (``loop.run``'s resume: the numbers of a run never stopped), so one
 OUT_DIR grows with its budget. The table lists generations 10, 20, 30, 50, 100, 250 and
 the last one reached.
@@ -42,22 +43,28 @@ def mjxevo(*args) -> str:
 
 
 def train(root: Path, experiment: str, controller: str, overrides: list[str]) -> Path:
-  """Trains (or resumes) ``root/controller`` to the budget the overrides ask for."""
+  """Trains (or resumes) ``root/controller`` to the budget the overrides ask for (seeds
+  0–5 unless a ``seeds=[…]`` override names others)."""
   run = root / controller
-  seeds = ','.join(map(str, SEEDS))
-  args = [f'experiment={experiment}', f'controller={controller}', f'seeds=[{seeds}]']
+  seeds = (
+    []
+    if any(o.startswith('seeds=') for o in overrides)
+    else ['seeds=[' + ','.join(map(str, SEEDS)) + ']']
+  )
+  args = [f'experiment={experiment}', f'controller={controller}', *seeds]
   resume = ['resume=true'] if (run / 'config.json').is_file() else []
   mjxevo('train', *COMMON, *args, *overrides, *resume, f'hydra.run.dir={run}')
   return run
 
 
 def champion_curves(run: Path) -> np.ndarray:
-  """(seeds, generations) champion fitness from metrics.jsonl."""
+  """(seeds, generations) champion fitness from metrics.jsonl, seeds in the run's order."""
+  seeds = list(runio.read_config(run).run.seeds)
   rows = runio.read_metrics(run)
   g = max(r['generation'] for r in rows) + 1
-  out = np.full((len(SEEDS), g), np.nan)
+  out = np.full((len(seeds), g), np.nan)
   for r in rows:
-    out[SEEDS.index(r['seed']), r['generation']] = r['champion']
+    out[seeds.index(r['seed']), r['generation']] = r['champion']
   return out
 
 

@@ -13,15 +13,19 @@ episode ends on the robot's mirror plane (y = 0): an equivariant (modular) netwo
 a mirror-symmetric robot exactly symmetric in float64, walking a perfectly straight line
 that a 1e-6 perturbation may leave (benchmarks/NOTES.md §12f).
 
-  python -m benchmarks.pilot_robust ROOT [EXPERIMENT ...] [--json OUT.json] [--plot OUT.png]
+  python -m benchmarks.pilot_robust ROOT [EXPERIMENT ...] [--more ROOT2 ...]
+                                   [--json OUT.json] [--plot OUT.png]
 
-Writes nothing into ROOT; ``--json`` keeps every score, ``--plot`` draws each champion's
+``--more`` adds the seeds of other pilot roots (``pilot_cpu ... seeds=[6,7,8,9]``) to an
+experiment they hold; their runs must match ROOT's in everything but the seeds. Writes
+nothing into the roots; ``--json`` keeps every score, ``--plot`` draws each champion's
 saved score against its scores over the starts (median and IQR), one panel per experiment.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -58,15 +62,41 @@ def robust_scores(cfg, genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   return out.fitness.reshape(n, S), out.final_xy.reshape(n, S, 2)
 
 
-def experiment(root: Path, name: str) -> dict:
-  """Both controllers' champions and the hand-designed controller of ``root/name`` on the
-  study's starts."""
-  import mjxevo
-  from mjxevo import runio, study
+def _results_but_seeds(cfg) -> str:
+  """The results hash of ``cfg`` with its seeds left out."""
+  return dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, seeds=())).results_hash()
 
-  runs = {c: root / name / c for c in CONTROLLERS}
-  champs = {c: champions(r) for c, r in runs.items()}
-  cfgs = {c: runio.read_config(r) for c, r in runs.items()}
+
+def pooled(folders: list[Path]) -> tuple[object, dict]:
+  """One controller's runs of one experiment over several roots, as one: the first run's
+  config and the champions of all, seeds concatenated; one line if the runs differ in
+  anything but their seeds or stopped at other generations."""
+  from mjxevo import runio
+
+  cfgs = [runio.read_config(f) for f in folders]
+  champs = [champions(f) for f in folders]
+  for f, cfg, z in zip(folders[1:], cfgs[1:], champs[1:]):
+    if _results_but_seeds(cfg) != _results_but_seeds(cfgs[0]):
+      raise SystemExit(f'{f}: not the run of {folders[0]} with other seeds')
+    if int(z['generation']) != int(champs[0]['generation']):
+      raise SystemExit(
+        f'{f}: generation {int(z["generation"])}, {folders[0]}: {int(champs[0]["generation"])}'
+      )
+  keys = ('genomes', 'seeds', 'fitness')
+  out = {k: np.concatenate([z[k] for z in champs]) for k in keys}
+  return cfgs[0], {**out, 'generation': champs[0]['generation']}
+
+
+def experiment(roots: list[Path], name: str) -> dict:
+  """Both controllers' champions and the hand-designed controller of ``root/name`` on the
+  study's starts, the champions pooled over the roots that hold ``name``."""
+  import mjxevo
+  from mjxevo import study
+
+  roots = [r for i, r in enumerate(roots) if i == 0 or (r / name).is_dir()]
+  cfgs, champs = {}, {}
+  for c in CONTROLLERS:
+    cfgs[c], champs[c] = pooled([r / name / c for r in roots])
   s = study.from_dict({})
   doc = {'experiment': name, 'starts': s.robust_starts, 'eps': s.robust_eps}
   for c, z in champs.items():
@@ -132,14 +162,15 @@ def table(docs: list[dict]) -> str:
       f'| {iqr[0]:.2f} / {iqr[1]:.2f} | {plane[0]}/{k} / {plane[1]}/{k} |'
     )
   rows.append(
-    '\np: two-sided Mann–Whitney U of the six seeds; + modular higher, − non-modular higher.'
+    '\np: two-sided Mann–Whitney U, seeds against seeds; + modular higher, − non-modular.'
   )
   return '\n'.join(rows)
 
 
 def plot(docs: list[dict], out: Path) -> Path:
-  """Saved score (x) against the starts' median with its IQR (y) of every champion, one
-  panel per experiment, the hand-designed controller's median as a line; a point under
+  """Saved score (x: the episode a champion was selected on, start 0 for pilot_cpu's runs,
+  a perturbed one for pilot_noisy's) against the starts' median with its IQR (y) of every
+  champion, one panel per experiment, the hand-designed controller's median as a line; a point under
   the diagonal lost on the robust figure."""
   from matplotlib.backends.backend_agg import FigureCanvasAgg
   from matplotlib.figure import Figure
@@ -164,7 +195,7 @@ def plot(docs: list[dict], out: Path) -> Path:
     ax.plot([0, top * 1.05], [0, top * 1.05], color='0.6', lw=0.8)
     ax.set(
       title=f'{d["experiment"]} (generation {d["modular"]["generation"]})',
-      xlabel='saved score, start 0 (m)', xlim=(0, top * 1.05), ylim=(0, top * 1.05),
+      xlabel='saved score (m)', xlim=(0, top * 1.05), ylim=(0, top * 1.05),
     )  # fmt: skip
     if i == 0:
       ax.set_ylabel(f'over {d["starts"]} starts: median, IQR (m)')
@@ -189,12 +220,13 @@ def main(argv: list[str]) -> int:
   ap = argparse.ArgumentParser(prog='python -m benchmarks.pilot_robust', description=__doc__)
   ap.add_argument('root', type=Path)
   ap.add_argument('experiments', nargs='*', default=list(EXPERIMENTS))
+  ap.add_argument('--more', type=Path, nargs='+', default=[], metavar='ROOT')
   ap.add_argument('--json', type=Path)
   ap.add_argument('--plot', type=Path)
   a = ap.parse_args(argv)
   docs = []
   for name in a.experiments:
-    docs.append(experiment(a.root, name))
+    docs.append(experiment([a.root, *a.more], name))
     d = docs[-1]
     for c in CONTROLLERS:
       s = np.asarray(d[c]['scores'])

@@ -171,6 +171,13 @@ def from_dict(raw: dict) -> StudyConfig:
   _fail_if(len(set(s.seeds)) != len(s.seeds), 'seeds', list(s.seeds), 'distinct seeds')
   _fail_if(s.robust_starts < 2, 'robust_starts', s.robust_starts, 'at least 2 starts')
   _fail_if(
+    any(m % s.robust_every for m in s.milestones if m < s.generations),
+    'milestones',
+    list(s.milestones),
+    f'multiples of study.robust_every={s.robust_every} (the generations judged are those '
+    're-evaluated)',
+  )
+  _fail_if(
     s.reserve_s >= s.budget_s, 'reserve_s', s.reserve_s, f'less than study.budget_s={s.budget_s:g}'
   )
   return s

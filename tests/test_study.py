@@ -49,6 +49,7 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
     ({'experiments': ['flat', 'flat']}, 'study.experiments'),
     ({'budget_s': 50, 'reserve_s': 60}, 'study.reserve_s'),
     ({'genrations': 5}, 'study.genrations'),
+    ({'milestones': [20, 50]}, 'study.milestones'),  # 20: never re-evaluated (every 25)
   ],
 )
 def test_bad_settings_are_one_line_errors(raw, key):

@@ -2,8 +2,9 @@
 
 `make_study` writes a folder exactly as `mjxevo study` does (study.json, pieces.jsonl,
 jobs/, robust/, hand/) with numbers and gaits chosen here, so every verdict, count and
-'not measured' below is known in advance; nothing is simulated. Flat: modular clearly
-above non-modular and hand (reproduced); bumps: the reverse (reversed), and three of four
+'not measured' below is known in advance; nothing is simulated. Six seeds: the fewest with
+which a signed-rank test against the hand can reach p < 0.05 (2/64). Flat: modular clearly
+above non-modular and hand (reproduced); bumps: the reverse (reversed), and three of six
 modular champions switch from bound to trot at the first wall (§4.3, Fig. 8). Modular
 champions trot, non-modular ones have a locked leg (§4.2).
 """
@@ -22,17 +23,17 @@ from mjxevo.analysis import study_claims as sc
 from mjxevo.analysis import study_gaits as sg
 from mjxevo.analysis import study_report
 
-SEEDS = [0, 1, 2, 3]
+SEEDS = [0, 1, 2, 3, 4, 5]
 STARTS = 8
 DT_REC = 0.1
 DURATION = 20.0
 TROT = (0.0, 0.5, 0.5, 0.0)
 BOUND = (0.0, 0.0, 0.5, 0.5)
 LEVELS = {  # robust fitness of each seed's champion, m
-  ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0],
-  ('flat', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
-  ('bumps', 'modular'): [2.0, 3.0, 4.0, 5.0],
-  ('bumps', 'nonmodular'): [10.0, 11.0, 12.0, 13.0],
+  ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0, 14.0, 15.0],
+  ('flat', 'nonmodular'): [2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+  ('bumps', 'modular'): [2.0, 3.0, 4.0, 5.0, 6.0, 7.0],
+  ('bumps', 'nonmodular'): [10.0, 11.0, 12.0, 13.0, 14.0, 15.0],
 }
 HAND = {'flat': 6.5, 'bumps': 12.0}
 REACHED = {'flat': 4, 'bumps': 3}  # generations completed; the study plans 6
@@ -241,22 +242,24 @@ def test_claims_verdicts_from_numbers(claims):
     'not measured',
   ]
   assert c1['verdict'] == 'reproduced' and c1['judged_at'] == [2, 4] and not c1['complete']
-  assert c1['cells']['4']['p'] == pytest.approx(2 / 70)  # 4 vs 4, separated: exact MWU
+  assert c1['cells']['4']['p'] == pytest.approx(2 / 924)  # 6 vs 6, separated: exact MWU
   assert c1['cells']['4']['values'] == {
-    'modular': pytest.approx(11.5),
-    'nonmodular': pytest.approx(3.5),
+    'modular': pytest.approx(12.5),
+    'nonmodular': pytest.approx(4.5),
   }
-  assert claims['2']['verdict'] == 'reproduced'  # flat modular 11.5 > hand 6.5
+  assert claims['2']['verdict'] == 'reproduced'  # flat modular 12.5 > hand 6.5
+  assert claims['2']['cells']['4']['p'] == pytest.approx(2 / 64)  # signed rank, all 6 above
   assert claims['3a']['cells']['2']['verdict'] == 'reversed'
   assert claims['3a']['cells']['4']['verdict'] == 'not measured'
   assert 'not reached' in claims['3a']['cells']['4']['text']
   assert claims['3a']['verdict'] == 'reversed' and claims['3a']['judged_at'] == [2]
-  assert claims['3b']['verdict'] == 'reversed'  # bumps modular 3.5 < hand 12
-  for cid in ('4', '5', '6a', '6b', '9a', '9b', '10', '11'):  # no hexapod, no universal
+  assert claims['3b']['verdict'] == 'reversed'  # bumps modular 4.5 < hand 12
+  assert claims['4b']['cells']['2']['verdict'] == 'reversed'  # modular/hand 0.38 < flat's 1.9
+  for cid in ('4c', '4d', '5', '6', '6a', '6b', '9a', '9b', '10', '11'):  # no hexapod, universal
     assert claims[cid]['verdict'] == 'not measured', cid
-  assert claims['7']['verdict'] == 'reproduced'  # hand ends at 12 m < 20 m on every start
+  assert claims['7']['verdict'] == 'reproduced'  # hand ends at 12 m < 15.95 m on every start
   assert claims['7']['cells']['hand']['values']['share'] == 1.0
-  assert claims['7']['cells']['hand']['values']['limit_m'] == 20.0
+  assert claims['7']['cells']['hand']['values']['limit_m'] == pytest.approx(15.95)
   assert claims['7']['cells']['hand']['values']['passed_share'] == 0.0
   assert claims['8a']['cells']['2']['values'] == {
     'modular': 1.0,
@@ -264,17 +267,18 @@ def test_claims_verdicts_from_numbers(claims):
     'experiments': ['flat', 'bumps'],
   }
   assert claims['8a']['cells']['2']['verdict'] == 'reproduced'
-  assert claims['8a']['cells']['4']['p'] == pytest.approx(2 / 70)  # flat only: 4/4 vs 0/4
+  assert claims['8a']['cells']['4']['p'] == pytest.approx(2 / 924)  # flat only: 6/6 vs 0/6
   assert claims['8b']['verdict'] == 'reproduced'
-  assert claims['12']['cells']['2']['values'] == {'modular': 3, 'n': 4}
-  assert claims['12']['verdict'] == 'reproduced'
+  assert claims['12']['cells']['2']['values'] == {'modular': 3, 'n': 6}
+  assert claims['12']['verdict'] == 'reproduced'  # 3 of 6: at least a third
 
 
 def test_reversed_data_reads_reversed(study):
   claims = {c['id']: c for c in sc.evaluate_claims(swapped(study, 'flat'))}
   assert claims['1']['verdict'] == 'reversed'
   assert claims['1']['cells']['2']['verdict'] == 'reversed'
-  assert claims['2']['verdict'] == 'reversed'  # flat modular now 3.5 < hand 6.5
+  # flat modular now 2..7 m against the hand's 6.5: below, but one seed of six above
+  assert claims['2']['verdict'] == 'not reproduced' and claims['2']['cells']['4']['p'] > 0.05
 
 
 def test_hand_stall_needs_the_first_wall(study):
@@ -282,59 +286,83 @@ def test_hand_stall_needs_the_first_wall(study):
     hand = {**study.hand['bumps'], 'final_xy': np.tile([x, 0.0], (STARTS, 1))}
     return sc._stall(study._replace(hand={**study.hand, 'bumps': hand})).verdict
 
-  assert at(12.0) == 'reproduced'  # between the first wall and the third
+  assert at(12.0) == 'reproduced'  # between the first wall and the second
+  assert at(15.5) == 'reproduced'  # at the second wall (15 m), not past it
   assert at(0.5) == 'not reproduced'  # never reached a bump: it did not stall at one
-  assert at(26.0) == 'reversed'  # past the third wall
+  assert at(18.0) == 'reversed'  # past the second wall
 
 
-FOUR = {  # ratio of medians modular/non-modular: flat 1.7, bumps 6.6, hexapod 6.1, universal 4.1
-  ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0],
-  ('flat', 'nonmodular'): [6.0, 6.5, 7.0, 7.5],
-  ('bumps', 'modular'): [10.0, 11.0, 12.0, 13.0],
-  ('bumps', 'nonmodular'): [1.0, 1.5, 2.0, 2.5],
-  ('hexapod', 'modular'): [20.0, 21.0, 22.0, 23.0],
-  ('hexapod', 'nonmodular'): [2.0, 3.0, 4.0, 5.0],
-  ('universal', 'modular'): [12.0, 13.0, 14.0, 15.0],
-  ('universal', 'nonmodular'): [3.0, 3.2, 3.4, 3.6],
+FOUR = {  # medians' ratio modular/non-modular: flat 1.7, hexapod 5.0, universal 3.8
+  ('flat', 'modular'): [10.0, 11.0, 12.0, 13.0, 14.0, 15.0],
+  ('flat', 'nonmodular'): [6.0, 6.5, 7.0, 7.5, 8.0, 8.5],
+  ('bumps', 'modular'): [10.0, 11.0, 12.0, 13.0, 14.0, 15.0],
+  ('bumps', 'nonmodular'): [1.0, 1.5, 2.0, 2.5, 3.0, 3.5],
+  ('hexapod', 'modular'): [20.0, 21.0, 22.0, 23.0, 24.0, 25.0],
+  ('hexapod', 'nonmodular'): [4.25, 4.35, 4.45, 4.55, 4.65, 4.75],  # within 25 % of the hand
+  ('universal', 'modular'): [12.0, 12.5, 13.0, 13.5, 14.0, 14.5],
+  ('universal', 'nonmodular'): [3.0, 3.2, 3.4, 3.6, 3.8, 4.0],
 }
+FOUR_HAND = {'flat': 6.5, 'bumps': 4.0, 'hexapod': 4.5, 'universal': 11.5}  # bumps: 12.5/4 = 3.1
 
 
 def test_all_four_experiments(tmp_path):
   root = make_study(
     tmp_path / 'study',
     levels=FOUR,
-    hand={'flat': 6.5, 'bumps': 12.0, 'hexapod': 3.5, 'universal': 12.5},
+    hand=FOUR_HAND,
     reached={'flat': 2, 'bumps': 2, 'hexapod': 2, 'universal': 2},
   )
   study = sc.load_study(root)
   claims = {c['id']: c for c in sc.evaluate_claims(study)}
-  cell = {k: claims[k]['cells']['2'] for k in ('4', '5', '6a', '6b', '10', '11')}
-  assert cell['4']['verdict'] == 'reproduced', cell['4']['text']
-  assert cell['4']['values']['ratio'] == pytest.approx(
-    {'flat': 11.5 / 6.75, 'bumps': 11.5 / 1.75, 'hexapod': 21.5 / 3.5, 'universal': 13.5 / 3.3}
-  )
-  assert cell['5']['verdict'] == 'reproduced' and cell['5']['p'] > 0.05  # 3.5 against 3.5
-  assert cell['5']['values']['relative_difference'] == pytest.approx(0.0, abs=1e-6)
-  assert cell['6a']['verdict'] == 'reproduced'  # 4.1 within [3, 5]
-  assert cell['6b']['verdict'] == 'reproduced'  # 13.5 is 8 % above the hand's 12.5
-  assert cell['10']['verdict'] == 'reproduced' and cell['10']['values']['share'] == 1.0
-  assert cell['11']['verdict'] == 'reproduced' and cell['11']['values']['share'] == 1.0
-  for k in ('4', '5', '6a', '6b', '10', '11'):
+  ids = ('4b', '4c', '4d', '5', '6', '6a', '6b', '10', '11')
+  cell = {k: claims[k]['cells']['2'] for k in ids}
+  for k in ids:
+    assert cell[k]['verdict'] == 'reproduced', (k, cell[k]['text'])
     assert claims[k]['verdict'] == 'reproduced' and claims[k]['judged_at'] == [2]
+  assert cell['4b']['values']['ratio'] == pytest.approx({'flat': 12.5 / 6.5, 'bumps': 12.5 / 4})
+  assert cell['4c']['values']['ratio'] == pytest.approx({'flat': 12.5 / 7.25, 'hexapod': 5.0})
+  assert cell['4d']['values']['ratio'] == pytest.approx(
+    {'flat': 12.5 / 7.25, 'universal': 13.25 / 3.5}
+  )
+  assert cell['5']['p'] == pytest.approx(1 / 64)  # TOST: every seed inside ±25 % of 4.5
+  assert cell['5']['values']['relative_difference'] == pytest.approx(0.0, abs=1e-6)
+  assert cell['6a']['values']['ratio'] == pytest.approx(13.25 / 3.5)  # 3.8: in [3, 5]
+  assert cell['6b']['values']['relative_difference'] == pytest.approx(13.25 / 11.5 - 1)  # +15 %
+  assert cell['10']['values']['share'] == 1.0 and cell['11']['values']['share'] == 1.0
   hexa = sg.census([r for r in sc.study_gaits(study, 'hexapod', 2)])
-  assert hexa['gaits']['wave'] == 4 and hexa['locked_leg'] == 4 and hexa['n'] == 8
+  assert hexa['gaits']['wave'] == 6 and hexa['locked_leg'] == 6 and hexa['n'] == 12
   univ = [r for r in sc.study_gaits(study, 'universal', 2) if r.controller == 'nonmodular']
   assert all(r.locked == ('LF',) and r.fixed_joints == 2 for r in univ)
   # the widening and the 4x rule read the other way round when the gaps shrink
   claims = {c['id']: c for c in sc.evaluate_claims(swapped(study, 'universal'))}
-  assert claims['4']['verdict'] == 'reversed' and claims['6a']['verdict'] == 'reversed'
-  assert claims['6b']['verdict'] == 'reversed'  # modular 3.3 against the hand's 12.5
+  for k in ('4d', '6', '6a'):
+    assert claims[k]['verdict'] == 'reversed', k
+  assert claims['6b']['verdict'] == 'reversed'  # modular 3.5 against the hand's 11.5
+  assert claims['4c']['verdict'] == 'reproduced'  # the hexapod's own row is unchanged
+
+
+def test_rules_that_need_more_than_a_direction(study):
+  """'nearly four times' needs significance, 'slightly above' a bound, '≈' equivalence."""
+  x = np.array([35.0, 34.0, 0.5, 0.6, 36.0, 0.4])  # bimodal: ratio of medians 3.35
+  y = np.array([10.0, 0.55, 0.45, 11.0, 10.5, 0.65])
+  assert 3 < sc.ratio(np.median(x), np.median(y)) < 5 and sc.mwu(x, y)[0] > 0.05
+  levels = {**LEVELS, ('flat', 'modular'): x.tolist(), ('flat', 'nonmodular'): y.tolist()}
+  root = make_study(study.root.parent / 'bimodal', levels=levels)
+  assert sc._four_times(sc.load_study(root), 'flat', 2).verdict == 'not reproduced'
+  far = sc._slightly_above(study, 'flat', 2)  # modular 12.5 against the hand's 6.5: +92 %
+  assert far.verdict == 'not reproduced' and 'far above' in far.text
+  wide = sc._approx(study, 'flat', 2)  # non-modular 2..7 against the hand's 6.5: not shown
+  assert wide.verdict == 'not reproduced' and wide.p > 0.05
 
 
 def test_rules_of_approx_ratio_and_widening():
   a = np.array([10.0, 11.0, 12.0, 13.0])
   assert sc.mwu(a, a / 4) == (pytest.approx(2 / 70), 1)
   assert sc.mwu(a / 4, a)[1] == -1
+  b = np.arange(10.0)  # 10 against 10, separated: exact 2/C(20, 10), not the normal 1.8e-4
+  assert sc.mwu(b + 10, b) == (pytest.approx(2 / 184756), 1)
+  assert sc.signed_rank(b, -1.0) == (pytest.approx(2 / 1024), 1)
+  assert sc.signed_rank(b, 4.5)[0] == 1.0 and sc.signed_rank(b, 9.5)[1] == -1
   assert sc.ratio(12.0, 3.0) == 4.0 and sc.ratio(1.0, 0.0) == math.inf
   # ratio 8 against ratio 1.1, seeds well separated: the gap widens, bootstrap p small
   assert sc.bootstrap_p(a * 8, a, a * 1.1, a) < 0.05
@@ -343,15 +371,15 @@ def test_rules_of_approx_ratio_and_widening():
 
 def test_gait_census(study):
   flat = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'modular'])
-  assert flat['n'] == 4 and flat['gaits']['trot'] == 4 and flat['named'] == 4
+  assert flat['n'] == 6 and flat['gaits']['trot'] == 6 and flat['named'] == 6
   assert flat['crippled'] == 0 and flat['locked_leg'] == 0
   non = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'nonmodular'])
-  assert non['gaits']['irregular'] == 4 and non['locked_leg'] == 4 and non['crippled'] == 4
-  assert non['fixed_joint'] == 4
+  assert non['gaits']['irregular'] == 6 and non['locked_leg'] == 6 and non['crippled'] == 6
+  assert non['fixed_joint'] == 6
   bumps = sg.census([r for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'])
-  assert bumps['gaits']['switch'] == 3 and bumps['gaits']['trot'] == 1
+  assert bumps['gaits']['switch'] == 3 and bumps['gaits']['trot'] == 3
   labels = {r.seed: r.label for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'}
-  assert labels == {0: 'bound→trot', 1: 'bound→trot', 2: 'bound→trot', 3: 'trot'}
+  assert labels == {s: 'bound→trot' if s in SWITCHERS else 'trot' for s in SEEDS}
 
 
 def test_unanalysable_recordings_are_left_out():
@@ -399,7 +427,7 @@ def test_report_files(report_dir):
     'controller': 'modular',
     'reached': 4,
     'planned': 6,
-    'seeds': 4,
+    'seeds': 6,
     'robust': [2, 4],
     'seconds': 100.0,
     'pieces': 1,

@@ -35,34 +35,43 @@ FORMATS = (1,)
 ALPHA = 0.05
 NEAR = 0.25  # '≈' and 'slightly above': medians within 25 % (claims 5, 6b)
 RATIO_4X = (3.0, 5.0)  # 'nearly four times' (claim 6a)
-STALL_SHARE = 0.9  # claim 7: share of the hand's starts that stop before the third wall
+STALL_SHARE = 0.9  # claim 7: share of the hand's starts that stop before the second wall
 TYPICAL = 0.5  # 'typically': at least half of the champions
-BOOTSTRAP = 2000  # resamples of the seeds for claim 4 (fixed PRNG seed 0)
+OFTEN = 1 / 3  # 'often': at least a third of the champions seen at the first wall
+BOOTSTRAP = 2000  # resamples of the seeds for claims 4b-4d (fixed PRNG seed 0)
 PAPER_LETTERS = {'flat': 'a', 'bumps': 'b', 'hexapod': 'c', 'universal': 'd'}
 VERDICTS = ('reproduced', 'reversed', 'not reproduced', 'not measured')
 NAME = plots.CONTROLLER_NAMES
 RULES = {
   'robust': 'per champion: median fitness over its S starts (start 0 unperturbed, the rest '
   'with joint velocities perturbed by eps·N(0,1)); per controller: median over seeds',
-  'greater': f"two-sided Mann-Whitney U over the seeds (vs hand: the seeds' medians against "
-  f"the hand's S starts): reproduced if p < {ALPHA} in the paper's direction, "
+  'greater': "two-sided Mann-Whitney U of the two controllers' seeds (exact without ties); "
+  'against the hand-designed controller, one deterministic controller whose S starts are '
+  "not S samples of a population, a two-sided Wilcoxon signed-rank test of the seeds' "
+  f"figures against the hand's median: reproduced if p < {ALPHA} in the paper's direction, "
   f'reversed if p < {ALPHA} the other way, else not reproduced',
   'through all generations': 'reproduced at every measured milestone; reversed if reversed at '
   'any; other claims are judged at the latest measured milestone',
-  'widens': 'ratio of medians modular/non-modular larger on bumps, hexapod and universal '
-  'than on flat, each by a bootstrap over seeds (two-sided, p < 0.05)',
-  'approx': f'MWU p >= {ALPHA} and medians within {NEAR:.0%} of each other',
-  'four times': f'ratio of medians modular/non-modular in [{RATIO_4X[0]:g}, {RATIO_4X[1]:g}]',
-  'slightly above': f'modular > hand by MWU (p < {ALPHA}), or its median 0-{NEAR:.0%} above',
+  'widens': 'the gap is a ratio of medians (modular/non-modular, or modular/hand where the '
+  "paper's gap is the hand's); it widens if it is larger than on flat ground by a two-sided "
+  f'bootstrap over the seeds (p < {ALPHA}); reversed if significantly smaller',
+  'approx': f"equivalence: the seeds' figures within ±{NEAR:.0%} of the hand's median by two "
+  f'one-sided Wilcoxon signed-rank tests (TOST, both p < {ALPHA}; a failure to differ is '
+  'not shown equality)',
+  'four times': f'modular > non-modular (MWU, p < {ALPHA}) and the ratio of medians in '
+  f'[{RATIO_4X[0]:g}, {RATIO_4X[1]:g}]; reversed if modular is significantly below',
+  'slightly above': f'modular > hand by the signed-rank test (p < {ALPHA}) with its median at '
+  f"most {NEAR:.0%} above the hand's; not reproduced if far above; reversed if "
+  'significantly below',
   'stall': f">= {STALL_SHARE:.0%} of the hand's starts end (final |xy|∞) at the first or "
-  'second bump: past the reach of the first wall (see wall) and before the third '
-  '(second wall + spacing); reversed if more than half end beyond it',
+  'second bump: past the reach of the first wall (see wall) and not past the second '
+  '(second wall + the same reach); reversed if more than half end beyond it',
   'named': 'gait.analyze on start 0 names the gait (pronk, pace, bound, trot, walk, tripod, a '
   'wave) or a switch between named gaits; crippled = irregular or a locked leg; '
   'shares compared by a two-sided Fisher exact test over all experiments measured',
   'typically': f"at least {TYPICAL:.0%} of the modular champions in the paper's gait",
-  'often': 'at least one modular champion switches from one named gait to another at the '
-  'first wall (see wall), among those seen there with a window on each side',
+  'often': f'at least {OFTEN:.0%} of the modular champions seen at the first wall (see wall) '
+  'with a window on each side of it switch from one named gait to another there',
   'wall': 'the robot reaches the first wall at the first sample where |xy|∞ >= bump_first - '
   '(body_length/2 + leg_length); gait before = the last window ending before it, '
   f'after = the first named window starting after it, within {AFTER_S:g} s '
@@ -228,14 +237,36 @@ def robust_medians(study: Study, experiment: str, generation: int, controller: s
 
 
 def mwu(a, b) -> tuple[float, int]:
-  """Two-sided Mann-Whitney U: (p, direction) with direction +1 if a tends larger, -1 if b."""
+  """Two-sided Mann-Whitney U: (p, direction) with direction +1 if a tends larger, -1 if b.
+  Exact where no value is tied (scipy's 'auto' is exact only up to 8 a side), else the
+  normal approximation with the tie correction."""
   from scipy.stats import mannwhitneyu
 
   a, b = np.asarray(a, float), np.asarray(b, float)
-  res = mannwhitneyu(a, b, alternative='two-sided')
+  both = np.concatenate([a, b])
+  exact = np.unique(both).size == both.size
+  res = mannwhitneyu(a, b, alternative='two-sided', method='exact' if exact else 'asymptotic')
   u = float(res.statistic)
   half = 0.5 * a.size * b.size
   return float(res.pvalue), (u > half) - (u < half)
+
+
+def signed_rank(x, m: float, alternative: str = 'two-sided') -> tuple[float, int]:
+  """Wilcoxon signed-rank test of the seeds' figures ``x`` against one value ``m`` (the
+  hand-designed controller's median): (p, direction), direction +1 if x tends above m.
+  Exact where no difference is zero or tied, else the normal approximation; a zero
+  difference is dropped (as Wilcoxon's test does); p = 1 if none is left."""
+  from scipy.stats import rankdata, wilcoxon
+
+  d = np.asarray(x, float) - m
+  d = d[d != 0]
+  if not d.size:
+    return 1.0, 0
+  exact = np.unique(np.abs(d)).size == d.size
+  res = wilcoxon(d, alternative=alternative, method='exact' if exact else 'approx')
+  up = float(np.sum(rankdata(np.abs(d))[d > 0]))  # the sum of the positive ranks
+  half = 0.25 * d.size * (d.size + 1)
+  return float(res.pvalue), (up > half) - (up < half)
 
 
 def _median(x) -> float:
@@ -262,7 +293,7 @@ def bootstrap_p(num_a, den_a, num_b, den_b, n=BOOTSTRAP) -> float:
       return mn / md
 
   d = ratios(num_a, den_a) - ratios(num_b, den_b)
-  d = d[np.isfinite(d)]
+  d = d[~np.isnan(d)]  # an infinite ratio (a zero median below it) still counts on its side
   if not d.size:
     return math.nan
   tail = min(np.sum(d <= 0), np.sum(d >= 0))
@@ -340,12 +371,14 @@ def _need(study, experiment, generation, *controllers):
 
 def _compare(study, experiment, generation, a, b):
   """(p, direction, median of a, median of b) of a against b over their robust medians
-  (two-sided Mann–Whitney U), or the unmeasured Cell that says why not."""
+  (RULES['greater']: two-sided Mann–Whitney U, or the signed-rank test against the hand's
+  median where b is 'hand'), or the unmeasured Cell that says why not."""
   got = _need(study, experiment, generation, a, b)
   if isinstance(got, Cell):
     return got
-  p, direction = mwu(*got)
-  return p, direction, _median(got[0]), _median(got[1])
+  x, y = got
+  p, direction = signed_rank(x, _median(y)) if b == 'hand' else mwu(x, y)
+  return p, direction, _median(x), _median(y)
 
 
 def greater(study, experiment, generation, a='modular', b='nonmodular') -> Cell:
@@ -365,18 +398,22 @@ def greater(study, experiment, generation, a='modular', b='nonmodular') -> Cell:
   )
 
 
-def _approx(study, experiment, generation, a='nonmodular', b='hand') -> Cell:
-  got = _compare(study, experiment, generation, a, b)
+def _approx(study, experiment, generation, a='nonmodular') -> Cell:
+  """'a at the same level as the hand' (RULES['approx']): p is the larger of the two
+  one-sided signed-rank tests' (a TOST), so equality must be shown, not failed to refute."""
+  got = _need(study, experiment, generation, a, 'hand')
   if isinstance(got, Cell):
     return got
-  p, _, ma, mb = got
-  rel = abs(ma - mb) / abs(mb) if mb else math.inf
-  verdict = 'reproduced' if p >= ALPHA and rel <= NEAR else 'not reproduced'
+  x, h = got
+  ma, mh = _median(x), _median(h)
+  p = max(signed_rank(x, mh * (1 - NEAR), 'greater')[0], signed_rank(x, mh * (1 + NEAR), 'less')[0])
+  rel = (ma - mh) / abs(mh) if mh else math.inf
   return Cell(
-    verdict,
+    'reproduced' if p < ALPHA else 'not reproduced',
     p,
-    {a: ma, b: mb, 'relative_difference': rel},
-    f'{NAME[a]} {fmt(ma)} vs {NAME[b]} {fmt(mb)} m ({rel:.0%} apart), p={pfmt(p)}',
+    {a: ma, 'hand': mh, 'relative_difference': rel},
+    f'{NAME[a]} {fmt(ma)} vs {NAME["hand"]} {fmt(mh)} m ({rel:+.0%}); '
+    f'within ±{NEAR:.0%}: TOST p={pfmt(p)}',
   )
 
 
@@ -396,7 +433,7 @@ def _four_times(study, experiment, generation) -> Cell:
   p, direction, mm, mn = got
   r = ratio(mm, mn)
   return Cell(
-    _verdict(RATIO_4X[0] <= r <= RATIO_4X[1], p, direction),
+    _verdict(p < ALPHA and direction > 0 and RATIO_4X[0] <= r <= RATIO_4X[1], p, direction),
     p,
     {'modular': mm, 'nonmodular': mn, 'ratio': r},
     f'ratio {fmt(r)} (modular {fmt(mm)} / non-modular {fmt(mn)} m), p={pfmt(p)}',
@@ -410,32 +447,38 @@ def _slightly_above(study, experiment, generation) -> Cell:
     return got
   p, direction, mm, mh = got
   rel = (mm - mh) / abs(mh) if mh else math.inf
-  met = (p < ALPHA and direction > 0) or 0 <= rel <= NEAR
+  above = p < ALPHA and direction > 0
   return Cell(
-    _verdict(met, p, direction),
+    _verdict(above and 0 < rel <= NEAR, p, direction),
     p,
     {'modular': mm, 'hand': mh, 'relative_difference': rel},
-    f'modular {fmt(mm)} vs hand {fmt(mh)} m ({rel:+.0%}), p={pfmt(p)}',
+    f'modular {fmt(mm)} vs hand {fmt(mh)} m ({rel:+.0%}'
+    + (', far above' if above and rel > NEAR else '')
+    + f'), p={pfmt(p)}',
   )
 
 
-def _widens(study, generation, harder=('bumps', 'hexapod', 'universal')) -> Cell:
+def _widens(study, generation, experiment, against='nonmodular') -> Cell:
+  """'The gap (modular/against, a ratio of medians) is wider on ``experiment`` than on flat
+  ground' (RULES['widens'])."""
   groups = {}
-  for e in ('flat', *harder):
-    got = _need(study, e, generation, 'modular', 'nonmodular')
+  for e in ('flat', experiment):
+    got = _need(study, e, generation, 'modular', against)
     if isinstance(got, Cell):
       return got
     groups[e] = got
   r = {e: ratio(_median(m), _median(n)) for e, (m, n) in groups.items()}
-  ps = {e: bootstrap_p(*groups[e], *groups['flat']) for e in harder}
-  wider = [e for e in harder if r[e] > r['flat'] and ps[e] < ALPHA]
-  narrower = [e for e in harder if r[e] < r['flat'] and ps[e] < ALPHA]
-  verdict = (
-    'reversed' if narrower else 'reproduced' if len(wider) == len(harder) else 'not reproduced'
+  p = bootstrap_p(*groups[experiment], *groups['flat'])
+  verdict = 'not reproduced'
+  if p < ALPHA:
+    verdict = 'reproduced' if r[experiment] > r['flat'] else 'reversed'
+  return Cell(
+    verdict,
+    p,
+    {'ratio': r, 'against': against},
+    f'modular/{NAME[against]}: flat {fmt(r["flat"])}, {experiment} {fmt(r[experiment])}, '
+    f'bootstrap p={pfmt(p)}',
   )
-  p = max(ps.values()) if all(math.isfinite(v) for v in ps.values()) else math.nan
-  text = ', '.join(f'{e} {fmt(r[e])}' + (f' (p={pfmt(ps[e])})' if e in ps else '') for e in r)
-  return Cell(verdict, p, {'ratio': r, 'bootstrap_p': ps}, 'modular/non-modular: ' + text)
 
 
 def _stall(study, experiment='bumps') -> Cell:
@@ -444,7 +487,7 @@ def _stall(study, experiment='bumps') -> Cell:
     return _unmeasured(f'no hand-designed run on {experiment}')
   t = cfg['terrain']
   first, reach = wall_rule(cfg)
-  limit = first + 2 * float(t.get('bump_spacing', 5.0))
+  limit = first + float(t.get('bump_spacing', 5.0)) + (first - reach)  # past the second wall
   final = np.max(np.abs(np.asarray(h['final_xy'], float)), axis=1)
   share = float(np.mean((final >= reach) & (final < limit)))
   passed = float(np.mean(final >= limit))
@@ -531,7 +574,7 @@ def _switch_claim(study, generation, experiment='bumps') -> Cell:
     return _unmeasured(
       'no modular champion reaches the first wall with a gait window on each side of it'
     )
-  verdict = 'reproduced' if k >= 1 else 'not reproduced'
+  verdict = 'reproduced' if k / n >= OFTEN else 'not reproduced'
   return Cell(
     verdict,
     None,
@@ -590,12 +633,31 @@ CLAIMS = (
     lambda s, g: greater(s, 'bumps', g, 'modular', 'hand'),
   ),
   Claim(
-    '4',
-    '§4.3-4.5, §5',
-    ('flat', 'bumps', 'hexapod', 'universal'),
-    'The performance gap widens with bumps, six legs and two-axis hips (Fig. 6 caption, §5).',
+    '4b',
+    '§4.3, §5',
+    ('flat', 'bumps'),
+    'The performance gap between modular controllers and hand-designed controllers increases '
+    'significantly when obstacles are added (Fig. 6b; §5: particularly on an obstacle terrain).',
     'widens',
-    _widens,
+    lambda s, g: _widens(s, g, 'bumps', 'hand'),
+  ),
+  Claim(
+    '4c',
+    '§4.4, §5',
+    ('flat', 'hexapod'),
+    'The modular controllers outperform the non-modular ones with a wider performance gap '
+    'than in the quadruped case (Fig. 6c; §5: the gap widens with the number of legs).',
+    'widens',
+    lambda s, g: _widens(s, g, 'hexapod'),
+  ),
+  Claim(
+    '4d',
+    '§4.5, §5',
+    ('flat', 'universal'),
+    'The performance gap between modular and non-modular evolution has widened '
+    "significantly (Fig. 6d; §5: with the legs' angular degrees of freedom).",
+    'widens',
+    lambda s, g: _widens(s, g, 'universal'),
   ),
   Claim(
     '5',
@@ -604,6 +666,15 @@ CLAIMS = (
     'The non-modular controllers perform at the same level as the hand-designed controllers.',
     'approx',
     lambda s, g: _approx(s, 'hexapod', g),
+  ),
+  Claim(
+    '6',
+    '§4.5, §5',
+    ('universal',),
+    'Modular evolution performs better than non-modular evolution with two-axis hips (Fig. 6d; '
+    '§5: better fitness in all the experiments).',
+    'greater',
+    lambda s, g: greater(s, 'universal', g),
   ),
   Claim(
     '6a',

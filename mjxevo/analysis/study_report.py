@@ -529,13 +529,17 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
   if not switch_data:
     doc.p('not measured: no bumps experiment with a robust recording in this study.')
   for e, sw in switch_data.items():
-    n = {c: sum(r['controller'] == c for r in sw['rows']) for c in study.spec['controllers']}
+    cs = study.spec['controllers']
+    n = {c: sum(r['controller'] == c for r in sw['rows']) for c in cs}
+    seen = {
+      c: sum(r['controller'] == c and r['status'] in sc.OBSERVED for r in sw['rows']) for c in cs
+    }
     doc.p(
       f'{e}, generation {sw["generation"]}: '
       + '; '.join(
-        f'{sw["switches"][c]} of {n[c]} {NAME.get(c, c)} champions switch between named gaits '
-        'at the first wall'
-        for c in study.spec['controllers']
+        f'{sw["switches"][c]} of the {seen[c]} {NAME.get(c, c)} champions seen at the first '
+        f'wall (of {n[c]}) switch between named gaits there'
+        for c in cs
       )
       + f'. Rule: {sc.RULES["wall"]} '
       f'(bump_first {sw["bump_first"]:g} m, threshold {sw["threshold"]:.2f} m).'
