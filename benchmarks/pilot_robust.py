@@ -170,8 +170,8 @@ def table(docs: list[dict]) -> str:
 def plot(docs: list[dict], out: Path) -> Path:
   """Saved score (x: the episode a champion was selected on, start 0 for pilot_cpu's runs,
   a perturbed one for pilot_noisy's) against the starts' median with its IQR (y) of every
-  champion, one panel per experiment, the hand-designed controller's median as a line; a point under
-  the diagonal lost on the robust figure."""
+  champion, one panel per experiment, the hand-designed controller's median as a line; a
+  point under the diagonal lost on the robust figure."""
   from matplotlib.backends.backend_agg import FigureCanvasAgg
   from matplotlib.figure import Figure
 
