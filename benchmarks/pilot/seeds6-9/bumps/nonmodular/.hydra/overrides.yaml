@@ -1,0 +1,8 @@
+- preset=quick
+- sim.backend=mujoco
+- run.progress=false
+- experiment=bumps
+- controller=nonmodular
+- evolution.generations=100
+- sim.episode_s=60
+- seeds=[6,7,8,9]
