@@ -569,7 +569,7 @@ def _switch_claim(study, generation, experiment='bumps') -> Cell:
     got = _need(study, experiment, generation, 'modular')
     return got if isinstance(got, Cell) else _unmeasured(f'{experiment} is not on bumps')
   k = sw['switches'].get('modular', 0)
-  n = sum(r['controller'] == 'modular' and r['status'] in OBSERVED for r in sw['rows'])
+  n = seen_at_wall(sw, 'modular')
   if not n:
     return _unmeasured(
       'no modular champion reaches the first wall with a gait window on each side of it'
@@ -584,6 +584,14 @@ def _switch_claim(study, generation, experiment='bumps') -> Cell:
 
 
 OBSERVED = ('switch', 'same gait', 'loses its gait', 'finds a gait')  # study_gaits.switch_at_wall
+
+
+def seen_at_wall(sw: dict, controller: str) -> int:
+  """How many of a switching() result's champions of ``controller`` reach the first wall
+  with a gait window on each side of it (claim 12's denominator)."""
+  return sum(r['controller'] == controller and r['status'] in OBSERVED for r in sw['rows'])
+
+
 WAVES = ('wave', 'wave-antiphase', 'wave-reverse', 'wave-antiphase-reverse')
 
 

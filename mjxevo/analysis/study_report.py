@@ -531,9 +531,7 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
   for e, sw in switch_data.items():
     cs = study.spec['controllers']
     n = {c: sum(r['controller'] == c for r in sw['rows']) for c in cs}
-    seen = {
-      c: sum(r['controller'] == c and r['status'] in sc.OBSERVED for r in sw['rows']) for c in cs
-    }
+    seen = {c: sc.seen_at_wall(sw, c) for c in cs}
     doc.p(
       f'{e}, generation {sw["generation"]}: '
       + '; '.join(
