@@ -87,7 +87,7 @@ seeds:
 - 9
 generations: null
 population: null
-resume: false
+resume: true
 cell_system:
   name: quadruped
   cells:

@@ -118,13 +118,14 @@ hydra:
     - run.progress=false
     - experiment=bumps
     - controller=nonmodular
-    - evolution.generations=100
     - sim.episode_s=60
+    - evolution.generations=100
     - seeds=[6,7,8,9]
+    - resume=true
   job:
     name: cli
     chdir: false
-    override_dirname: controller=nonmodular,evolution.generations=100,experiment=bumps,preset=quick,run.progress=false,seeds=[6,7,8,9],sim.backend=mujoco,sim.episode_s=60
+    override_dirname: controller=nonmodular,evolution.generations=100,experiment=bumps,preset=quick,resume=true,run.progress=false,seeds=[6,7,8,9],sim.backend=mujoco,sim.episode_s=60
     id: ???
     num: ???
     config_name: config

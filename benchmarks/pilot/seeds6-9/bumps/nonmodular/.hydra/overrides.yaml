@@ -3,6 +3,7 @@
 - run.progress=false
 - experiment=bumps
 - controller=nonmodular
-- evolution.generations=100
 - sim.episode_s=60
+- evolution.generations=100
 - seeds=[6,7,8,9]
+- resume=true
