@@ -14,12 +14,14 @@ a mirror-symmetric robot exactly symmetric in float64, walking a perfectly strai
 that a 1e-6 perturbation may leave (benchmarks/NOTES.md §12f).
 
   python -m benchmarks.pilot_robust ROOT [EXPERIMENT ...] [--more ROOT2 ...]
-                                   [--json OUT.json] [--plot OUT.png]
+                                   [--json OUT.json] [--plot OUT.png] [--curves OUT.png]
 
 ``--more`` adds the seeds of other pilot roots (``pilot_cpu ... seeds=[6,7,8,9]``) to an
 experiment they hold; their runs must match ROOT's in everything but the seeds. Writes
 nothing into the roots; ``--json`` keeps every score, ``--plot`` draws each champion's
-saved score against its scores over the starts (median and IQR), one panel per experiment.
+saved score against its scores over the starts (median and IQR), one panel per experiment,
+``--curves`` the saved champion scores per generation, mean ± std over the pooled seeds
+(the pilot's Figure 6), with the hand-designed controller's start 0.
 """
 
 from __future__ import annotations
@@ -205,6 +207,21 @@ def plot(docs: list[dict], out: Path) -> Path:
   return plots.save(fig, out)
 
 
+def curves(roots: list[Path], docs: list[dict], out: Path) -> Path:
+  """The runs' saved champion fitness per generation, mean ± std over all the roots'
+  seeds, one panel per experiment of ``docs`` (plots.learning_curves_figure pools runs of
+  one experiment and controller), the hand-designed controller's start 0 as a line."""
+  from mjxevo.analysis import plots
+
+  runs = [r / d['experiment'] / c for d in docs for c in CONTROLLERS for r in roots]
+  runs = [r for r in runs if (r / 'config.json').is_file()]
+  hand = {d['experiment']: np.asarray(d['hand']['scores'])[0, 0] for d in docs}
+  names = [r.parent.parent.name for r in runs]  # the roots: data, seeds6-9
+  seeds = len(docs[0]['modular']['seeds'])
+  title = f'pilot: saved champion fitness, mean ± std over {seeds} seeds (CPU MuJoCo)'
+  return plots.learning_curves(runs, out, hand=hand, names=names, title=title)
+
+
 def _rounded(doc):
   """``doc`` with its floats to 0.1 mm (metres) and 1e-9 (the perturbation's size)."""
   if isinstance(doc, dict):
@@ -223,6 +240,7 @@ def main(argv: list[str]) -> int:
   ap.add_argument('--more', type=Path, nargs='+', default=[], metavar='ROOT')
   ap.add_argument('--json', type=Path)
   ap.add_argument('--plot', type=Path)
+  ap.add_argument('--curves', type=Path)
   a = ap.parse_args(argv)
   docs = []
   for name in a.experiments:
@@ -243,6 +261,8 @@ def main(argv: list[str]) -> int:
     a.json.write_text(json.dumps(_rounded(docs)) + '\n')
   if a.plot:
     print('wrote', plot(docs, a.plot))
+  if a.curves:
+    print('wrote', curves([a.root, *a.more], docs, a.curves))
   return 0
 
 
