@@ -1,10 +1,21 @@
 #!/usr/bin/env bash
 # One piece of the reproduction study on a GPU machine (benchmarks/reproduction/, README):
-# continues the study folder $STUDY within $BUDGET seconds, then packs it, with the log and
-# JAX's persistent compilation cache, into $OUT. Back on the developer's machine:
-#   tar xzf study.tgz            # the study folder, at its path in the repository
-#   tar xzf cache.tgz            # .jaxcache/ (git-ignored), carried to the next piece
-# A piece ends at a checkpoint; a killed one loses the generations since its last one.
+# continues the study folder $STUDY within $BUDGET seconds, then packs it, with the log, into
+# $OUT: the study as study.tgz.00, .01, … (a file comes back only under 16 MiB). Back on the
+# developer's machine, before any other device call (each call's copy of the working tree
+# replaces the device's study folder with this machine's):
+#   cat /work/.device/N/study.tgz.* | tar xz      # the study folder, at its path in the repo
+# PACK_CACHE=1 packs JAX's persistent compilation cache too (cache.tgz.*; extract the same
+# way, carry .jaxcache): it saves about 10 s of compile per job and piece, and counts toward
+# the 64 MiB a call may carry. A piece ends at a checkpoint; a killed one loses the
+# generations since its last one.
+#
+# What travels: the working tree (the study folder included) and the carried wheels, 64 MiB
+# a call. The study needs no rendering, so its wheels can leave out mujoco-studio, pyopengl,
+# glfw and tensorboardx (mujoco imports its renderers only if they are there), 19 MB
+# instead of 30:
+#   mkdir -p .whl-study && cp .whl/*.whl .whl-study/ && echo /.whl-study/ >> .git/info/exclude
+#   rm .whl-study/{mujoco_studio,pyopengl,glfw,tensorboardx}-*.whl    # carry .whl-study
 set -u
 export PYTHONUNBUFFERED=1 JAX_DEFAULT_MATMUL_PRECISION=highest
 STUDY=${STUDY:-benchmarks/reproduction/study}
@@ -13,12 +24,16 @@ export JAX_COMPILATION_CACHE_DIR=${CACHE:-$PWD/.jaxcache}
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES=0
 mkdir -p "$JAX_COMPILATION_CACHE_DIR"
 nvidia-smi --query-gpu=name,driver_version,memory.total --format=csv > "$OUT/gpu.txt" 2>&1
-pack() {
-  tar czf "$OUT/study.tgz" "$STUDY"
-  tar czf "$OUT/cache.tgz" -C "$(dirname "$JAX_COMPILATION_CACHE_DIR")" \
-    "$(basename "$JAX_COMPILATION_CACHE_DIR")"
+pack() {  # $1: the archive's name under $OUT; the rest: tar's arguments
+  local name=$1
+  shift
+  tar czf - "$@" | split -b 15M -d - "$OUT/$name."
 }
 python3 -m mjxevo.cli study study.dir="$STUDY" study.budget_s="$BUDGET" "$@" 2>&1 \
   | grep -v -i -E 'warp|cuda_dnn|absl' | tee "$OUT/study.log"
-pack
-du -sh "$STUDY" "$JAX_COMPILATION_CACHE_DIR" "$OUT"/*.tgz
+pack study.tgz "$STUDY"
+if [[ ${PACK_CACHE:-0} == 1 ]]; then
+  pack cache.tgz -C "$(dirname "$JAX_COMPILATION_CACHE_DIR")" "$(basename "$JAX_COMPILATION_CACHE_DIR")"
+fi
+du -sh "$STUDY" "$JAX_COMPILATION_CACHE_DIR"
+ls -l "$OUT"
