@@ -4,7 +4,11 @@
 # $OUT: the study as study.tgz.00, .01, … (a file comes back only under 16 MiB). Back on the
 # developer's machine, before any other device call (each call's copy of the working tree
 # replaces the device's study folder with this machine's):
-#   cat /work/.device/N/study.tgz.* | tar xz      # the study folder, at its path in the repo
+#   rm -rf benchmarks/reproduction/study && cat /work/.device/N/study.tgz.* | tar xz
+# (the folder as the piece left it: it prunes old checkpoints). Arguments go to `mjxevo
+# study`; `'study.experiments=[flat]'` runs one job alone (for a short budget), but also
+# rewrites study.json's list, which the report follows: the next full piece restores it
+# (or `study.open_study(study.from_dict({}), ROOT)`).
 # PACK_CACHE=1 packs JAX's persistent compilation cache too (cache.tgz.*; extract the same
 # way, carry .jaxcache): it saves about 10 s of compile per job and piece, and counts toward
 # the 64 MiB a call may carry. A piece ends at a checkpoint; a killed one loses the
