@@ -17,8 +17,9 @@ written and fsynced, the folder fsynced, and only then is it renamed to ``gen_N`
 which is never read and is removed by the next save. As a second line of defence against a
 filesystem that reorders writes across a power loss (or a hand that edits a file), a
 checkpoint is used only if COMMITTED matches meta.json and every array matches its digest;
-one that fails is reported, never silently skipped. Old checkpoints are pruned by renaming
-them to ``.trash-…`` first, so an interrupted prune never leaves a half-deleted ``gen_N``.
+one that fails is reported, never silently skipped. Old checkpoints are pruned (after each
+save, and by discard_before) by renaming them to ``.trash-…`` first, so an interrupted prune
+never leaves a half-deleted ``gen_N``.
 
 Not orbax: the state is a few small arrays, and a synchronous numpy write with one rename
 has no background thread for SIGKILL to cut and no on-disk format that changes under us.
@@ -218,6 +219,28 @@ def discard_after(run_dir: Path, generation: int):
     raise WriteError(
       f'cannot remove checkpoints of {run_dir} after generation {generation}: {e.strerror or e}'
     ) from None
+
+
+def discard_before(run_dir: Path, generation: int) -> list[int]:
+  """Removes the checkpoints older than ``generation``'s, oldest first, and returns their
+  generations; none where the run has no checkpoint of ``generation`` (the one to resume
+  at). Each is moved aside before it is deleted (_discard), so that one cut short leaves the
+  newer ones whole; as with the pruning after a save, one that cannot be removed is left:
+  disk space, never correctness."""
+  root = folder(run_dir)
+  listed = _listed(root)
+  gone = []
+  if generation not in [g for _, g in listed]:
+    return gone
+  try:
+    for path, g in listed:
+      if g < generation:
+        _discard(root, path)
+        gone.append(g)
+    fsync_dir(root)
+  except OSError:
+    pass
+  return gone
 
 
 def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:

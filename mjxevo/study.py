@@ -8,7 +8,9 @@
                                       multiple of robust_every, and the last generation)
     STUDY/robust/<experiment>/g0025.npz
                                       both runs' champions of generation 25, re-evaluated
-                                      on ``robust_starts`` perturbed starts (robust_eval)
+                                      on ``robust_starts`` perturbed starts (robust_eval);
+                                      start 0's trajectories only at the milestones and
+                                      the last generation (StudyConfig.recorded)
     STUDY/hand/<experiment>.npz       the hand-designed controller (§3.2) on the same starts
     STUDY/hand/<experiment>.config.json   its config (the experiment's robot, terrain, sim)
 
@@ -22,6 +24,14 @@ it, and stops within ``budget_s`` at a checkpoint, so that a series of short GPU
 advances the study to the end; the same command with the same folder continues it, and
 ``generations`` may grow. A killed piece loses the generations since the last checkpoint,
 nothing else (loop.run_batch).
+
+Small enough to travel. A piece's machine receives the whole study folder and returns it, so
+the study keeps what it analyses and little more: after each job's piece, each run keeps
+only the checkpoint a resume begins at (prune_checkpoints); a robust file keeps start 0's
+trajectories (time, angles, xy: the gait census and switch) only where the report reads
+them, at the milestones and the last generation, and the fitness of every start at every
+one (Figure 6). The champions of every re-evaluated generation stay in history/, so any
+generation's trajectories can be simulated again.
 
 Robust champion fitness. A float32 episode is chaotic: the last bit of a lane's round-off
 moves a champion's fitness by tens of percent, so its saved training score is one lucky
@@ -109,6 +119,11 @@ class StudyConfig:
     if reached >= self.generations:
       gens.add(self.generations)
     return sorted(gens)
+
+  def recorded(self, generation: int) -> bool:
+    """Whether the robust file of ``generation`` keeps start 0's trajectories: those of the
+    milestones (the claims on gaits) and of the last generation (the census)."""
+    return generation in self.milestones or generation == self.generations
 
   def schedule(self) -> list[int]:
     return sorted({m for m in self.milestones if m < self.generations} | {self.generations})
@@ -270,6 +285,21 @@ def reached_generation(root: Path, experiment: str) -> int:
   return min(gens)
 
 
+def prune_checkpoints(root: Path, experiment: str) -> int:
+  """Removes each run's checkpoints older than the newest generation both runs of the job
+  have checkpointed, the one a resume begins at (reached_generation; resume.plan), and
+  returns it (0: none, nothing removed). For the end of a job's piece, never during its run,
+  where each run keeps two at least (loop._Batch.keep). Each is moved aside before it is
+  deleted, oldest first (checkpoint.discard_before), and a run that lacks that generation is
+  left alone, so that a piece killed here leaves the job resumable where it would have been."""
+  dirs = [job_dir(root, experiment) / c for c in CONTROLLERS]
+  g = reached_generation(root, experiment)
+  if g and all(checkpoint.latest(d, g) is not None for d in dirs):
+    for d in dirs:
+      checkpoint.discard_before(d, g)
+  return g
+
+
 def history_path(root: Path, experiment: str, controller: str, generation: int) -> Path:
   return job_dir(root, experiment) / controller / 'history' / f'g{generation:04d}.npz'
 
@@ -388,6 +418,9 @@ def robust_eval(
     saved += champs['fitness'].tolist()
   genomes = np.concatenate(genomes)
   (fit, div, final_xy, t, angles, xy), host_exp = _simulate(host, genomes, s, len(genomes))
+  # Start 0's trajectories (~0.5 MB a file) only where they are analysed: the episodes are
+  # simulated alike either way, so the numbers kept are the same.
+  record = dict(time=t, angles=angles, xy=xy) if s.recorded(generation) else {}
   path = robust_path(root, experiment, generation)
   runio.ensure_dir(path.parent)
   runio.atomic_write_bytes(
@@ -400,9 +433,7 @@ def robust_eval(
       fitness=fit,
       diverged=div,
       final_xy=final_xy,
-      time=t,
-      angles=angles,
-      xy=xy,
+      **record,
       **_meta(host_exp, s),
     ),
   )
@@ -642,6 +673,7 @@ def run(
         runs, job_dir(root, e), log=log, stop=stop, on_saved=_keep_history(s, root, e)
       )
       entry.update(to=summary['reached'], compile_s=round(summary['compile_s'], 2))
+      prune_checkpoints(root, e)  # the run has ended: one checkpoint a run to carry on
     for g in _pending_robust(s, root, e, entry['to']):
       robust_eval(s, root, e, g, jobs[e])
       entry['robust'].append(g)

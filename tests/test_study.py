@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -11,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjxevo import study
+from mjxevo import checkpoint, study
 from mjxevo.config import ConfigError
 from mjxevo.runio import RunError, read_metrics
 
@@ -23,20 +24,26 @@ def test_defaults_are_the_paper_s_workload():
   assert s.schedule() == [25, 50, 100, 250, 500]
   assert s.robust_generations(120) == [25, 50, 75, 100]
   assert s.robust_generations(500) == list(range(25, 501, 25))
+  # start 0's trajectories are kept at the milestones and the last generation only
+  assert [g for g in s.robust_generations(500) if s.recorded(g)] == [25, 50, 100, 250, 500]
+  assert study.from_dict({'generations': 130}).recorded(130)
   job = study.job_overrides(s, 'bumps', 'nonmodular')
   assert 'controller=nonmodular' in job and 'experiment=bumps' in job and 'population=200' in job
 
 
 def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path):
-  """benchmarks/reproduction/study (hand-designed baselines only, written before jobs were
-  batches) is a study of today's settings: the same command continues it."""
+  """benchmarks/reproduction/study (the GPU pieces' data) is a study of today's settings:
+  the same command continues it, each job from the generation its last piece logged."""
   import shutil
 
   src = Path(__file__).parents[1] / 'benchmarks' / 'reproduction' / 'study'
   shutil.copytree(src, tmp_path / 'study')
   s = study.from_dict({})
   assert study.open_study(s, tmp_path / 'study') == json.loads((src / 'study.json').read_text())
-  assert [study.reached_generation(tmp_path / 'study', e) for e in s.experiments] == [0] * 4
+  pieces = [json.loads(line) for line in (src / 'pieces.jsonl').read_text().splitlines()]
+  logged = [max((j['to'] for p in pieces for j in p['jobs'] if j['experiment'] == e), default=0)
+            for e in s.experiments]  # fmt: skip
+  assert [study.reached_generation(tmp_path / 'study', e) for e in s.experiments] == logged
   assert all(study.hand_path(tmp_path / 'study', e).is_file() for e in s.experiments)
 
 
@@ -100,6 +107,60 @@ def test_starts_are_fixed_and_start_zero_is_unperturbed():
   assert not a[0].any() and 1e-7 < np.abs(a[1:]).mean() < 1e-5
 
 
+def _save_checkpoints(root, generations):
+  """Checkpoints of a small state in the flat job's run folders: {controller: generations}."""
+  for c, gens in generations.items():
+    run_dir = study.job_dir(root, 'flat') / c
+    run_dir.mkdir(parents=True)
+    for g in gens:
+      state = {'x': np.full(3, g, np.float32)}
+      checkpoint.save(run_dir, state, generation=g, config_doc={}, metrics={}, keep=99)
+
+
+def _held(root):
+  return {c: checkpoint.generations(study.job_dir(root, 'flat') / c) for c in study.CONTROLLERS}
+
+
+def test_pruning_keeps_where_a_resume_begins_and_survives_a_kill(tmp_path):
+  """prune_checkpoints, at the end of a job's piece: each run keeps the newest generation
+  both runs have saved (and any newer); killed in the middle, it leaves that one whole."""
+  ahead = tmp_path / 'ahead'  # killed between the two runs' checkpoints of 23
+  _save_checkpoints(ahead, {'modular': [10, 20, 23], 'nonmodular': [10, 20]})
+  assert study.prune_checkpoints(ahead, 'flat') == 20
+  assert _held(ahead) == {'modular': [20, 23], 'nonmodular': [20]}
+  lost = tmp_path / 'lost'  # a run without the other's newest (resume.plan refuses it)
+  _save_checkpoints(lost, {'modular': [23], 'nonmodular': [10, 20]})
+  study.prune_checkpoints(lost, 'flat')
+  assert _held(lost) == {'modular': [23], 'nonmodular': [10, 20]}  # nothing removed
+
+  root = tmp_path / 'killed'
+  _save_checkpoints(root, {c: [10, 20, 30] for c in study.CONTROLLERS})
+  killed = subprocess.run(  # SIGKILLed with modular's 20 moved aside, not yet deleted
+    [
+      sys.executable,
+      '-c',
+      f'from mjxevo import study; study.prune_checkpoints({str(root)!r}, "flat")',
+    ],
+    env={
+      **os.environ,
+      'JAX_PLATFORMS': 'cpu',
+      'PYTHONPATH': str(Path(__file__).parents[1]),
+      'MJXEVO_CRASH_AT': 'checkpoint.prune@2',
+    },
+    capture_output=True,
+    timeout=300,
+  )
+  assert killed.returncode == -9, killed.stderr[-2000:]
+  assert _held(root) == {'modular': [30], 'nonmodular': [10, 20, 30]}
+  assert study.reached_generation(root, 'flat') == 30  # verified: resumable where it was
+  assert study.prune_checkpoints(root, 'flat') == 30
+  assert _held(root) == {c: [30] for c in study.CONTROLLERS}
+  checkpoint.clean(study.job_dir(root, 'flat') / 'modular')  # what the next run does first
+  assert sorted(
+    p.name for p in (study.job_dir(root, 'flat') / 'modular' / 'checkpoints').iterdir()
+  ) == ['gen_00000030']
+
+
 def _study(args, env, cwd):
   return subprocess.run(
     [sys.executable, '-m', 'mjxevo.cli', 'study', *args],
@@ -121,7 +182,9 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   """The whole study at toy size (configs/study/toy.yaml: 2 seeds, 2 generations of 8 robots,
   0.2 s episodes; the default run takes its flat experiment alone, ~6 compiles fewer, and
   `-m slow` both of flat and bumps): killed by SIGKILL between the two halves' checkpoints
-  of flat's second generation, continued by the same command, then reported."""
+  of flat's second generation, continued by the same command with generations grown to 3
+  and milestones [1, 3] (so generation 2 is re-evaluated without its trajectories), then
+  reported."""
   experiments, kill_at = TOYS[toy]
   root = tmp_path / 'toy'
   env = {
@@ -143,22 +206,33 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   assert killed.returncode == -9, killed.stdout[-2000:] + killed.stderr[-2000:]
   assert study.reached_generation(root, 'flat') == 1
   assert (root / 'robust' / experiments[-1] / 'g0001.npz').is_file()
-  done = _study(args, env, tmp_path)
+  done = _study([*args, 'study.generations=3', 'study.milestones=[1,3]'], env, tmp_path)
   assert done.returncode == 0, done.stderr[-2000:]
-  assert 'mjxevo study: done: ' + ', '.join(f'{e} 2/2' for e in experiments) in done.stdout
+  assert 'mjxevo study: done: ' + ', '.join(f'{e} 3/3' for e in experiments) in done.stdout
 
   pieces = [json.loads(x) for x in (root / 'pieces.jsonl').read_text().splitlines()]
   assert [p['stopped'] for p in pieces] == ['running', 'done']
   assert pieces[1]['device'] == 'cpu' and pieces[1]['mujoco_mjx']
   assert pieces[1]['cpu'] == study.host_cpu() and pieces[1]['cpu']  # e.g. 'AuthenticAMD avx2'
+  from mjxevo import resume, runio
+
   for e in experiments:
-    assert study.reached_generation(root, e) == 2
-    for c in study.CONTROLLERS:
-      rows = read_metrics(root / 'jobs' / e / c)
+    assert study.reached_generation(root, e) == 3
+    dirs = [study.job_dir(root, e) / c for c in study.CONTROLLERS]
+    for d in dirs:
+      rows = read_metrics(d)
       assert sorted((r['generation'], r['seed']) for r in rows) == [
-        (g, s) for g in (0, 1) for s in (0, 1)
+        (g, s) for g in (0, 1, 2) for s in (0, 1)
       ]  # nothing lost, nothing doubled
-    for g in (1, 2):
+      assert checkpoint.generations(d) == [3]  # pruned when the job's piece ended
+    # ... and the next piece resumes there, as loop.run_batch plans it
+    runs = [runio.read_run(d) for d in dirs]
+    again = [
+      (c.replace(run=dataclasses.replace(c.run, resume=True)), d) for (c, _), d in zip(runs, dirs)
+    ]
+    begins = resume.plan(again, [m for _, m in runs], print)
+    assert [(b.generation, b.checkpoint.generation) for b in begins] == [(3, 3), (3, 3)]
+    for g in (1, 2, 3):
       with np.load(study.robust_path(root, e, g)) as z:
         assert z['fitness'].shape == (4, 4) and list(z['controllers']) == [
           'modular',
@@ -166,8 +240,13 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
           'nonmodular',
           'nonmodular',
         ]
-        assert z['angles'].shape[:2] == (4, 10) and z['xy'].shape == (4, 10, 2)
-        assert int(z['generation']) == g
+        assert int(z['generation']) == g and z['final_xy'].shape == (4, 4, 2)
+        # trajectories at the milestones (1 of the first piece's, 3 of the second's) and the
+        # last generation; not at 2
+        if g == 2:
+          assert not {'time', 'angles', 'xy'} & set(z.files)
+        else:
+          assert z['angles'].shape[:2] == (4, 10) and z['xy'].shape == (4, 10, 2)
         # start 0 is the unperturbed episode; the perturbed ones stay within round-off of
         # it over 20 steps, far from the spread of 60 s
         np.testing.assert_allclose(

@@ -85,13 +85,18 @@ def _arrays(angles):
   )
 
 
-def robust_file(path, experiment, generation, levels=LEVELS):
+def robust_file(path, experiment, generation, levels=LEVELS, recorded=True):
+  """A robust file as study.robust_eval writes it; without start 0's trajectories (time,
+  angles, xy) where not ``recorded`` (a generation neither a milestone nor the last)."""
   t = np.arange(int(DURATION / DT_REC)) * DT_REC
   rows = [(c, s) for c in ('modular', 'nonmodular') for s in SEEDS]
   spread = np.linspace(-0.3, 0.3, STARTS)
   fit = np.array([levels[experiment, c][s] + spread for c, s in rows], np.float32)
   xy = np.stack([t, 0 * t], axis=1)
   angles = np.stack([gait_angles(experiment, c, s, t) for c, s in rows]).astype(np.float32)
+  record = dict(
+    time=t.astype(np.float32), angles=angles, xy=np.stack([xy] * len(rows)).astype(np.float32)
+  )
   np.savez(
     path,
     generation=np.int64(generation),
@@ -101,14 +106,16 @@ def robust_file(path, experiment, generation, levels=LEVELS):
     fitness=fit,
     diverged=np.zeros(fit.shape, bool),
     final_xy=np.zeros((len(rows), STARTS, 2), np.float32),
-    time=t.astype(np.float32),
-    angles=angles,
-    xy=np.stack([xy] * len(rows)).astype(np.float32),
+    **(record if recorded else {}),
     **_arrays(angles),
   )
 
 
-def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
+def make_study(
+  root: Path, levels=LEVELS, hand=HAND, reached=REACHED, unrecorded=(), milestones=(2, 4, 6)
+) -> Path:
+  """The synthetic study; robust files of the generations in ``unrecorded`` without start
+  0's trajectories."""
   spec = {
     'name': 'synthetic',
     'experiments': list(reached),
@@ -118,7 +125,7 @@ def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
     'population': 8,
     'episode_s': DURATION,
     'dt': 0.01,
-    'milestones': [2, 4, 6],
+    'milestones': list(milestones),
     'robust_every': 2,
     'robust_starts': STARTS,
     'robust_eps': 1e-6,
@@ -184,7 +191,7 @@ def make_study(root: Path, levels=LEVELS, hand=HAND, reached=REACHED) -> Path:
       )
     (root / 'robust' / e).mkdir(parents=True)
     for g in range(2, reached[e] + 1, 2):
-      robust_file(root / 'robust' / e / f'g{g:04d}.npz', e, g, levels)
+      robust_file(root / 'robust' / e / f'g{g:04d}.npz', e, g, levels, g not in unrecorded)
     (root / 'hand').mkdir(exist_ok=True)
     t = np.arange(int(DURATION / DT_REC)) * DT_REC
     angles = gait_angles(e, 'modular', len(SEEDS), t)[None]
@@ -405,6 +412,53 @@ def test_gait_switch_at_the_first_wall(study):
   t = np.arange(100) * 0.1
   far = sg.switch_at_wall(t, np.zeros((100, 2)), None, 9.05)
   assert far['status'] == 'never reaches the wall' and far['t_wall'] is None
+
+
+def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkeypatch):
+  """A robust file of a generation neither a milestone nor the last keeps no trajectories
+  (study.StudyConfig.recorded): its fitness is read (Figure 6's markers, section 2, the claims
+  on fitness), its gaits are not; the census and the switch read the last file with them."""
+  root = make_study(
+    tmp_path / 'study', reached={'flat': 4, 'bumps': 4}, unrecorded={4}, milestones=(2, 6)
+  )
+  study = sc.load_study(root)
+  assert sorted(study.robust['flat']) == [2, 4] and not sg.recorded(study.robust['flat'][4])
+  assert sorted(study.gaits) == [('bumps', 2), ('flat', 2)] and list(study.switch) == [('bumps', 2)]
+  assert sc.last_recorded(study, 'flat') == 2 and sc.study_gaits(study, 'flat', 4) == []
+  assert sc.last_switching(study, 'bumps')['generation'] == 2
+  figures = []
+  save = study_report.plots.save
+  monkeypatch.setattr(
+    study_report.plots, 'save', lambda fig, out: figures.append(fig) or save(fig, out)
+  )
+  out = tmp_path / 'report'
+  study_report.write_report(study, out)
+  flat_markers = [c.lines[0].get_xdata().tolist() for c in figures[0].axes[0].containers]
+  assert flat_markers == [[2, 4], [2, 4]]  # robust markers of both controllers at every file
+  data = json.loads((out / 'claims.json').read_text())
+  assert sorted(
+    (r['experiment'], r['generation'])
+    for r in data['robust_vs_saved']
+    if r['controller'] == 'modular'
+  ) == [('bumps', 2), ('bumps', 4), ('flat', 2), ('flat', 4)]
+  census = {(r['experiment'], r['controller']): r for r in data['census']}
+  assert census['flat', 'modular']['generation'] == 2 and census['flat', 'modular']['n'] == 6
+  assert census['bumps', 'modular']['gaits']['switch'] == 3
+  assert data['switching']['bumps']['generation'] == 2 and (out / 'switch_bumps.png').is_file()
+  # generation 4 made a milestone after it was evaluated: its fitness judged, its gaits not
+  later = study._replace(spec={**study.spec, 'milestones': [2, 4, 6]})
+  claims = {c['id']: c for c in sc.evaluate_claims(later)}
+  assert claims['1']['cells']['4']['verdict'] == 'reproduced'
+  assert claims['8a']['cells']['2']['verdict'] == 'reproduced'
+  for cid in ('8a', '8b', '12'):
+    cell = claims[cid]['cells']['4']
+    assert cell['verdict'] == 'not measured' and 'no recording kept' in cell['text'], cid
+  bad = tmp_path / 'partial.npz'  # part of a recording: not a file `mjxevo study` writes
+  with np.load(root / 'robust' / 'flat' / 'g0002.npz') as z:
+    np.savez(bad, **{k: z[k] for k in z.files if k != 'xy'})
+  shutil.move(bad, root / 'robust' / 'flat' / 'g0002.npz')
+  with pytest.raises(sc.StudyError, match='g0002.npz: missing xy of its recording'):
+    sc.load_study(root)
 
 
 @pytest.fixture(scope='module')

@@ -9,6 +9,10 @@ starts (robust/), never on its saved score (one lucky float32 lane, shown beside
 Verdicts are computed here, by the rules in RULES: 'reproduced' (the paper's direction,
 p < ALPHA), 'reversed' (the opposite, p < ALPHA), 'not reproduced' (otherwise) and
 'not measured' (a generation the study has not reached, or an experiment it lacks).
+
+Gaits are read from start 0's recording, which a robust file keeps at the study's milestones
+and its last generation only (study.StudyConfig.recorded); a file without one counts for the
+fitness (Figure 6, the robust table, the claims on fitness) and for no gait.
 """
 
 from __future__ import annotations
@@ -24,9 +28,11 @@ from mjxevo import runio
 from mjxevo.analysis import plots
 from mjxevo.analysis.study_gaits import (
   AFTER_S,
+  RECORDING,
   SWITCH_WINDOW_S,
   ChampionGait,
   gaits_of_file,
+  recorded,
   switching,
   wall_rule,
 )
@@ -124,7 +130,14 @@ HAND_KEYS = (
   'leg_names',
   'joint_names',
 )
-ROBUST_KEYS = ('generation', 'controllers', 'seeds', 'saved', *HAND_KEYS)
+# a robust file's recording (RECORDING) is optional: the milestones' and the last one's
+ROBUST_KEYS = (
+  'generation',
+  'controllers',
+  'seeds',
+  'saved',
+  *(k for k in HAND_KEYS if k not in RECORDING),
+)
 
 
 def _champion_table(run_dir: Path) -> tuple[np.ndarray, int]:
@@ -177,13 +190,25 @@ def load_study(root: Path) -> Study:
     robust[e] = {}
     for p in sorted((root / 'robust' / e).glob('g*.npz')):
       z = _npz(p, ROBUST_KEYS)
+      if 0 < sum(k in z for k in RECORDING) < len(RECORDING):
+        missing = ', '.join(k for k in RECORDING if k not in z)
+        raise StudyError(
+          f'{p}: missing {missing} of its recording (not written by `mjxevo study`?)'
+        )
       robust[e][int(z['generation'])] = z
     if (root / 'hand' / f'{e}.npz').is_file():
       hand[e] = _npz(root / 'hand' / f'{e}.npz', HAND_KEYS)
   study = Study(root, spec, pieces, champion, done, configs, robust, hand)
-  # The gaits, once: of the milestones' champions (claims) and the last ones (census).
+  # The gaits, once: of the milestones' champions (claims) and the last recorded ones
+  # (census); the files between them keep no recording.
   milestones = {int(g) for g in spec['milestones']}
-  keys = [(e, g) for e in robust for g in robust[e] if g in milestones or g == max(robust[e])]
+  last = {e: _last_recorded(robust[e]) for e in robust}
+  keys = [
+    (e, g)
+    for e in robust
+    for g in robust[e]
+    if recorded(robust[e][g]) and (g in milestones or g == last[e])
+  ]
   gaits = {(e, g): gaits_of_file(robust[e][g]) for e, g in keys}
   switch = {
     (e, g): sw for e, g in keys if (sw := switching(robust[e][g], configs[e], spec['controllers']))
@@ -191,6 +216,16 @@ def load_study(root: Path) -> Study:
   return study._replace(
     gaits=gaits, switch={k: {'experiment': k[0], **v} for k, v in switch.items()}
   )
+
+
+def _last_recorded(files: dict) -> int | None:
+  return max((g for g, rob in files.items() if recorded(rob)), default=None)
+
+
+def last_recorded(study: Study, experiment: str) -> int | None:
+  """The experiment's latest robust generation that keeps start 0's recording (the gait
+  census's and the switch section's), or None."""
+  return _last_recorded(study.robust.get(experiment, {}))
 
 
 def reached(study: Study, experiment: str, controller: str) -> int:
@@ -310,7 +345,8 @@ def _fisher(k1, n1, k2, n2) -> float:
 
 
 def study_gaits(study: Study, experiment: str, generation: int) -> list[ChampionGait]:
-  """Gaits of every champion of a robust file (those load_study analysed)."""
+  """Gaits of every champion of a robust file (those load_study analysed); none for a file
+  without a recording."""
   key = (experiment, generation)
   return (
     study.gaits[key] if key in study.gaits else gaits_of_file(study.robust[experiment][generation])
@@ -318,10 +354,10 @@ def study_gaits(study: Study, experiment: str, generation: int) -> list[Champion
 
 
 def last_switching(study: Study, experiment: str) -> dict | None:
-  """The gait switch at the first wall at the experiment's last robust generation, or None."""
-  if not study.robust.get(experiment):
-    return None
-  return study.switch.get((experiment, max(study.robust[experiment])))
+  """The gait switch at the first wall at the experiment's last recorded robust generation
+  (last_recorded), or None."""
+  g = last_recorded(study, experiment)
+  return None if g is None else study.switch.get((experiment, g))
 
 
 # --------------------------------------------------------------------------------- claims
@@ -338,6 +374,20 @@ class Cell(NamedTuple):
 
 def _unmeasured(why: str) -> Cell:
   return Cell('not measured', None, {}, why)
+
+
+UNRECORDED = (
+  "no recording kept (robust files keep start 0's at the milestones and the last generation)"
+)
+
+
+def _unrecorded(study, experiment, generation) -> Cell | None:
+  """'not measured' where the generation's robust file has no recording to read gaits from
+  (a generation made a milestone after it was evaluated), else None."""
+  rob = study.robust.get(experiment, {}).get(generation)
+  if rob is None or recorded(rob):
+    return None
+  return _unmeasured(f'{experiment}, generation {generation}: {UNRECORDED}')
 
 
 def fmt(x, digits=2) -> str:
@@ -511,19 +561,26 @@ def _stall(study, experiment='bumps') -> Cell:
 
 
 def _gait_pool(study, generation):
-  rows, used = [], []
+  """The gaits of the generation's champions over the experiments whose robust file has a
+  recording ('used'), and the experiments whose file has none."""
+  rows, used, bare = [], [], []
   for e in study.spec['experiments']:
-    if generation in study.robust.get(e, {}):
+    rob = study.robust.get(e, {}).get(generation)
+    if rob is not None and recorded(rob):
       rows += study_gaits(study, e, generation)
       used.append(e)
-  return rows, used
+    elif rob is not None:
+      bare.append(e)
+  return rows, used, bare
 
 
 def _gait_share(study, generation, attr, a, b, at_least=0.0) -> Cell:
   """Share of controller a's champions with `attr` above b's (Fisher exact, pooled)."""
-  rows, used = _gait_pool(study, generation)
+  rows, used, bare = _gait_pool(study, generation)
   if not used:
-    return _unmeasured(f'generation {generation} not reached')
+    return _unmeasured(
+      f'generation {generation}: {UNRECORDED}' if bare else f'generation {generation} not reached'
+    )
   rows = [r for r in rows if r.analysed]
   k = {c: sum(getattr(r, attr) for r in rows if r.controller == c) for c in (a, b)}
   n = {c: sum(r.controller == c for r in rows) for c in (a, b)}
@@ -547,6 +604,8 @@ def _gait_share(study, generation, attr, a, b, at_least=0.0) -> Cell:
 def _typical(study, experiment, generation, labels) -> Cell:
   if generation not in study.robust.get(experiment, {}):
     return _need(study, experiment, generation, 'modular')
+  if bare := _unrecorded(study, experiment, generation):
+    return bare
   rows = [
     r
     for r in study_gaits(study, experiment, generation)
@@ -567,7 +626,11 @@ def _switch_claim(study, generation, experiment='bumps') -> Cell:
   sw = study.switch.get((experiment, generation))
   if sw is None:
     got = _need(study, experiment, generation, 'modular')
-    return got if isinstance(got, Cell) else _unmeasured(f'{experiment} is not on bumps')
+    if isinstance(got, Cell):
+      return got
+    return _unrecorded(study, experiment, generation) or _unmeasured(
+      f'{experiment} is not on bumps'
+    )
   k = sw['switches'].get('modular', 0)
   n = seen_at_wall(sw, 'modular')
   if not n:

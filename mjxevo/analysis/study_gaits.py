@@ -2,7 +2,9 @@
 the first wall (§4.3, Fig. 8), from mjxevo.analysis.gait on each champion's start 0.
 
 Pure functions of the arrays of robust/ and hand/ files (study_claims reads them) and of a
-job's config.json document; nothing is simulated.
+job's config.json document; nothing is simulated. A robust file keeps start 0's recording
+(RECORDING) only at the study's milestones and last generation (study.StudyConfig.recorded):
+the others have no gaits to read, and give none.
 """
 
 from __future__ import annotations
@@ -17,6 +19,12 @@ from mjxevo.analysis import gait, report
 SWITCH_WINDOW_S = 5.0  # sliding windows of the gait switch (gait.analyze's smallest default)
 AFTER_S = 10.0  # the gait after the wall: first named window starting within this of it
 NO_MOTION = 'no leg completes 2 cycles'
+RECORDING = ('time', 'angles', 'xy')  # start 0's trajectories in a robust (or hand) file
+
+
+def recorded(rob) -> bool:
+  """Whether a robust file holds start 0's trajectories (RECORDING)."""
+  return all(k in rob for k in RECORDING)
 
 
 class ChampionGait(NamedTuple):
@@ -66,6 +74,9 @@ def gait_of(angles, dt, leg_names, controller='', seed=-1, window_s=None) -> Cha
 
 
 def gaits_of_file(rob: dict) -> list[ChampionGait]:
+  """The gait of each champion of a robust file; none for a file without a recording."""
+  if not recorded(rob):
+    return []
   names = [str(n) for n in rob['leg_names']]
   return [
     gait_of(rob['angles'][i], float(rob['dt_record']), names, str(c), int(s))
@@ -154,9 +165,10 @@ def switch_at_wall(time, xy, rep: gait.GaitReport | None, threshold: float) -> d
 
 def switching(rob: dict, cfg: dict, controllers) -> dict | None:
   """Each champion's gait at the first wall (RULES of study_claims: 'wall') in a robust
-  file of a bumps experiment whose job config is `cfg`; None on flat ground."""
+  file of a bumps experiment whose job config is `cfg`; None on flat ground, or for a file
+  without a recording."""
   rule = wall_rule(cfg)
-  if rule is None:
+  if rule is None or not recorded(rob):
     return None
   names, dt = [str(n) for n in rob['leg_names']], float(rob['dt_record'])
   rows = []

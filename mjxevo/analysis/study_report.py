@@ -199,12 +199,12 @@ def robust_table(study: sc.Study) -> list[dict]:
 
 
 def census_table(study: sc.Study) -> list[dict]:
-  """Section 4: gaits of the champions at each experiment's last robust generation, and of
-  the hand-designed controller's start 0."""
+  """Section 4: gaits of the champions at each experiment's last robust generation with a
+  recording (sc.last_recorded), and of the hand-designed controller's start 0."""
   out = []
   for e in _order(study.spec['experiments']):
-    if study.robust.get(e):
-      g = max(study.robust[e])
+    g = sc.last_recorded(study, e)
+    if g is not None:
       rows = sc.study_gaits(study, e, g)
       for c in study.spec['controllers']:
         out.append(
@@ -510,7 +510,8 @@ def _census_section(doc: Doc, study: sc.Study):
   )
   doc.p(
     "From gait.analyze on each champion's unperturbed start (start 0) at the last robust "
-    'generation (joint 0, the longitudinal angle). switch: a sequence of named gaits '
+    'generation that keeps its recording (robust files keep it at the milestones and the '
+    'last generation; joint 0, the longitudinal angle). switch: a sequence of named gaits '
     '(e.g. bound→trot); locked leg: a leg that oscillates neither over the episode nor in '
     'any window; fixed joint: a joint whose range is below '
     f'{math.degrees(gait.MIN_AMPLITUDE):.1f}° (gait.MIN_AMPLITUDE); crippled: irregular or a '
