@@ -6,9 +6,8 @@
 # replaces the device's study folder with this machine's):
 #   rm -rf benchmarks/reproduction/study && cat /work/.device/N/study.tgz.* | tar xz
 # (the folder as the piece left it: it prunes old checkpoints). Arguments go to `mjxevo
-# study`; `'study.experiments=[flat]'` runs one job alone (for a short budget), but also
-# rewrites study.json's list, which the report follows: the next full piece restores it
-# (or `study.open_study(study.from_dict({}), ROOT)`).
+# study`: `'study.only=[flat]'` gives a short budget to one job alone (not
+# `study.experiments=`, which would rewrite the study's list, which the report follows).
 # PACK_CACHE=1 packs JAX's persistent compilation cache too (cache.tgz.*; extract the same
 # way, carry .jaxcache): it saves about 10 s of compile per job and piece, and counts toward
 # the 64 MiB a call may carry. A piece ends at a checkpoint; a killed one loses the

@@ -92,6 +92,7 @@ class StudyConfig:
   checkpoint_every: int = 10
   budget_s: float = 540.0  # a piece stops at a checkpoint within this many seconds
   reserve_s: float = 60.0  # of the budget, kept for the robust evaluations after training
+  only: tuple[str, ...] = ()  # this piece's experiments (of `experiments`; empty: all of them)
   overrides: tuple[str, ...] = ()  # more overrides for every job (e.g. sim.linsolve=block4)
   dir: str = 'studies/figure6'
 
@@ -110,7 +111,7 @@ class StudyConfig:
 
   def doc(self) -> dict:
     d = {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(self).items()}
-    del d['dir'], d['budget_s'], d['reserve_s']
+    del d['dir'], d['budget_s'], d['reserve_s'], d['only']
     return {**d, 'controllers': list(CONTROLLERS), 'format': FORMAT}
 
   def robust_generations(self, reached: int) -> list[int]:
@@ -145,7 +146,7 @@ def from_dict(raw: dict) -> StudyConfig:
     if f.name not in raw:
       continue
     v = raw[f.name]
-    if f.name in ('experiments', 'overrides'):
+    if f.name in ('experiments', 'overrides', 'only'):
       _fail_if(
         not isinstance(v, (list, tuple)) or not all(isinstance(x, str) for x in v),
         f.name,
@@ -182,6 +183,12 @@ def from_dict(raw: dict) -> StudyConfig:
     'experiments',
     list(s.experiments),
     'a non-empty list of distinct experiments',
+  )
+  _fail_if(
+    not set(s.only) <= set(s.experiments),
+    'only',
+    list(s.only),
+    f'some of study.experiments={list(s.experiments)}',
   )
   _fail_if(len(set(s.seeds)) != len(s.seeds), 'seeds', list(s.seeds), 'distinct seeds')
   _fail_if(s.robust_starts < 2, 'robust_starts', s.robust_starts, 'at least 2 starts')
@@ -625,16 +632,18 @@ def run(
     'stopped': 'running',
   }
   pieces = _Pieces(root, record)
+  work = [e for e in s.experiments if not s.only or e in s.only]  # this piece's
   log(
     f'mjxevo study: {root}: {len(s.experiments)} experiments × {len(CONTROLLERS)} '
     f'controllers × {len(s.seeds)} seeds, to generation {s.generations}; budget '
     f'{s.budget_s:g} s on {record["device"]}'
+    + (f'; this piece: {", ".join(work)} (study.only)' if s.only else '')
   )
 
   def left() -> float:
     return deadline - clock()
 
-  for e in s.experiments:
+  for e in work:
     if not hand_path(root, e).is_file():
       t = clock()
       hand_eval(s, root, e, hands[e])
@@ -685,7 +694,7 @@ def run(
   for target in s.schedule():
     todo = [
       e
-      for e in s.experiments
+      for e in work
       if reached_generation(root, e) < target
       or _pending_robust(s, root, e, reached_generation(root, e))
     ]
@@ -705,15 +714,17 @@ def run(
       )
     if stopped == 'budget':
       break
-    if any(reached_generation(root, e) < target for e in s.experiments):
+    if any(reached_generation(root, e) < target for e in work):
       stopped = 'budget'
       break
   record.update(ended=_now(), wall_s=round(clock() - t0, 2), stopped=stopped)
   pieces.write()
   status = {e: reached_generation(root, e) for e in s.experiments}
+  finished = all(g >= s.generations for g in status.values())
+  head = 'done' if finished else 'stopped at the budget' if stopped == 'budget' else 'stopped'
   log(
-    f'mjxevo study: {"done" if stopped == "done" else "stopped at the budget"}: '
+    f'mjxevo study: {head}: '
     + ', '.join(f'{e} {g}/{s.generations}' for e, g in status.items())
-    + ('' if stopped == 'done' else '; continue with the same command')
+    + ('' if finished else '; continue with the same command')
   )
   return record

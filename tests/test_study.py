@@ -27,6 +27,7 @@ def test_defaults_are_the_paper_s_workload():
   # start 0's trajectories are kept at the milestones and the last generation only
   assert [g for g in s.robust_generations(500) if s.recorded(g)] == [25, 50, 100, 250, 500]
   assert study.from_dict({'generations': 130}).recorded(130)
+  assert 'only' not in study.from_dict({'only': ['flat']}).doc()  # a piece's, not the study's
   job = study.job_overrides(s, 'bumps', 'nonmodular')
   assert 'controller=nonmodular' in job and 'experiment=bumps' in job and 'population=200' in job
 
@@ -57,6 +58,7 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
     ({'budget_s': 50, 'reserve_s': 60}, 'study.reserve_s'),
     ({'genrations': 5}, 'study.genrations'),
     ({'milestones': [20, 50]}, 'study.milestones'),  # 20: never re-evaluated (every 25)
+    ({'only': ['flat', 'stairs']}, 'study.only'),
   ],
 )
 def test_bad_settings_are_one_line_errors(raw, key):
@@ -180,11 +182,11 @@ TOYS = {'flat': (('flat',), 3), 'flat+bumps': (('flat', 'bumps'), 5)}
 @pytest.mark.parametrize('toy', ['flat', pytest.param('flat+bumps', marks=pytest.mark.slow)])
 def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   """The whole study at toy size (configs/study/toy.yaml: 2 seeds, 2 generations of 8 robots,
-  0.2 s episodes; the default run takes its flat experiment alone, ~6 compiles fewer, and
-  `-m slow` both of flat and bumps): killed by SIGKILL between the two halves' checkpoints
-  of flat's second generation, continued by the same command with generations grown to 3
-  and milestones [1, 3] (so generation 2 is re-evaluated without its trajectories), then
-  reported."""
+  0.2 s episodes; the default run's pieces take its flat experiment alone (study.only, ~6
+  compiles fewer), and `-m slow` both of flat and bumps): killed by SIGKILL between the two
+  halves' checkpoints of flat's second generation, continued by the same command with
+  generations grown to 3 and milestones [1, 3] (so generation 2 is re-evaluated without its
+  trajectories), then reported."""
   experiments, kill_at = TOYS[toy]
   root = tmp_path / 'toy'
   env = {
@@ -200,7 +202,7 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
     'study=toy',
     f'study.dir={root}',
     'study.budget_s=3000',
-    f'study.experiments=[{",".join(experiments)}]',
+    f'study.only=[{",".join(experiments)}]',
   ]
   killed = _study(args, {**env, 'MJXEVO_CRASH_AT': f'checkpoint.saved@{kill_at}'}, tmp_path)
   assert killed.returncode == -9, killed.stdout[-2000:] + killed.stderr[-2000:]
@@ -208,7 +210,12 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   assert (root / 'robust' / experiments[-1] / 'g0001.npz').is_file()
   done = _study([*args, 'study.generations=3', 'study.milestones=[1,3]'], env, tmp_path)
   assert done.returncode == 0, done.stderr[-2000:]
-  assert 'mjxevo study: done: ' + ', '.join(f'{e} 3/3' for e in experiments) in done.stdout
+  status = ', '.join(f'{e} {3 if e in experiments else 0}/3' for e in ('flat', 'bumps'))
+  head = 'done' if len(experiments) == 2 else 'stopped'
+  assert f'mjxevo study: {head}: {status}' in done.stdout
+  # a piece's study.only leaves the study's experiments as they were
+  assert json.loads((root / 'study.json').read_text())['experiments'] == ['flat', 'bumps']
+  assert not study.job_dir(root, 'bumps').exists() or len(experiments) == 2
 
   pieces = [json.loads(x) for x in (root / 'pieces.jsonl').read_text().splitlines()]
   assert [p['stopped'] for p in pieces] == ['running', 'done']
