@@ -1,0 +1,9 @@
+- preset=quick
+- sim.backend=mujoco
+- run.progress=false
+- experiment=flat
+- controller=nonmodular
+- sim.episode_s=60
+- evolution.population=200
+- evolution.generations=30
+- seeds=[6,7,8,9]

@@ -1,0 +1,9 @@
+- preset=quick
+- sim.backend=mujoco
+- run.progress=false
+- experiment=flat
+- controller=modular
+- seeds=[0,1,2,3,4,5]
+- sim.episode_s=60
+- evolution.population=200
+- evolution.generations=30
