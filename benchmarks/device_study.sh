@@ -15,7 +15,8 @@
 #
 # What travels: the working tree (the study folder included) and the carried wheels, 64 MiB
 # a call; here, before the call:
-#   git ls-files -coz --exclude-standard | xargs -0 du -cb | tail -1; du -sb .whl The study needs no rendering, so its wheels can leave out mujoco-studio, pyopengl,
+#   git ls-files -coz --exclude-standard | xargs -0 du -cb | tail -1; du -sb .whl
+# The study needs no rendering, so its wheels can leave out mujoco-studio, pyopengl,
 # glfw and tensorboardx (mujoco imports its renderers only if they are there), 19 MB
 # instead of 30:
 #   mkdir -p .whl-study && cp .whl/*.whl .whl-study/ && echo /.whl-study/ >> .git/info/exclude
