@@ -221,26 +221,22 @@ def discard_after(run_dir: Path, generation: int):
     ) from None
 
 
-def discard_before(run_dir: Path, generation: int) -> list[int]:
-  """Removes the checkpoints older than ``generation``'s, oldest first, and returns their
-  generations; none where the run has no checkpoint of ``generation`` (the one to resume
-  at). Each is moved aside before it is deleted (_discard), so that one cut short leaves the
-  newer ones whole; as with the pruning after a save, one that cannot be removed is left:
-  disk space, never correctness."""
+def discard_before(run_dir: Path, generation: int):
+  """Removes the checkpoints older than ``generation``'s, oldest first; none where the run
+  has no checkpoint of ``generation`` (the one to resume at). Each is moved aside before it
+  is deleted (_discard), so that one cut short leaves the newer ones whole; as with the
+  pruning after a save, one that cannot be removed is left: disk space, never correctness."""
   root = folder(run_dir)
   listed = _listed(root)
-  gone = []
   if generation not in [g for _, g in listed]:
-    return gone
+    return
   try:
     for path, g in listed:
       if g < generation:
         _discard(root, path)
-        gone.append(g)
     fsync_dir(root)
   except OSError:
     pass
-  return gone
 
 
 def latest(run_dir: Path, generation: int | None = None) -> Checkpoint | None:
