@@ -18,7 +18,8 @@
 #   git ls-files -coz --exclude-standard | xargs -0 du -cb | tail -1; du -sb .whl
 # The study needs no rendering, so its wheels can leave out mujoco-studio, pyopengl,
 # glfw and tensorboardx (mujoco imports its renderers only if they are there), 19 MB
-# instead of 30:
+# instead of 30 (a toy study and its report run without them: NOTES §4c); from about
+# generation 250 the call fits only with these:
 #   mkdir -p .whl-study && cp .whl/*.whl .whl-study/ && echo /.whl-study/ >> .git/info/exclude
 #   rm .whl-study/{mujoco_studio,pyopengl,glfw,tensorboardx}-*.whl    # carry .whl-study
 set -u

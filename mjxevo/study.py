@@ -200,7 +200,11 @@ def from_dict(raw: dict) -> StudyConfig:
     're-evaluated)',
   )
   _fail_if(
-    s.reserve_s >= s.budget_s, 'reserve_s', s.reserve_s, f'less than study.budget_s={s.budget_s:g}'
+    s.reserve_s >= s.budget_s,
+    'reserve_s',
+    s.reserve_s,
+    f'must be less than study.budget_s={s.budget_s:g} (the time kept for the robust '
+    'evaluations; give a short piece a smaller one)',
   )
   return s
 

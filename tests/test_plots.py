@@ -118,7 +118,8 @@ def runs(tmp_path_factory):
 
 def test_curves_pool_seeds_by_experiment_and_controller(runs):
   curves = {(c.experiment, c.controller): c for c in plots.curves(runs)}
-  assert set(curves) == {('flat', 'modular'), ('flat', 'nonmodular'), ('bumps', 'modular')}
+  # Figure 6's order: (a) flat before (b) bumps, whatever the names' alphabet says
+  assert list(curves) == [('flat', 'modular'), ('flat', 'nonmodular'), ('bumps', 'modular')]
   mod = curves['flat', 'modular']
   assert mod.runs == ('mod-a', 'mod-b') and mod.champion.shape == (3, 5)
   g = np.arange(1, 6)

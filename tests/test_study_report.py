@@ -383,10 +383,21 @@ def test_gait_census(study):
   non = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'nonmodular'])
   assert non['gaits']['irregular'] == 6 and non['locked_leg'] == 6 and non['crippled'] == 6
   assert non['fixed_joint'] == 6
+  # the census reads the episode's second half: the switchers' bound (first 10 s of 20) is
+  # before it, and their switch at the wall is section 5's (test_gait_switch_at_the_first_wall)
   bumps = sg.census([r for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'])
-  assert bumps['gaits']['switch'] == 3 and bumps['gaits']['trot'] == 3
-  labels = {r.seed: r.label for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'}
-  assert labels == {s: 'bound→trot' if s in SWITCHERS else 'trot' for s in SEEDS}
+  assert bumps['gaits']['switch'] == 0 and bumps['gaits']['trot'] == 6
+
+
+def test_census_reads_the_steady_state_not_the_start_up():
+  """A modular champion's legs start alike, in step (a pronk), and settle into their gait:
+  the census names the gait they settle into; the whole episode reads as a switch."""
+  t = np.arange(0.0, DURATION, DT_REC)
+  angles = legs(lambda t: np.where(t[:, None] < 6.0, 0.0, TROT), t)  # pronk, then trot
+  names = LEG_NAMES[4]
+  assert sg.gait_of(angles, DT_REC, names).label == 'pronk→trot'
+  steady = sg.steady_gait(angles, DT_REC, names, 'modular', 0)
+  assert (steady.label, steady.named, steady.crippled) == ('trot', True, False)
 
 
 def test_unanalysable_recordings_are_left_out():
@@ -443,7 +454,7 @@ def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkey
   ) == [('bumps', 2), ('bumps', 4), ('flat', 2), ('flat', 4)]
   census = {(r['experiment'], r['controller']): r for r in data['census']}
   assert census['flat', 'modular']['generation'] == 2 and census['flat', 'modular']['n'] == 6
-  assert census['bumps', 'modular']['gaits']['switch'] == 3
+  assert census['bumps', 'modular']['gaits']['trot'] == 6  # the switchers' second half
   assert data['switching']['bumps']['generation'] == 2 and (out / 'switch_bumps.png').is_file()
   # generation 4 made a milestone after it was evaluated: its fitness judged, its gaits not
   later = study._replace(spec={**study.spec, 'milestones': [2, 4, 6]})
@@ -487,7 +498,7 @@ def test_report_files(report_dir):
     'pieces': 1,
   }
   census = {(r['experiment'], r['controller']): r for r in data['census']}
-  assert census['bumps', 'modular']['gaits']['switch'] == 3
+  assert census['bumps', 'modular']['gaits']['trot'] == 6  # the switchers' second half
   assert census['flat', 'hand']['gaits']['trot'] == 1
   md = (out / 'REPORT.md').read_text()
   assert 'INCOMPLETE' in md and 'flat/modular 4' in md and 'bumps/non-modular 3' in md

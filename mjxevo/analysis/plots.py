@@ -19,6 +19,7 @@ from mjxevo.analysis import files
 
 CONTROLLER_COLORS = {'modular': 'tab:blue', 'nonmodular': 'tab:red', 'hand': 'black'}
 CONTROLLER_NAMES = {'modular': 'modular', 'nonmodular': 'non-modular', 'hand': 'hand-designed'}
+FIGURE6_PANELS = ('flat', 'bumps', 'hexapod', 'universal')  # Fig. 6 (a)-(d), the paper's order
 GAIT_COLORS = {
   'pronk': '#8dd3c7',
   'pace': '#fdb462',
@@ -231,7 +232,9 @@ def champion_table(run_dir: Path) -> np.ndarray:
 
 
 def curves(run_dirs: Sequence[Path], names: Sequence[str] | None = None) -> list[Curve]:
-  """Runs grouped by (experiment, controller.kind) of their configs, seeds pooled (§4.1)."""
+  """Runs grouped by (experiment, controller.kind) of their configs, seeds pooled (§4.1);
+  experiments in Figure 6's order (flat, bumps, hexapod, universal; others after, by name),
+  controllers modular, non-modular, hand."""
   names = list(names or run_names(run_dirs))
   groups: dict[tuple[str, str], tuple[list[str], list[np.ndarray]]] = {}
   for run_dir, name in zip(run_dirs, names):
@@ -244,14 +247,16 @@ def curves(run_dirs: Sequence[Path], names: Sequence[str] | None = None) -> list
     width = max(t.shape[1] for t in tables)
     padded = [np.pad(t, ((0, 0), (0, width - t.shape[1])), constant_values=np.nan) for t in tables]
     out.append(Curve(experiment, controller, tuple(runs), np.concatenate(padded)))
-  order = list(CONTROLLER_COLORS)
   return sorted(
     out,
-    key=lambda c: (
-      c.experiment,
-      order.index(c.controller) if c.controller in order else len(order),
-    ),
+    key=lambda c: (_rank(FIGURE6_PANELS, c.experiment), _rank(CONTROLLER_COLORS, c.controller)),
   )
+
+
+def _rank(listed, name: str) -> tuple[int, str]:
+  """Sort key: the ``listed`` names first, in their order, then the others by name."""
+  listed = list(listed)
+  return (listed.index(name), '') if name in listed else (len(listed), name)
 
 
 def _hand_for(hand, experiment: str) -> float | None:

@@ -28,6 +28,7 @@ from mjxevo import runio
 from mjxevo.analysis import plots
 from mjxevo.analysis.study_gaits import (
   AFTER_S,
+  CENSUS_FROM,
   RECORDING,
   SWITCH_WINDOW_S,
   ChampionGait,
@@ -72,8 +73,9 @@ RULES = {
   'stall': f">= {STALL_SHARE:.0%} of the hand's starts end (final |xy|∞) at the first or "
   'second bump: past the reach of the first wall (see wall) and not past the second '
   '(second wall + the same reach); reversed if more than half end beyond it',
-  'named': 'gait.analyze on start 0 names the gait (pronk, pace, bound, trot, walk, tripod, a '
-  'wave) or a switch between named gaits; crippled = irregular or a locked leg; '
+  'named': f'gait.analyze on start 0 from {CENSUS_FROM:.0%} of its episode on (its steady '
+  'state; study_gaits.steady_gait) names the gait (pronk, pace, bound, trot, walk, tripod, '
+  'a wave) or a switch between named gaits; crippled = irregular or a locked leg; '
   'shares compared by a two-sided Fisher exact test over all experiments measured',
   'typically': f"at least {TYPICAL:.0%} of the modular champions in the paper's gait",
   'often': f'at least {OFTEN:.0%} of the modular champions seen at the first wall (see wall) '

@@ -1,5 +1,6 @@
-"""Gaits of a study's recorded champions: the census (§4.2, §4.4, §4.5) and the switch at
-the first wall (§4.3, Fig. 8), from mjxevo.analysis.gait on each champion's start 0.
+"""Gaits of a study's recorded champions: the census (§4.2, §4.4, §4.5; the second half of
+the episode) and the switch at the first wall (§4.3, Fig. 8; the whole episode), from
+mjxevo.analysis.gait on each champion's start 0.
 
 Pure functions of the arrays of robust/ and hand/ files (study_claims reads them) and of a
 job's config.json document; nothing is simulated. A robust file keeps start 0's recording
@@ -16,6 +17,7 @@ import numpy as np
 
 from mjxevo.analysis import gait, report
 
+CENSUS_FROM = 0.5  # the census reads start 0's episode from this fraction on: its steady state
 SWITCH_WINDOW_S = 5.0  # sliding windows of the gait switch (gait.analyze's smallest default)
 AFTER_S = 10.0  # the gait after the wall: first named window starting within this of it
 NO_MOTION = 'no leg completes 2 cycles'
@@ -73,13 +75,23 @@ def gait_of(angles, dt, leg_names, controller='', seed=-1, window_s=None) -> Cha
   return ChampionGait(controller, seed, report.gait_label(rep), rep.locked, fixed, rep, '')
 
 
+def steady_gait(angles, dt, leg_names, controller='', seed=-1) -> ChampionGait:
+  """The census's gait: `gait_of` the recording's last (1 - CENSUS_FROM) share, its steady
+  state. Start 0 begins with every leg alike, so a modular controller's replicated module
+  starts in step (a pronk) and its legs take seconds to reach the gait they keep; read over
+  the whole episode, that start-up would make each such champion a switch or irregular."""
+  a = np.asarray(angles)
+  return gait_of(a[int(len(a) * CENSUS_FROM) :], dt, leg_names, controller, seed)
+
+
 def gaits_of_file(rob: dict) -> list[ChampionGait]:
-  """The gait of each champion of a robust file; none for a file without a recording."""
+  """The census gait (`steady_gait`) of each champion of a robust file; none for a file
+  without a recording."""
   if not recorded(rob):
     return []
   names = [str(n) for n in rob['leg_names']]
   return [
-    gait_of(rob['angles'][i], float(rob['dt_record']), names, str(c), int(s))
+    steady_gait(rob['angles'][i], float(rob['dt_record']), names, str(c), int(s))
     for i, (c, s) in enumerate(zip(rob['controllers'], rob['seeds']))
   ]
 

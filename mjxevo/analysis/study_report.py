@@ -217,7 +217,7 @@ def census_table(study: sc.Study) -> list[dict]:
         )
     h = study.hand.get(e)
     if h is not None:
-      r = sg.gait_of(
+      r = sg.steady_gait(
         h['angles'][0], float(h['dt_record']), [str(n) for n in h['leg_names']], 'hand'
       )
       out.append({'experiment': e, 'controller': 'hand', 'generation': None, **sg.census([r])})
@@ -509,11 +509,13 @@ def _census_section(doc: Doc, study: sc.Study):
     ],
   )
   doc.p(
-    "From gait.analyze on each champion's unperturbed start (start 0) at the last robust "
-    'generation that keeps its recording (robust files keep it at the milestones and the '
-    'last generation; joint 0, the longitudinal angle). switch: a sequence of named gaits '
-    '(e.g. bound→trot); locked leg: a leg that oscillates neither over the episode nor in '
-    'any window; fixed joint: a joint whose range is below '
+    "From gait.analyze on each champion's unperturbed start (start 0) from "
+    f'{sg.CENSUS_FROM:.0%} of its episode on (its steady state: every leg starts alike, so a '
+    'replicated module starts in step, a pronk, and takes seconds to settle) at the last '
+    'robust generation that keeps its recording (robust files keep it at the milestones and '
+    'the last generation; joint 0, the longitudinal angle). switch: a sequence of named gaits '
+    '(e.g. bound→trot) within that part; locked leg: a leg that oscillates neither over it '
+    'nor in any window; fixed joint: a joint whose range is below '
     f'{math.degrees(gait.MIN_AMPLITUDE):.1f}° (gait.MIN_AMPLITUDE); crippled: irregular or a '
     'locked leg (claim 8b); not analysed: a recording with NaN or too few samples, left out '
     'of the shares.'
