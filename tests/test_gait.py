@@ -163,6 +163,20 @@ def test_locked_leg_is_irregular_and_listed(noise):
   assert report.regularity == pytest.approx(0.75, abs=0.02)  # three of four legs periodic
 
 
+def test_slow_drift_reports_its_raw_range_not_an_ill_conditioned_fit():
+  """A leg that drifts through less than one cycle (a universal champion's rear legs, NOTES
+  §4d): its amplitude is the range it covers, not a Fourier fit spanning < MIN_CYCLES."""
+  rng = np.random.default_rng(6)
+  angles = swinging(gait.QUADRUPED_PATTERNS['trot'], 0.9, 60.0, rng)
+  t = times(60.0)
+  angles[:, 2] = 0.25 * np.sin(2 * np.pi * t / 125.0) + 0.1  # under half a 125 s cycle
+  report = analyze(angles, DT)
+  assert report.amplitudes[2] == pytest.approx(np.ptp(angles[:, 2]), rel=1e-12)
+  assert report.label == 'irregular'  # the old fit called it 0.48 rad
+  assert math.isnan(report.phases[2])
+  assert report.amplitudes[0] == pytest.approx(0.8, rel=0.02)  # the others: fitted
+
+
 def test_leg_at_other_frequency_is_irregular_not_locked():
   rng = np.random.default_rng(5)
   angles = rotating(gait.QUADRUPED_PATTERNS['pronk'], 1.0, 25.0, rng)

@@ -247,12 +247,18 @@ def _segment(x, dt, patterns, tol):
   powers = [_power(sigs[:, j], m) for j in range(n_legs)]
   own_f = np.array([_peak(p, df, 0.5 / dur, hi) for p in powers])
   amps, own_r2 = np.zeros(n_legs), np.zeros(n_legs)
+  too_slow = own_f < MIN_CYCLES / dur
   for j in range(n_legs):
     ks, coef, r2 = _harmonic_fit(sigs[:, j : j + 1], own_f[j], dt)
-    amps[j] = 2 * math.pi if rotating[j] else _ptp(ks, coef[:, 0])
+    # a series fitted over less than MIN_CYCLES of its period is ill-conditioned (its
+    # waveform can swing thousands of rad): a leg that slow moves through its raw range
+    if rotating[j]:
+      amps[j] = 2 * math.pi
+    else:
+      amps[j] = float(np.ptp(x[:, j])) if too_slow[j] else _ptp(ks, coef[:, 0])
     own_r2[j] = r2[0]
   moving = amps >= MIN_AMPLITUDE
-  slow = moving & (own_f < MIN_CYCLES / dur)
+  slow = moving & too_slow
   active = moving & ~slow & (own_r2 >= MIN_CONCENTRATION)
   nan = np.full(n_legs, np.nan)
   if not active.any():
