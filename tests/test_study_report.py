@@ -195,6 +195,8 @@ def make_study(
     (root / 'hand').mkdir(exist_ok=True)
     t = np.arange(int(DURATION / DT_REC)) * DT_REC
     angles = gait_angles(e, 'modular', len(SEEDS), t)[None]
+    if e in ('flat', 'bumps'):  # in step for 5 s, then its trot: the census reads the trot
+      angles = legs(lambda t: np.where(t[:, None] < 5.0, 0.0, TROT), t)[None]
     np.savez(
       root / 'hand' / f'{e}.npz',
       fitness=hand[e] + np.linspace(-0.4, 0.4, STARTS),

@@ -233,8 +233,8 @@ def champion_table(run_dir: Path) -> np.ndarray:
 
 def curves(run_dirs: Sequence[Path], names: Sequence[str] | None = None) -> list[Curve]:
   """Runs grouped by (experiment, controller.kind) of their configs, seeds pooled (§4.1);
-  experiments in Figure 6's order (flat, bumps, hexapod, universal; others after, by name),
-  controllers modular, non-modular, hand."""
+  experiments in Figure 6's order (flat, bumps, hexapod, universal; others after, in the
+  runs' order), controllers modular, non-modular, hand."""
   names = list(names or run_names(run_dirs))
   groups: dict[tuple[str, str], tuple[list[str], list[np.ndarray]]] = {}
   for run_dir, name in zip(run_dirs, names):
@@ -253,10 +253,11 @@ def curves(run_dirs: Sequence[Path], names: Sequence[str] | None = None) -> list
   )
 
 
-def _rank(listed, name: str) -> tuple[int, str]:
-  """Sort key: the ``listed`` names first, in their order, then the others by name."""
+def _rank(listed, name: str) -> int:
+  """Sort key: the ``listed`` names first, in their order; then the others (a stable sort
+  keeps them in the order given)."""
   listed = list(listed)
-  return (listed.index(name), '') if name in listed else (len(listed), name)
+  return listed.index(name) if name in listed else len(listed)
 
 
 def _hand_for(hand, experiment: str) -> float | None:

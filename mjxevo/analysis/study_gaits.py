@@ -36,7 +36,7 @@ class ChampionGait(NamedTuple):
   seed: int
   label: str  # report.gait_label: a named gait, 'bound→trot', or 'irregular'
   locked: tuple  # legs gait.analyze found locked
-  fixed_joints: int  # (leg, joint) pairs whose range over the episode < gait.MIN_AMPLITUDE
+  fixed_joints: int  # (leg, joint) pairs whose range over the recording read < MIN_AMPLITUDE
   rep: gait.GaitReport | None
   note: str
 
@@ -79,7 +79,9 @@ def steady_gait(angles, dt, leg_names, controller='', seed=-1) -> ChampionGait:
   """The census's gait: `gait_of` the recording's last (1 - CENSUS_FROM) share, its steady
   state. Start 0 begins with every leg alike, so a modular controller's replicated module
   starts in step (a pronk) and its legs take seconds to reach the gait they keep; read over
-  the whole episode, that start-up would make each such champion a switch or irregular."""
+  the whole episode, that start-up would make each such champion a switch or irregular. On
+  the bumps the share holds the walls (most champions reach the first after 30 s): there it
+  is the gait on them; `switching` reads the change at the first wall."""
   a = np.asarray(angles)
   return gait_of(a[int(len(a) * CENSUS_FROM) :], dt, leg_names, controller, seed)
 

@@ -511,11 +511,12 @@ def _census_section(doc: Doc, study: sc.Study):
   doc.p(
     "From gait.analyze on each champion's unperturbed start (start 0) from "
     f'{sg.CENSUS_FROM:.0%} of its episode on (its steady state: every leg starts alike, so a '
-    'replicated module starts in step, a pronk, and takes seconds to settle) at the last '
+    'replicated module starts in step, a pronk, and takes seconds to settle; on the bumps '
+    'this part holds the walls, and section 5 reads the change at the first) at the last '
     'robust generation that keeps its recording (robust files keep it at the milestones and '
     'the last generation; joint 0, the longitudinal angle). switch: a sequence of named gaits '
     '(e.g. bound→trot) within that part; locked leg: a leg that oscillates neither over it '
-    'nor in any window; fixed joint: a joint whose range is below '
+    'nor in any window; fixed joint: a joint whose range over that part is below '
     f'{math.degrees(gait.MIN_AMPLITUDE):.1f}° (gait.MIN_AMPLITUDE); crippled: irregular or a '
     'locked leg (claim 8b); not analysed: a recording with NaN or too few samples, left out '
     'of the shares.'
