@@ -13,6 +13,7 @@ import json
 import math
 import shutil
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -518,6 +519,23 @@ def test_report_files(report_dir):
   page = index.read_text()
   assert 'src="figure6.png"' in page and 'src="switch_bumps.png"' in page
   assert '<script' not in page and 'http' not in page.replace('http-equiv', '')
+
+
+def test_checks_section_renders_the_study_folders_account(tmp_path, study, report_dir):
+  """Section 7 is the study folder's hand-written checks.md (headings, paragraphs, bullets
+  with continuation lines), escaped in the page; a study without one has no section 7."""
+  (tmp_path / 'checks.md').write_text(
+    '### Physics\nMJX against\nthe C engine.\n\n- one step: 1e-13\n  in qvel\n- <b>x</b>\n'
+  )
+  doc = study_report.Doc('t')
+  text = study_report._checks_section(doc, SimpleNamespace(root=tmp_path))
+  md = doc.markdown()
+  assert text.startswith('### Physics') and '## 7. What was checked' in md
+  assert '### Physics\n\nMJX against the C engine.\n\n- one step: 1e-13 in qvel\n- <b>x</b>' in md
+  page = doc.page()
+  assert '<h3>Physics</h3>' in page and '<li>&lt;b&gt;x&lt;/b&gt;</li>' in page
+  assert study_report._checks_section(study_report.Doc('t'), study) is None  # no checks.md
+  assert '7. What was checked' not in (report_dir / 'REPORT.md').read_text()
 
 
 def test_page_renders_in_chromium(report_dir, tmp_path):

@@ -296,6 +296,10 @@ class Doc:
     self.md += [f'- {x}' for x in items] + ['']
     self.html.append('<ul>' + ''.join(f'<li>{html.escape(x)}</li>' for x in items) + '</ul>')
 
+  def h3(self, title: str):
+    self.md += [f'### {title}', '']
+    self.html.append(f'<h3>{html.escape(title)}</h3>')
+
   def table(self, head, rows):
     self.md += _table_md(head, rows)
     self.html.append(_table_html(head, rows))
@@ -392,8 +396,9 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
     _census_section(doc, study),
     _switch_section(doc, study, out),
     _jobs_section(doc, study, jobs),
+    _checks_section(doc, study),
   )
-  keys = ('figure6', 'robust_vs_saved', 'claims', 'census', 'switching', 'pieces')
+  keys = ('figure6', 'robust_vs_saved', 'claims', 'census', 'switching', 'pieces', 'checks')
   data = {
     'study': spec.get('name'),
     'spec': spec,
@@ -403,6 +408,41 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
     **dict(zip(keys, sections)),
   }
   return doc, data
+
+
+CHECKS = 'checks.md'  # the study folder's hand-written account of what was checked
+
+
+def _checks_section(doc: Doc, study: sc.Study) -> str | None:
+  """Section 7, where the study folder has CHECKS: what its developers checked to rule out
+  a bug behind the claims that do not reproduce. Written by hand, not from the numbers, so
+  the section says so; its blocks are paragraphs, '- ' bullet lists and '### ' headings,
+  rendered (escaped) in both documents. Returns the text, or None without the file."""
+  path = study.root / CHECKS
+  if not path.is_file():
+    return None
+  text = path.read_text(encoding='utf-8')
+  doc.section('checks', '7. What was checked')
+  doc.p(
+    f'Written by hand ({CHECKS} in the study folder), not computed from the numbers: what '
+    'was checked to rule out a bug where a claim does not reproduce.'
+  )
+  for block in filter(None, (b.strip() for b in text.split('\n\n'))):
+    lines = [ln.strip() for ln in block.splitlines()]
+    if lines[0].startswith('### '):
+      doc.h3(lines[0][4:])
+      lines = lines[1:]
+    if lines and lines[0].startswith('- '):
+      items = []
+      for ln in lines:
+        if ln.startswith('- '):
+          items.append(ln[2:])
+        else:  # a bullet's continuation line
+          items[-1] += ' ' + ln
+      doc.bullets(items)
+    elif lines:
+      doc.p(' '.join(lines))
+  return text
 
 
 def _figure6_section(doc: Doc, study: sc.Study, out: Path):
