@@ -567,11 +567,11 @@ class _Pieces:
     runio.atomic_write_bytes(self.path, ('\n'.join(lines) + '\n').encode())
 
 
-def _least_cost(root: Path, experiment: str, device: str) -> float:
-  """Seconds the experiment's last job on this kind of device took for its compile and one
-  generation (0 when none ran yet): a piece starts no job that cannot fit that."""
+def _jobs_on(root: Path, experiment: str, device: str) -> list[tuple[float, float, int]]:
+  """(compile s, seconds, generations) of each of the experiment's jobs that advanced on
+  this kind of device (robust evaluations counted in their seconds), from pieces.jsonl."""
   path = Path(root) / 'pieces.jsonl'
-  best = 0.0
+  out = []
   for line in path.read_text().splitlines() if path.is_file() else []:
     try:
       rec = json.loads(line)
@@ -582,8 +582,34 @@ def _least_cost(root: Path, experiment: str, device: str) -> float:
     for j in rec.get('jobs', []):
       n = j.get('to', 0) - j.get('from', 0)
       if j.get('experiment') == experiment and n > 0:
-        best = j['compile_s'] + (j['seconds'] - j['compile_s']) / n
-  return best
+        out.append((j['compile_s'], j['seconds'], n))
+  return out
+
+
+def _least_cost(root: Path, experiment: str, device: str) -> float:
+  """Seconds the experiment's last job on this kind of device took for its compile and one
+  generation (0 when none ran yet): a piece starts no job that cannot fit that."""
+  jobs = _jobs_on(root, experiment, device)
+  if not jobs:
+    return 0.0
+  compile_s, seconds, n = jobs[-1]
+  return compile_s + (seconds - compile_s) / n
+
+
+def seconds_left(s: StudyConfig, root: Path, device: str) -> float | None:
+  """Seconds of generations the study still needs on this kind of device, at each job's
+  rate there over all its pieces (robust evaluations in, compiles out); None while an
+  unfinished job has not run there."""
+  total = 0.0
+  for e in s.experiments:
+    todo = s.generations - reached_generation(root, e)
+    jobs = _jobs_on(root, e, device)
+    if todo <= 0:
+      continue
+    if not jobs:
+      return None
+    total += todo * sum(sec - c for c, sec, _ in jobs) / sum(n for *_, n in jobs)
+  return total
 
 
 def _pending_robust(s: StudyConfig, root: Path, experiment: str, reached: int) -> list[int]:
@@ -726,9 +752,11 @@ def run(
   status = {e: reached_generation(root, e) for e in s.experiments}
   finished = all(g >= s.generations for g in status.values())
   head = 'done' if finished else 'stopped at the budget' if stopped == 'budget' else 'stopped'
+  eta = None if finished else seconds_left(s, root, record['device'])
   log(
     f'mjxevo study: {head}: '
     + ', '.join(f'{e} {g}/{s.generations}' for e, g in status.items())
     + ('' if finished else '; continue with the same command')
+    + ('' if eta is None else f" (about {eta:,.0f} s of generations left at this device's rates)")
   )
   return record
