@@ -403,6 +403,26 @@ def test_census_reads_the_steady_state_not_the_start_up():
   assert (steady.label, steady.named, steady.crippled) == ('trot', True, False)
 
 
+def test_census_bars_are_the_table_s_shares(study):
+  ct = study_report.census_table(study)
+  ax = study_report.census_bars(ct).axes[0]
+  rows = [r for r in ct if r['n']]
+  ticks = sorted(zip(ax.get_yticks(), (t.get_text() for t in ax.get_yticklabels())))
+  assert [name for _, name in ticks[::-1]] == [
+    f'{r["experiment"]} · {sc.NAME[r["controller"]]}' for r in rows
+  ]  # the table's first row on top
+  by_gait = {c.get_label(): c for c in ax.containers}
+  for gait, bars in by_gait.items():
+    np.testing.assert_allclose(
+      [b.get_width() for b in bars], [r['gaits'].get(gait, 0) / r['n'] for r in rows]
+    )
+  flat_non = rows.index(
+    next(r for r in rows if r['experiment'] == 'flat' and r['controller'] == 'nonmodular')
+  )
+  assert by_gait['irregular'][flat_non].get_width() == 1.0  # six crippled non-modular champions
+  assert by_gait['trot'][0].get_width() == 1.0  # flat modular: all six trot
+
+
 def test_unanalysable_recordings_are_left_out():
   t = np.arange(10) * 0.1  # fewer samples than gait.analyze needs (a toy study's episode)
   short = sg.gait_of(legs(lambda t: np.array(TROT)[None, :], t), 0.1, ['LF', 'RF', 'LR', 'RR'])
@@ -485,7 +505,14 @@ def report_dir(study, tmp_path_factory):
 def test_report_files(report_dir):
   out = report_dir
   index = out / 'index.html'
-  for name in ('REPORT.md', 'index.html', 'claims.json', 'figure6.png', 'switch_bumps.png'):
+  for name in (
+    'REPORT.md',
+    'index.html',
+    'claims.json',
+    'figure6.png',
+    'census.png',
+    'switch_bumps.png',
+  ):
     assert (out / name).stat().st_size > 500, name
   data = json.loads((out / 'claims.json').read_text())
   verdicts = {c['id']: c['verdict'] for c in data['claims']}
@@ -518,6 +545,7 @@ def test_report_files(report_dir):
     assert f'## {section}' in md
   page = index.read_text()
   assert 'src="figure6.png"' in page and 'src="switch_bumps.png"' in page
+  assert 'src="census.png"' in page and '](census.png)' in md
   assert '<script' not in page and 'http' not in page.replace('http-equiv', '')
 
 
@@ -544,7 +572,7 @@ def test_page_renders_in_chromium(report_dir, tmp_path):
     pytest.skip("no chromium on PATH (CI installs Debian's chromium)")
   result = check_page.check_page(report_dir / 'index.html', tmp_path / 'shots')
   assert result.ok, result.problems
-  assert result.images == 2 and len(result.sections) == 6
+  assert result.images == 3 and len(result.sections) == 6
   assert result.screenshot.stat().st_size > 10_000
 
 

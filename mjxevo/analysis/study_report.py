@@ -106,6 +106,57 @@ def figure6(study: sc.Study, out: Path) -> Path:
   return plots.save(fig, out)
 
 
+CENSUS_COLORS = {  # sg.CENSUS_ORDER's categories; the named gaits as plots.GAIT_COLORS
+  **plots.GAIT_COLORS,
+  'walk': '#ffed6f',
+  'wave-antiphase': '#f4a6d0',
+  'wave-reverse': '#e78ac3',
+  'wave-antiphase-reverse': '#c76ba6',
+  'switch': '#bc80bd',
+}
+
+
+def census_figure(ct: list[dict], out: Path) -> Path:
+  """`census_bars(ct)` saved as PNG at `out`."""
+  return plots.save(census_bars(ct), out)
+
+
+def census_bars(ct: list[dict]):
+  """Section 4 as bars: per (experiment, controller) row of census_table, the share of
+  its analysed champions in each gait of sg.CENSUS_ORDER, locked legs written beside."""
+  rows = [r for r in ct if r['n']]
+  present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in rows)]
+  from matplotlib.figure import Figure
+
+  fig = Figure(figsize=(9.5, 0.42 * len(rows) + 1.6), dpi=plots.DPI)
+  ax = fig.subplots()
+  y = np.arange(len(rows))[::-1]
+  for k in present:
+    left = [sum(r['gaits'].get(j, 0) for j in present[: present.index(k)]) / r['n'] for r in rows]
+    width = [r['gaits'].get(k, 0) / r['n'] for r in rows]
+    ax.barh(y, width, left=left, color=CENSUS_COLORS.get(k, '#cccccc'), ec='white', label=k)
+  for yi, r in zip(y, rows):
+    if r['locked_leg']:
+      ax.text(1.01, yi, f'locked leg {r["locked_leg"]}/{r["n"]}', va='center', fontsize=8)
+  ax.set_yticks(
+    y, [f'{r["experiment"]} · {NAME.get(r["controller"], r["controller"])}' for r in rows]
+  )
+  ax.set_xlim(0, 1.22)
+  ax.set_xticks(np.linspace(0, 1, 6), [f'{x:.0%}' for x in np.linspace(0, 1, 6)])
+  ax.set_xlabel('share of the champions (hand-designed: its one controller)')
+  ax.legend(loc='upper center', bbox_to_anchor=(0.45, -0.5 / len(rows) - 0.12), ncol=6,
+            fontsize=8, frameon=False)  # fmt: skip
+  gens = sorted({r['generation'] for r in rows if r['generation'] is not None})
+  head = (
+    f'Gait census: the steady state (start 0 from {sg.CENSUS_FROM:.0%} of its episode on), '
+    f'generation {", ".join(map(str, gens))}'
+  )
+  fig.suptitle(head, fontsize=10)
+  fig.tight_layout()
+  fig.mjxevo_title = head
+  return fig
+
+
 def switch_figure(study: sc.Study, sw: dict, out: Path) -> tuple[Path, str]:
   """Leg angles (Fig. 8) of the clearest switch at the first wall, the wall time marked;
   without a switch, the best modular champion that reaches the wall. (path, caption)."""
@@ -393,7 +444,7 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
     _figure6_section(doc, study, out),
     _robust_section(doc, study),
     _claims_section(doc, study, claims),
-    _census_section(doc, study),
+    _census_section(doc, study, out),
     _switch_section(doc, study, out),
     _jobs_section(doc, study, jobs),
     _checks_section(doc, study),
@@ -518,10 +569,17 @@ def _claims_section(doc: Doc, study: sc.Study, claims: list):
   return claims
 
 
-def _census_section(doc: Doc, study: sc.Study):
-  """Section 4: the gait census against what the paper says."""
+def _census_section(doc: Doc, study: sc.Study, out: Path):
+  """Section 4: the gait census against what the paper says, as a figure and a table."""
   doc.section('census', '4. Gait census')
   ct = census_table(study)
+  if any(r['n'] for r in ct):
+    path = census_figure(ct, out / 'census.png')
+    doc.img(
+      path.name,
+      "Share of each experiment's champions in each gait of the table below (locked legs "
+      'beside the bar)',
+    )
   present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in ct)] or ['irregular']
   doc.table(
     [
