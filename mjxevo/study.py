@@ -568,8 +568,9 @@ class _Pieces:
 
 
 def _jobs_on(root: Path, experiment: str, device: str) -> list[tuple[float, float, int]]:
-  """(compile s, seconds, generations) of each of the experiment's jobs that advanced on
-  this kind of device (robust evaluations counted in their seconds), from pieces.jsonl."""
+  """(compile s, seconds, generations) of each of the experiment's jobs on this kind of
+  device, from pieces.jsonl: its robust evaluations are in its seconds, and a job of none
+  but robust evaluations (after a killed piece) advanced 0 generations."""
   path = Path(root) / 'pieces.jsonl'
   out = []
   for line in path.read_text().splitlines() if path.is_file() else []:
@@ -580,35 +581,38 @@ def _jobs_on(root: Path, experiment: str, device: str) -> list[tuple[float, floa
     if rec.get('device') != device:
       continue
     for j in rec.get('jobs', []):
-      n = j.get('to', 0) - j.get('from', 0)
-      if j.get('experiment') == experiment and n > 0:
-        out.append((j['compile_s'], j['seconds'], n))
+      if j.get('experiment') == experiment:
+        out.append(
+          (j.get('compile_s', 0.0), j.get('seconds', 0.0), j.get('to', 0) - j.get('from', 0))
+        )
   return out
 
 
 def _least_cost(root: Path, experiment: str, device: str) -> float:
   """Seconds the experiment's last job on this kind of device took for its compile and one
   generation (0 when none ran yet): a piece starts no job that cannot fit that."""
-  jobs = _jobs_on(root, experiment, device)
-  if not jobs:
+  ran = [j for j in _jobs_on(root, experiment, device) if j[2] > 0]
+  if not ran:
     return 0.0
-  compile_s, seconds, n = jobs[-1]
+  compile_s, seconds, n = ran[-1]
   return compile_s + (seconds - compile_s) / n
 
 
 def seconds_left(s: StudyConfig, root: Path, device: str) -> float | None:
-  """Seconds of generations the study still needs on this kind of device, at each job's
-  rate there over all its pieces (robust evaluations in, compiles out); None while an
-  unfinished job has not run there."""
+  """Seconds of generations the study still needs on this kind of device: each unfinished
+  job's generations left at its seconds per generation there over all its pieces (their
+  robust evaluations in, as often as those pieces met them; compiles out); None while an
+  unfinished job has advanced no generation there."""
   total = 0.0
   for e in s.experiments:
     todo = s.generations - reached_generation(root, e)
     jobs = _jobs_on(root, e, device)
     if todo <= 0:
       continue
-    if not jobs:
+    generations = sum(n for *_, n in jobs)
+    if generations <= 0:
       return None
-    total += todo * sum(sec - c for c, sec, _ in jobs) / sum(n for *_, n in jobs)
+    total += todo * sum(sec - c for c, sec, _ in jobs) / generations
   return total
 
 

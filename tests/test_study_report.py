@@ -412,10 +412,13 @@ def test_census_bars_are_the_table_s_shares(study):
     f'{r["experiment"]} · {sc.NAME[r["controller"]]}' for r in rows
   ]  # the table's first row on top
   by_gait = {c.get_label(): c for c in ax.containers}
-  for gait, bars in by_gait.items():
-    np.testing.assert_allclose(
-      [b.get_width() for b in bars], [r['gaits'].get(gait, 0) / r['n'] for r in rows]
-    )
+  left = np.zeros(len(rows))
+  for gait in (k for k in sg.CENSUS_ORDER if k in by_gait):  # stacked in the census' order
+    share = [r['gaits'].get(gait, 0) / r['n'] for r in rows]
+    np.testing.assert_allclose([b.get_width() for b in by_gait[gait]], share)
+    np.testing.assert_allclose([b.get_x() for b in by_gait[gait]], left)
+    left += share
+  np.testing.assert_allclose(left, 1.0)  # every analysed champion has one category
   flat_non = rows.index(
     next(r for r in rows if r['experiment'] == 'flat' and r['controller'] == 'nonmodular')
   )

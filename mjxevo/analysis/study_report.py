@@ -21,6 +21,7 @@ from __future__ import annotations
 import html
 import json
 import math
+import re
 import warnings
 from pathlib import Path
 
@@ -112,7 +113,7 @@ CENSUS_COLORS = {  # sg.CENSUS_ORDER's categories; the named gaits as plots.GAIT
   'wave-antiphase': '#f4a6d0',
   'wave-reverse': '#e78ac3',
   'wave-antiphase-reverse': '#c76ba6',
-  'switch': '#bc80bd',
+  'switch': '#fb8072',
 }
 
 
@@ -128,7 +129,7 @@ def census_bars(ct: list[dict]):
   present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in rows)]
   from matplotlib.figure import Figure
 
-  fig = Figure(figsize=(9.5, 0.42 * len(rows) + 1.6), dpi=plots.DPI)
+  fig = Figure(figsize=(9.5, 0.42 * len(rows) + 2.0), dpi=plots.DPI)
   ax = fig.subplots()
   y = np.arange(len(rows))[::-1]
   for k in present:
@@ -144,15 +145,13 @@ def census_bars(ct: list[dict]):
   ax.set_xlim(0, 1.22)
   ax.set_xticks(np.linspace(0, 1, 6), [f'{x:.0%}' for x in np.linspace(0, 1, 6)])
   ax.set_xlabel('share of the champions (hand-designed: its one controller)')
-  ax.legend(loc='upper center', bbox_to_anchor=(0.45, -0.5 / len(rows) - 0.12), ncol=6,
-            fontsize=8, frameon=False)  # fmt: skip
+  fig.legend(loc='lower center', ncol=6, fontsize=8, frameon=False)
   gens = sorted({r['generation'] for r in rows if r['generation'] is not None})
-  head = (
-    f'Gait census: the steady state (start 0 from {sg.CENSUS_FROM:.0%} of its episode on), '
-    f'generation {", ".join(map(str, gens))}'
-  )
+  head = f'Gait census: the steady state (start 0 from {sg.CENSUS_FROM:.0%} of its episode on)'
+  head += f', generation {", ".join(map(str, gens))}' if gens else ''
   fig.suptitle(head, fontsize=10)
-  fig.tight_layout()
+  legend_rows = math.ceil(len(present) / 6)
+  fig.tight_layout(rect=(0, (0.12 + 0.18 * legend_rows) / fig.get_figheight(), 1, 1))
   fig.mjxevo_title = head
   return fig
 
@@ -467,18 +466,19 @@ CHECKS = 'checks.md'  # the study folder's hand-written account of what was chec
 def _checks_section(doc: Doc, study: sc.Study) -> str | None:
   """Section 7, where the study folder has CHECKS: what its developers checked to rule out
   a bug behind the claims that do not reproduce. Written by hand, not from the numbers, so
-  the section says so; its blocks are paragraphs, '- ' bullet lists and '### ' headings,
-  rendered (escaped) in both documents. Returns the text, or None without the file."""
+  the section says so; its blocks (split at blank lines) are paragraphs, '- ' bullet lists
+  and '### ' headings, copied into REPORT.md as written and escaped in the page. Returns the
+  text, or None without the file."""
   path = study.root / CHECKS
   if not path.is_file():
     return None
-  text = path.read_text(encoding='utf-8')
+  text = path.read_text(encoding='utf-8').replace('\r\n', '\n')
   doc.section('checks', '7. What was checked')
   doc.p(
     f'Written by hand ({CHECKS} in the study folder), not computed from the numbers: what '
     'was checked to rule out a bug where a claim does not reproduce.'
   )
-  for block in filter(None, (b.strip() for b in text.split('\n\n'))):
+  for block in filter(None, (b.strip() for b in re.split(r'\n[ \t]*\n', text))):
     lines = [ln.strip() for ln in block.splitlines()]
     if lines[0].startswith('### '):
       doc.h3(lines[0][4:])
