@@ -50,7 +50,8 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
 
 def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path, monkeypatch):
   """The end-of-piece estimate: generations left × seconds per generation over all of a job's
-  pieces on this kind of device (compiles out); a piece's admission uses the last one."""
+  pieces on this kind of device (compiles out, a robust-only job's seconds in); a piece's
+  admission uses the last job that advanced."""
   jobs = [  # flat on device X: 30 s for 10 generations, then 20 s for 10; bumps elsewhere
     {'device': 'X', 'jobs': [{'experiment': 'flat', 'from': 0, 'to': 10, 'seconds': 40.0,
                               'compile_s': 10.0}]},
@@ -58,6 +59,8 @@ def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path, monkeypatc
                               'compile_s': 4.0}]},
     {'device': 'X', 'jobs': [{'experiment': 'flat', 'from': 10, 'to': 20, 'seconds': 25.0,
                               'compile_s': 5.0}]},
+    {'device': 'X', 'jobs': [{'experiment': 'flat', 'from': 20, 'to': 20, 'seconds': 3.0,
+                              'compile_s': 0.0, 'robust': [20]}]},  # a killed piece's robust
   ]  # fmt: skip
   (tmp_path / 'pieces.jsonl').write_text(''.join(json.dumps(p) + '\n' for p in jobs))
   reached = {'flat': 20, 'bumps': 5}
@@ -67,8 +70,8 @@ def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path, monkeypatc
   reached['flat'] = 100  # flat done: only the bumps' 95 generations at 1 s each
   assert study.seconds_left(s, tmp_path, 'Y') == pytest.approx(95.0)
   reached.update(flat=20, bumps=100)
-  assert study.seconds_left(s, tmp_path, 'X') == pytest.approx(80 * (30.0 + 20.0) / 20)
-  assert study._least_cost(tmp_path, 'flat', 'X') == pytest.approx(5.0 + 20.0 / 10)
+  assert study.seconds_left(s, tmp_path, 'X') == pytest.approx(80 * (30.0 + 20.0 + 3.0) / 20)
+  assert study._least_cost(tmp_path, 'flat', 'X') == pytest.approx(5.0 + 20.0 / 10)  # last run
   assert study._least_cost(tmp_path, 'flat', 'Y') == 0.0
 
 
