@@ -125,10 +125,10 @@ def census_figure(ct: list[dict], out: Path) -> Path:
 def census_bars(ct: list[dict]):
   """Section 4 as bars: per (experiment, controller) row of census_table, the share of
   its analysed champions in each gait of sg.CENSUS_ORDER, locked legs written beside."""
-  rows = [r for r in ct if r['n']]
-  present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in rows)]
   from matplotlib.figure import Figure
 
+  rows = [r for r in ct if r['n']]
+  present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in rows)]
   fig = Figure(figsize=(9.5, 0.42 * len(rows) + 2.0), dpi=plots.DPI)
   ax = fig.subplots()
   y = np.arange(len(rows))[::-1]
