@@ -556,16 +556,21 @@ def test_checks_section_renders_the_study_folders_account(tmp_path, study, repor
   """Section 7 is the study folder's hand-written checks.md (headings, paragraphs, bullets
   with continuation lines), escaped in the page; a study without one has no section 7."""
   (tmp_path / 'checks.md').write_text(
-    '### Physics\nMJX against\nthe C engine.\n\n- one step: 1e-13\n  in qvel\n- <b>x</b>\n'
+    '### Physics (1, 3a)\r\nMJX against\r\nthe C engine.\r\n \r\n'
+    '- one step: 1e-13\n  in qvel\n- <b>x</b>\n'
   )
+  claims = [{'id': i, 'verdict': v} for i, v in [('1', 'not reproduced'), ('2', 'reversed'),
+            ('3a', 'reversed'), ('4b', 'reproduced'), ('5', 'not measured')]]  # fmt: skip
   doc = study_report.Doc('t')
-  text = study_report._checks_section(doc, SimpleNamespace(root=tmp_path))
+  text = study_report._checks_section(doc, SimpleNamespace(root=tmp_path), claims)
   md = doc.markdown()
   assert text.startswith('### Physics') and '## 7. What was checked' in md
-  assert '### Physics\n\nMJX against the C engine.\n\n- one step: 1e-13 in qvel\n- <b>x</b>' in md
+  assert '### Physics (1, 3a)\n\nMJX against the C engine.\n\n- one step: 1e-13 in qvel\n' in md
+  assert '- <b>x</b>' in md  # REPORT.md as written
+  assert 'no heading above names: 2.' in md  # reversed and unchecked; 1 and 3a are headed
   page = doc.page()
-  assert '<h3>Physics</h3>' in page and '<li>&lt;b&gt;x&lt;/b&gt;</li>' in page
-  assert study_report._checks_section(study_report.Doc('t'), study) is None  # no checks.md
+  assert '<h3>Physics (1, 3a)</h3>' in page and '<li>&lt;b&gt;x&lt;/b&gt;</li>' in page
+  assert study_report._checks_section(study_report.Doc('t'), study, claims) is None  # no file
   assert '7. What was checked' not in (report_dir / 'REPORT.md').read_text()
 
 

@@ -446,7 +446,7 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
     _census_section(doc, study, out),
     _switch_section(doc, study, out),
     _jobs_section(doc, study, jobs),
-    _checks_section(doc, study),
+    _checks_section(doc, study, claims),
   )
   keys = ('figure6', 'robust_vs_saved', 'claims', 'census', 'switching', 'pieces', 'checks')
   data = {
@@ -461,14 +461,18 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
 
 
 CHECKS = 'checks.md'  # the study folder's hand-written account of what was checked
+CHECKED = re.compile(r'^### .*\(([0-9a-z, ]+)\)[ \t]*$', re.M)  # a heading's claim ids
 
 
-def _checks_section(doc: Doc, study: sc.Study) -> str | None:
+def _checks_section(doc: Doc, study: sc.Study, claims: list) -> str | None:
   """Section 7, where the study folder has CHECKS: what its developers checked to rule out
   a bug behind the claims that do not reproduce. Written by hand, not from the numbers, so
   the section says so; its blocks (split at blank lines) are paragraphs, '- ' bullet lists
-  and '### ' headings, copied into REPORT.md as written and escaped in the page. Returns the
-  text, or None without the file."""
+  and '### ' headings, copied into REPORT.md as written and escaped in the page. A heading
+  names the claims it covers in parentheses at its end ('### Gaits (8a, 10)'); the section
+  ends by listing the claims not reproduced or reversed that no heading names, so that the
+  hand-written text cannot silently fall behind the verdicts. Returns the text, or None
+  without the file."""
   path = study.root / CHECKS
   if not path.is_file():
     return None
@@ -493,6 +497,15 @@ def _checks_section(doc: Doc, study: sc.Study) -> str | None:
       doc.bullets(items)
     elif lines:
       doc.p(' '.join(lines))
+  named = {i.strip() for ids in CHECKED.findall(text) for i in ids.split(',')}
+  open_ids = [c['id'] for c in claims if c['verdict'] in ('not reproduced', 'reversed')]
+  missing = [i for i in open_ids if i not in named]
+  doc.p(
+    f'Claims not reproduced or reversed in this report that no heading above names: '
+    f'{", ".join(missing)}.'
+    if missing
+    else 'Every claim not reproduced or reversed in this report is named in a heading above.'
+  )
   return text
 
 
