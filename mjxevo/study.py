@@ -598,17 +598,18 @@ def _least_cost(root: Path, experiment: str, device: str) -> float:
   return compile_s + (seconds - compile_s) / n
 
 
-def seconds_left(s: StudyConfig, root: Path, device: str) -> float | None:
+def seconds_left(s: StudyConfig, root: Path, device: str, reached: dict) -> float | None:
   """Seconds of generations the study still needs on this kind of device: each unfinished
-  job's generations left at its seconds per generation there over all its pieces (their
-  robust evaluations in, as often as those pieces met them; compiles out); None while an
-  unfinished job has advanced no generation there."""
+  job's generations left (``s.generations`` less ``reached[experiment]``, reached_generation's)
+  at its seconds per generation there over all its pieces (their robust evaluations in, as
+  often as those pieces met them; compiles out); None while an unfinished job has advanced
+  no generation there."""
   total = 0.0
   for e in s.experiments:
-    todo = s.generations - reached_generation(root, e)
-    jobs = _jobs_on(root, e, device)
+    todo = s.generations - reached[e]
     if todo <= 0:
       continue
+    jobs = _jobs_on(root, e, device)
     generations = sum(n for *_, n in jobs)
     if generations <= 0:
       return None
@@ -756,7 +757,7 @@ def run(
   status = {e: reached_generation(root, e) for e in s.experiments}
   finished = all(g >= s.generations for g in status.values())
   head = 'done' if finished else 'stopped at the budget' if stopped == 'budget' else 'stopped'
-  eta = None if finished else seconds_left(s, root, record['device'])
+  eta = None if finished else seconds_left(s, root, record['device'], status)
   log(
     f'mjxevo study: {head}: '
     + ', '.join(f'{e} {g}/{s.generations}' for e, g in status.items())

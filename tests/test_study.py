@@ -48,7 +48,7 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
   assert all(study.hand_path(tmp_path / 'study', e).is_file() for e in s.experiments)
 
 
-def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path, monkeypatch):
+def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path):
   """The end-of-piece estimate: generations left × seconds per generation over all of a job's
   pieces on this kind of device (compiles out, a robust-only job's seconds in); a piece's
   admission uses the last job that advanced."""
@@ -63,14 +63,12 @@ def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path, monkeypatc
                               'compile_s': 0.0, 'robust': [20]}]},  # a killed piece's robust
   ]  # fmt: skip
   (tmp_path / 'pieces.jsonl').write_text(''.join(json.dumps(p) + '\n' for p in jobs))
-  reached = {'flat': 20, 'bumps': 5}
-  monkeypatch.setattr(study, 'reached_generation', lambda root, e: reached[e])
   s = study.from_dict({'experiments': ['flat', 'bumps'], 'generations': 100})
-  assert study.seconds_left(s, tmp_path, 'Y') is None  # flat has no rate on Y
-  reached['flat'] = 100  # flat done: only the bumps' 95 generations at 1 s each
-  assert study.seconds_left(s, tmp_path, 'Y') == pytest.approx(95.0)
-  reached.update(flat=20, bumps=100)
-  assert study.seconds_left(s, tmp_path, 'X') == pytest.approx(80 * (30.0 + 20.0 + 3.0) / 20)
+  assert study.seconds_left(s, tmp_path, 'Y', {'flat': 20, 'bumps': 5}) is None  # no flat on Y
+  # flat done: only the bumps' 95 generations at 1 s each
+  assert study.seconds_left(s, tmp_path, 'Y', {'flat': 100, 'bumps': 5}) == pytest.approx(95.0)
+  left = study.seconds_left(s, tmp_path, 'X', {'flat': 20, 'bumps': 100})
+  assert left == pytest.approx(80 * (30.0 + 20.0 + 3.0) / 20)
   assert study._least_cost(tmp_path, 'flat', 'X') == pytest.approx(5.0 + 20.0 / 10)  # last run
   assert study._least_cost(tmp_path, 'flat', 'Y') == 0.0
 
