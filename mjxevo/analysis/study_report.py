@@ -132,10 +132,11 @@ def census_bars(ct: list[dict]):
   fig = Figure(figsize=(9.5, 0.42 * len(rows) + 2.0), dpi=plots.DPI)
   ax = fig.subplots()
   y = np.arange(len(rows))[::-1]
+  left = np.zeros(len(rows))
   for k in present:
-    left = [sum(r['gaits'].get(j, 0) for j in present[: present.index(k)]) / r['n'] for r in rows]
-    width = [r['gaits'].get(k, 0) / r['n'] for r in rows]
+    width = np.array([r['gaits'].get(k, 0) / r['n'] for r in rows])
     ax.barh(y, width, left=left, color=CENSUS_COLORS.get(k, '#cccccc'), ec='white', label=k)
+    left = left + width
   for yi, r in zip(y, rows):
     if r['locked_leg']:
       ax.text(1.01, yi, f'locked leg {r["locked_leg"]}/{r["n"]}', va='center', fontsize=8)
