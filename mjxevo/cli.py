@@ -5,7 +5,8 @@
     mjxevo eval RUN_DIR [--json] [--record [--every K]]
                                                  re-evaluate (and record) a run's champions
     mjxevo eval [OVERRIDES...] [--json]          evaluate a configured controller (hand)
-    mjxevo gait RUN_DIR... [--seed S] [--json]   the champions' gaits (pronk, trot, ...)
+    mjxevo gait RUN_DIR... [--seed S] [--from T] [--json]
+                                                 the champions' gaits (pronk, trot, ...)
     mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T]
                                                  mp4 of a champion walking, and a 3D HTML page
     mjxevo report RUN_DIR... --out DIR           curves, gait table, plots, videos: index.html

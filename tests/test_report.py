@@ -300,6 +300,50 @@ def test_cli_report_mistakes_are_one_line(runs, tmp_path, capsys, argv, message)
   assert len(err) == 1 and err[0].startswith('mjxevo: error: ') and message in err[0], err
 
 
+def test_gait_from_reads_past_the_start_up():
+  """A champion that pronks for 6 s, then trots (start 0 begins with every leg alike):
+  read from 8 s on it trots, its windows on the episode's clock."""
+  rec = fake_recording(fake_config(episode_s=20.0), 0, 3, phases=TROT)
+  t = rec.time[:, None]
+  angles = np.where(t < 6.0, 2 * np.pi * t, rec.angles[:, :, 0])  # all legs in step
+  rec = rec._replace(angles=angles[:, :, None])
+  whole, _ = report.analyze(rec)
+  assert report.gait_label(whole) == 'pronk→trot'
+  assert 5.0 < whole.changes[0].time < 7.0
+  steady, note = report.analyze(rec, from_s=8.0)
+  assert note == '' and report.gait_label(steady) == 'trot' and not steady.changes
+  assert steady.windows[0].start == pytest.approx(8.0)
+  assert steady.windows[-1].end == pytest.approx(20.0, abs=1.0)
+  late, note = report.analyze(rec, from_s=19.5)
+  assert late is None and note == 'no leg completes 2 cycles in 0.5 s'
+
+
+def test_cli_gait_from(runs, capsys, no_simulation):
+  cli.main(['gait', str(runs[0]), '--from', '3', '--json'])
+  rows = json.loads(capsys.readouterr().out)
+  assert [(r['seed'], r['label']) for r in rows] == [(0, 'trot'), (1, 'bound')]
+  assert all(r['report']['windows'][0]['start'] == pytest.approx(3.0) for r in rows)
+  cli.main(['gait', str(runs[0]), '--from', '3'])
+  out = capsys.readouterr().out.splitlines()
+  assert out[0] == 'flat-modular (flat / modular, generation 3, from 3 s)'
+
+
+@pytest.mark.parametrize(
+  'argv, message',
+  [
+    (['gait', '{run}', '--from', '8'], '--from 8: the episode lasts 8 s'),
+    (['gait', '{run}', '--from', '-1'], "--from: '-1': expected a number of seconds, 0 or more"),
+    (['gait', '{run}', '--from', 'x'], "--from: 'x': expected a number of seconds"),
+  ],
+)
+def test_cli_gait_from_mistakes_are_one_line(runs, capsys, argv, message):
+  with pytest.raises(SystemExit) as e:
+    cli.main([a.format(run=runs[0]) for a in argv])
+  assert e.value.code == 2
+  err = capsys.readouterr().err.strip().splitlines()
+  assert len(err) == 1 and err[0].startswith('mjxevo: error: ') and message in err[0], err
+
+
 @pytest.mark.slow
 @pytest.mark.usefixtures('gl')
 def test_report_end_to_end_from_a_real_run(tmp_path, capsys):

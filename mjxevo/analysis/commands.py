@@ -74,6 +74,26 @@ def check_every(run_dir: Path, every: int | None) -> int | None:
   return every
 
 
+def _seconds(text: str) -> float:
+  """A time in the episode (an argparse type): a finite number of seconds, 0 or more."""
+  try:
+    value = float(text)
+  except ValueError:
+    raise argparse.ArgumentTypeError(f'{text!r}: expected a number of seconds') from None
+  if not (math.isfinite(value) and value >= 0):
+    raise argparse.ArgumentTypeError(f'{text!r}: expected a number of seconds, 0 or more')
+  return value
+
+
+def check_from(run_dir: Path, from_s: float) -> None:
+  """`--from` checked against the run's episode length (RunError without a config)."""
+  from mjxevo import runio
+
+  episode_s = runio.read_config(run_dir).sim.episode_s
+  if from_s >= episode_s:
+    _fail(f'--from {from_s:g}: the episode lasts {episode_s:g} s')
+
+
 # ------------------------------------------------------------------------------------ eval
 
 
@@ -107,6 +127,15 @@ def cmd_gait(argv: list[str]):
     default=None,
     help='sampling rate (control steps) for champions that must be recorded',
   )
+  p.add_argument(
+    '--from',
+    dest='from_s',
+    type=_seconds,
+    default=0.0,
+    metavar='SECONDS',
+    help='read the gait from this time of the episode on, past the start-up (default 0: '
+    "the whole episode; the study's census reads the second half)",
+  )
   p.add_argument('--json', action='store_true', help='one JSON list on stdout')
   args = p.parse_args(argv)
   from mjxevo.analysis import plots, report
@@ -115,17 +144,20 @@ def cmd_gait(argv: list[str]):
   try:
     rows = []
     for run_dir, name in zip(run_dirs, plots.run_names(run_dirs)):
-      rows += report.champion_gaits(run_dir, name, args.seed, check_every(run_dir, args.every))
+      every = check_every(run_dir, args.every)
+      check_from(run_dir, args.from_s)
+      rows += report.champion_gaits(run_dir, name, args.seed, every, from_s=args.from_s)
   except _user_errors() as e:
     _fail(str(e))
   if args.json:
     print(json.dumps([r.to_dict() for r in rows]))
     return
+  since = f', from {args.from_s:g} s' if args.from_s else ''
   current = None
   for r in rows:
     if r.run_dir != current:
       current = r.run_dir
-      print(f'{r.run} ({r.experiment} / {r.controller}, generation {r.generation})')
+      print(f'{r.run} ({r.experiment} / {r.controller}, generation {r.generation}{since})')
     print(f'  seed {r.seed}: fitness {r.fitness:.4f}  {r.summary()}')
 
 

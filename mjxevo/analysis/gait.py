@@ -137,6 +137,16 @@ class GaitReport:
     return text
 
 
+def offset(report: GaitReport, seconds: float) -> GaitReport:
+  """`report` of a series that starts ``seconds`` into a longer one, its window and change
+  times moved onto that one's clock (`analyze` counts from the series' first sample)."""
+  return dataclasses.replace(
+    report,
+    windows=tuple(w._replace(start=w.start + seconds, end=w.end + seconds) for w in report.windows),
+    changes=tuple(c._replace(time=c.time + seconds) for c in report.changes),
+  )
+
+
 class _Segment(NamedTuple):
   label: str
   period: float

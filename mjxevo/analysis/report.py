@@ -83,24 +83,32 @@ def gait_label(rep: gait.GaitReport) -> str:
   return '→'.join([rep.changes[0].from_label] + [c.to_label for c in rep.changes])
 
 
-def analyze(rec: record.Recording):
-  """(GaitReport or None, note) of a recording; a leg too slow to analyse is not an error.
+def analyze(rec: record.Recording, from_s: float = 0.0):
+  """(GaitReport or None, note) of a recording from ``from_s`` seconds on (its times on the
+  episode's clock); a leg too slow to analyse is not an error.
 
   gait.analyze refuses a series in which no leg completes two cycles, rightly for a short
   input; an evolved champion whose legs barely turn is a result (a 'crippled' gait, §4.2).
+  A ``from_s`` past the start-up reads the gait the controller keeps (the study's census
+  reads the second half, study_gaits.steady_gait).
   """
+  angles = rec.angles[int(round(from_s / rec.dt)) :]
+  seconds = len(angles) * rec.dt
   try:
-    return gait.analyze(rec.angles, rec.dt, rec.leg_names), ''
+    return gait.offset(gait.analyze(angles, rec.dt, rec.leg_names), from_s), ''
   except ValueError as e:
     if 'too short' in str(e):
-      return None, (f'no leg completes {gait.MIN_CYCLES:g} cycles in {len(rec.time) * rec.dt:g} s')
+      return None, f'no leg completes {gait.MIN_CYCLES:g} cycles in {seconds:g} s'
     return None, str(e)
 
 
-def gaits_of(recs: dict[int, record.Recording], name: str, run_dir: Path) -> list[ChampionGait]:
+def gaits_of(
+  recs: dict[int, record.Recording], name: str, run_dir: Path, from_s: float = 0.0
+) -> list[ChampionGait]:
+  """The gait of each recording (`analyze` from ``from_s`` seconds on)."""
   out = []
   for seed, rec in recs.items():
-    rep, note = analyze(rec)
+    rep, note = analyze(rec, from_s)
     out.append(
       ChampionGait(
         name,
@@ -124,11 +132,13 @@ def champion_gaits(
   seeds: Sequence[int] | None = None,
   every: int | None = None,
   progress: bool = True,
+  from_s: float = 0.0,
 ) -> list[ChampionGait]:
-  """The gait of each champion of a run, recording first what is missing or stale."""
+  """The gait of each champion of a run from ``from_s`` seconds of its episode on, recording
+  first what is missing or stale."""
   run_dir = Path(run_dir)
   recs = record.run_recordings(run_dir, seeds, every, progress)
-  return gaits_of(recs, name or run_dir.name, run_dir)
+  return gaits_of(recs, name or run_dir.name, run_dir, from_s)
 
 
 def hand_designed(cfg) -> tuple[ChampionGait, record.Recording]:
