@@ -51,6 +51,20 @@ else:
   absl.logging.get_absl_handler().python_handler.stream = sys.__stderr__
 
 
+@pytest.fixture(autouse=True)
+def _root_logging_restored():
+  """The root logger's handlers and level as they were before each test. An in-process
+  Hydra command (test_cli) sets up logging with a handler on that test's capture file, which
+  pytest closes after it; a later test in the same worker whose code logs to the root logger
+  (mujoco.mjx's put_model, at INFO) then got '--- Logging error ---' on its stderr."""
+  import logging
+
+  root = logging.getLogger()
+  handlers, level = list(root.handlers), root.level
+  yield
+  root.handlers[:], root.level = handlers, level
+
+
 # The default run spreads whole files over pytest-xdist's workers (pyproject: -n auto --dist
 # loadfile), handing each worker the next file when it is free, in collection order. The
 # files that take longest go first, so that none of them starts last and leaves the other
