@@ -481,7 +481,10 @@ def analyze(
   the best global shift, all lie within `tolerance` of the measured ones (circular
   distance); it is 'irregular' if a leg does not oscillate over the whole series, a leg's
   own frequency differs from the common one by more than FREQ_TOL, or no pattern is that
-  close.
+  close, unless every window carries one and the same named pattern: a gait whose period
+  wanders by a few percent holds in each window but not in one fit over tens of cycles,
+  and is that pattern (with the windows' median period; phases, amplitudes, regularity
+  and `nearest` stay the whole series' fit).
   Windows of `window_s` (default max(4 periods, 5 s)) every `step_s` (default 1 s) are
   labelled alike. `changes` are their label switches, short 'irregular' runs between two
   labels being the windows that straddle a switch; each is placed by `_refine_switch`.
@@ -508,10 +511,16 @@ def analyze(
   step_s = _positive('step_s', 1.0 if step_s is None else step_s)
   windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
   changes = _changes(x, dt, windows, window_s, step_s, table)
+  label, period = whole.label, whole.period
+  held = {w.label for w in windows}
+  if label == IRREGULAR and not changes and len(held) == 1 and IRREGULAR not in held:
+    # Every window holds one gait that one fit over the whole series does not: its period
+    # wanders by a few percent, which decoheres a single frequency over tens of cycles.
+    label, period = held.pop(), float(np.median([w.period for w in windows]))
   floats = lambda xs: tuple(float(v) for v in xs)  # noqa: E731
   return GaitReport(
-    label=whole.label,
-    period=float(whole.period),
+    label=label,
+    period=float(period),
     phases=floats(whole.phases),
     amplitudes=floats(whole.amplitudes),
     regularity=float(whole.regularity),
