@@ -252,6 +252,9 @@ def test_claims_verdicts_from_numbers(claims):
     'not measured',
   ]
   assert c1['verdict'] == 'reproduced' and c1['judged_at'] == [2, 4] and not c1['complete']
+  verdicts = {r[0]: r[-1] for r in study_report._claim_rows(list(claims.values()), [2, 4, 6])}
+  assert verdicts['1'] == 'reproduced over 2, 4 (provisional: not every milestone measured)'
+  assert verdicts['3a'].startswith('reversed at 2 (provisional')
   assert c1['cells']['4']['p'] == pytest.approx(2 / 924)  # 6 vs 6, separated: exact MWU
   assert c1['cells']['4']['values'] == {
     'modular': pytest.approx(12.5),

@@ -406,7 +406,8 @@ def _claim_rows(claims, milestones):
       cells = [f'{x["verdict"]}: {x["text"]}' for x in (c['cells'][str(g)] for g in milestones)]
     verdict = c['verdict']
     if c['judged_at'] and 'hand' not in c['cells']:
-      verdict += f' at {", ".join(map(str, c["judged_at"]))}'
+      at = c['judged_at']  # several: a claim "through all generations", judged over them all
+      verdict += f' at {at[0]}' if len(at) == 1 else f' over {", ".join(map(str, at))}'
       verdict += '' if c['complete'] else ' (provisional: not every milestone measured)'
     rows.append([c['id'], c['section'], c['statement'], c['rule_name'], *cells, verdict])
   return rows
