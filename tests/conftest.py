@@ -62,7 +62,8 @@ def _root_logging_restored():
   root = logging.getLogger()
   handlers, level = list(root.handlers), root.level
   yield
-  root.handlers[:], root.level = handlers, level
+  root.handlers[:] = handlers
+  root.setLevel(level)  # clears the loggers' cached isEnabledFor, as an assignment does not
 
 
 # The default run spreads whole files over pytest-xdist's workers (pyproject: -n auto --dist

@@ -180,15 +180,19 @@ def test_slow_drift_reports_its_raw_range_not_an_ill_conditioned_fit():
 
 @pytest.mark.parametrize('depth', [0.0, 0.03])
 def test_a_trot_whose_period_wanders_is_a_trot(depth):
-  """A swinging trot whose period wanders by ±3 % over 20 s (universal hips, generation 50,
-  seed 4: 0.366-0.392 s): each window fits, one frequency over the 30 s does not."""
+  """A swinging trot whose period wanders by ±3 % over 20 s, as evolved universal-hip
+  gaits do (NOTES §4d): each window fits, one frequency over the 30 s does not."""
   t = times(30.0)
   cycles = np.cumsum(1 / 0.38 * (1 + depth * np.sin(2 * np.pi * t / 20))) * DT
   report = analyze(0.4 * np.sin(2 * np.pi * (cycles[:, None] + relative(TROT_PHASES))), DT)
   assert report.label == 'trot' and not report.changes and not report.locked
   assert {w.label for w in report.windows} == {'trot'}
   assert report.period == pytest.approx(0.38, rel=0.03)
-  assert (report.nearest == 'trot') == (depth == 0.0)  # the whole series' own fit
+  assert report.nearest == 'trot'
+  if depth:  # the whole series' own fit fails; the windows' regularity is reported
+    assert all(math.isnan(p) for p in report.phases)
+    assert report.regularity == pytest.approx(np.median([w.regularity for w in report.windows]))
+    assert report.regularity > 0.9
 
 
 def test_leg_at_other_frequency_is_irregular_not_locked():

@@ -314,6 +314,9 @@ def test_gait_from_reads_past_the_start_up():
   assert note == '' and report.gait_label(steady) == 'trot' and not steady.changes
   assert steady.windows[0].start == pytest.approx(8.0)
   assert steady.windows[-1].end == pytest.approx(20.0, abs=1.0)
+  assert report.analyze(rec, from_s=8.004)[0].windows[0].start == pytest.approx(8.0)  # sample 400
+  with pytest.raises(ValueError, match='from_s must be a number of seconds, 0 or more'):
+    report.analyze(rec, from_s=-1.0)
   late, note = report.analyze(rec, from_s=19.5)
   assert late is None and note == 'no leg completes 2 cycles in 0.5 s'
 
@@ -331,12 +334,13 @@ def test_cli_gait_from(runs, capsys, no_simulation):
 @pytest.mark.parametrize(
   'argv, message',
   [
-    (['gait', '{run}', '--from', '8'], '--from 8: the episode lasts 8 s'),
+    (['gait', '{run}', '--from', '8'], '--from 8: the episode of {run} lasts 8 s'),
     (['gait', '{run}', '--from', '-1'], "--from: '-1': expected a number of seconds, 0 or more"),
     (['gait', '{run}', '--from', 'x'], "--from: 'x': expected a number of seconds"),
   ],
 )
 def test_cli_gait_from_mistakes_are_one_line(runs, capsys, argv, message):
+  message = message.format(run=runs[0])
   with pytest.raises(SystemExit) as e:
     cli.main([a.format(run=runs[0]) for a in argv])
   assert e.value.code == 2

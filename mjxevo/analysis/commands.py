@@ -91,7 +91,7 @@ def check_from(run_dir: Path, from_s: float) -> None:
 
   episode_s = runio.read_config(run_dir).sim.episode_s
   if from_s >= episode_s:
-    _fail(f'--from {from_s:g}: the episode lasts {episode_s:g} s')
+    _fail(f'--from {from_s:g}: the episode of {run_dir} lasts {episode_s:g} s')
 
 
 # ------------------------------------------------------------------------------------ eval
@@ -142,10 +142,11 @@ def cmd_gait(argv: list[str]):
 
   run_dirs = _run_dirs(args.run_dirs)
   try:
-    rows = []
-    for run_dir, name in zip(run_dirs, plots.run_names(run_dirs)):
-      every = check_every(run_dir, args.every)
+    for run_dir in run_dirs:  # every run's options before any is recorded
       check_from(run_dir, args.from_s)
+    everies = [check_every(run_dir, args.every) for run_dir in run_dirs]
+    rows = []
+    for run_dir, name, every in zip(run_dirs, plots.run_names(run_dirs), everies):
       rows += report.champion_gaits(run_dir, name, args.seed, every, from_s=args.from_s)
   except _user_errors() as e:
     _fail(str(e))

@@ -87,7 +87,9 @@ class GaitReport:
   `amplitudes` are peak-to-peak ranges of motion over one cycle in rad (2π for a leg that
   turns full circles); `regularity` in [0, 1] is the mean over legs of the variance explained
   by a Fourier series at the common frequency (0 for locked legs); `nearest` and `mismatch`
-  are the closest named pattern and its max circular phase error, even when too far to name.
+  are the closest named pattern and its max circular phase error, even when too far to name
+  (where every window names one gait that the whole series' fit misses, `analyze` takes the
+  windows' label, period and regularity).
   """
 
   label: str
@@ -483,8 +485,8 @@ def analyze(
   own frequency differs from the common one by more than FREQ_TOL, or no pattern is that
   close, unless every window carries one and the same named pattern: a gait whose period
   wanders by a few percent holds in each window but not in one fit over tens of cycles,
-  and is that pattern (with the windows' median period; phases, amplitudes, regularity
-  and `nearest` stay the whole series' fit).
+  and is that pattern (`nearest` too), with the windows' median period and regularity;
+  phases, amplitudes and `mismatch` stay the whole series' fit (NaN where it failed).
   Windows of `window_s` (default max(4 periods, 5 s)) every `step_s` (default 1 s) are
   labelled alike. `changes` are their label switches, short 'irregular' runs between two
   labels being the windows that straddle a switch; each is placed by `_refine_switch`.
@@ -511,25 +513,27 @@ def analyze(
   step_s = _positive('step_s', 1.0 if step_s is None else step_s)
   windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
   changes = _changes(x, dt, windows, window_s, step_s, table)
-  label, period = whole.label, whole.period
+  label, period, regularity, nearest = whole.label, whole.period, whole.regularity, whole.nearest
   held = {w.label for w in windows}
   if label == IRREGULAR and not changes and len(held) == 1 and IRREGULAR not in held:
     # Every window holds one gait that one fit over the whole series does not: its period
     # wanders by a few percent, which decoheres a single frequency over tens of cycles.
-    label, period = held.pop(), float(np.median([w.period for w in windows]))
+    label = nearest = held.pop()
+    period = float(np.median([w.period for w in windows]))
+    regularity = float(np.median([w.regularity for w in windows]))
   floats = lambda xs: tuple(float(v) for v in xs)  # noqa: E731
   return GaitReport(
     label=label,
     period=float(period),
     phases=floats(whole.phases),
     amplitudes=floats(whole.amplitudes),
-    regularity=float(whole.regularity),
+    regularity=float(regularity),
     locked=tuple(name for name, on in zip(names, whole.active | active_somewhere) if not on),
     leg_names=names,
     windows=tuple(windows),
     changes=tuple(changes),
     periods=floats(whole.periods),
     rotating=tuple(bool(r) for r in whole.rotating),
-    nearest=whole.nearest,
+    nearest=nearest,
     mismatch=float(whole.mismatch),
   )

@@ -92,10 +92,13 @@ def analyze(rec: record.Recording, from_s: float = 0.0):
   A ``from_s`` past the start-up reads the gait the controller keeps (the study's census
   reads the second half, study_gaits.steady_gait).
   """
-  angles = rec.angles[int(round(from_s / rec.dt)) :]
+  if not from_s >= 0:
+    raise ValueError(f'from_s must be a number of seconds, 0 or more; got {from_s!r}')
+  i0 = int(round(from_s / rec.dt))  # the first sample read; times count from it
+  angles = rec.angles[i0:]
   seconds = len(angles) * rec.dt
   try:
-    return gait.offset(gait.analyze(angles, rec.dt, rec.leg_names), from_s), ''
+    return gait.offset(gait.analyze(angles, rec.dt, rec.leg_names), i0 * rec.dt), ''
   except ValueError as e:
     if 'too short' in str(e):
       return None, f'no leg completes {gait.MIN_CYCLES:g} cycles in {seconds:g} s'
