@@ -34,14 +34,25 @@ def _positive_int(text: str) -> int:
   return value
 
 
-def _positive_float(text: str) -> float:
+def _finite_float(text: str, expected: str, ok) -> float:
+  """`text` as a finite float for which ``ok(value)`` holds, or argparse's one-line error
+  that says what was ``expected``."""
   try:
     value = float(text)
   except ValueError:
-    raise argparse.ArgumentTypeError(f'{text!r}: expected a positive number') from None
-  if not (math.isfinite(value) and value > 0):
-    raise argparse.ArgumentTypeError(f'{text!r}: expected a positive number')
+    value = math.nan
+  if not (math.isfinite(value) and ok(value)):
+    raise argparse.ArgumentTypeError(f'{text!r}: expected {expected}')
   return value
+
+
+def _positive_float(text: str) -> float:
+  return _finite_float(text, 'a positive number', lambda v: v > 0)
+
+
+def _seconds(text: str) -> float:
+  """A time in the episode (an argparse type): a finite number of seconds, 0 or more."""
+  return _finite_float(text, 'a number of seconds, 0 or more', lambda v: v >= 0)
 
 
 def _run_dir(text: str) -> Path:
@@ -72,17 +83,6 @@ def check_every(run_dir: Path, every: int | None) -> int | None:
   if every > steps:
     _fail(f"--every {every}: more than the episode's {steps} control steps")
   return every
-
-
-def _seconds(text: str) -> float:
-  """A time in the episode (an argparse type): a finite number of seconds, 0 or more."""
-  try:
-    value = float(text)
-  except ValueError:
-    raise argparse.ArgumentTypeError(f'{text!r}: expected a number of seconds') from None
-  if not (math.isfinite(value) and value >= 0):
-    raise argparse.ArgumentTypeError(f'{text!r}: expected a number of seconds, 0 or more')
-  return value
 
 
 def check_from(run_dir: Path, from_s: float) -> None:
