@@ -195,6 +195,16 @@ def test_a_trot_whose_period_wanders_is_a_trot(depth):
     assert report.regularity > 0.9
 
 
+def test_a_swing_under_a_slow_drift_is_read_in_the_windows_not_too_short():
+  """Legs trotting 0.1 rad at 0.57 s on a 1 rad drift of 90 s: over the 60 s the drift is
+  each leg's strongest motion (under 2 cycles), in each 5 s window the swing is."""
+  t = times(60.0)
+  drift = np.sin(2 * np.pi * t / 90)[:, None] * np.array([1.0, 0.8, 1.2, 0.9])
+  report = analyze(0.1 * np.sin(2 * np.pi * (t[:, None] / 0.57 + TROT_PHASES)) + drift, DT)
+  assert report.label == 'trot' and not report.locked and not report.changes
+  assert report.period == pytest.approx(0.57, rel=0.01)
+
+
 def test_leg_at_other_frequency_is_irregular_not_locked():
   rng = np.random.default_rng(5)
   angles = rotating(gait.QUADRUPED_PATTERNS['pronk'], 1.0, 25.0, rng)

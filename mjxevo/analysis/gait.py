@@ -490,17 +490,15 @@ def analyze(
   Windows of `window_s` (default max(4 periods, 5 s)) every `step_s` (default 1 s) are
   labelled alike. `changes` are their label switches, short 'irregular' runs between two
   labels being the windows that straddle a switch; each is placed by `_refine_switch`.
+  A series in which no leg oscillates, over the whole or in any window, while some leg moves
+  more slowly than MIN_CYCLES allows is too short (ValueError); a slow drift that outweighs
+  a leg's swing over the whole series is not, as long as the windows hold the swing.
   """
   x, dt, names = _validate(angles, dt, leg_names, joint)
   if not 0 < tolerance < 0.5:
     raise ValueError(f'tolerance must lie in (0, 0.5) of a period; got {tolerance!r}')
   table = _check_patterns(patterns_for(len(names)) if patterns is None else patterns, len(names))
   whole = _segment(x, dt, table, tolerance)
-  if whole.only_slow:
-    raise ValueError(
-      f'series of {x.shape[0] * dt:.2f} s is too short: no leg completes '
-      f'{MIN_CYCLES:g} cycles; give at least two periods of motion'
-    )
   has_period = math.isfinite(whole.period)
   if window_s is None:
     window_s = max(4 * whole.period, 5.0) if has_period else 5.0
@@ -512,6 +510,11 @@ def analyze(
     )
   step_s = _positive('step_s', 1.0 if step_s is None else step_s)
   windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
+  if whole.only_slow and not active_somewhere.any():
+    raise ValueError(
+      f'series of {x.shape[0] * dt:.2f} s is too short: no leg completes '
+      f'{MIN_CYCLES:g} cycles; give at least two periods of motion'
+    )
   changes = _changes(x, dt, windows, window_s, step_s, table)
   label, period, regularity, nearest = whole.label, whole.period, whole.regularity, whole.nearest
   held = {w.label for w in windows}
