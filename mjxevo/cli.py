@@ -9,7 +9,8 @@
                                                  the champions' gaits (pronk, trot, ...)
     mjxevo render RUN_DIR [--seed S] [--out PATH] [--seconds T]
                                                  mp4 of a champion walking, and a 3D HTML page
-    mjxevo report RUN_DIR... --out DIR           curves, gait table, plots, videos: index.html
+    mjxevo report RUN_DIR... --out DIR [--from T]
+                                                 curves, gait table, plots, videos: index.html
     mjxevo study [study=figure6|toy] [study.KEY=V ...] [JOB OVERRIDES...]
                                                  the paper's study (§4), advanced within a budget
     mjxevo study-report STUDY_DIR --out DIR      Figure 6, claims, gait census of a study

@@ -57,6 +57,8 @@ def test_gait_spans_switch_at_the_reported_changes(switch):
   assert plots.gait_spans(report, 13.0, 20.0) == [(13.0, 20.0, 'trot')]
   steady = gait.analyze(rotating(TROT, 1.0, t), DT)
   assert plots.gait_spans(steady, 0.0, 24.0) == [(0.0, 24.0, 'trot')]
+  later = gait.offset(steady, 6.0)  # read from 6 s on: nothing is labelled before
+  assert plots.gait_spans(later, 0.0, 24.0) == [(6.0, 24.0, 'trot')]
 
 
 def test_leg_angles_figure_shows_the_switch(switch):

@@ -331,6 +331,24 @@ def test_cli_gait_from(runs, capsys, no_simulation):
   assert out[0] == 'flat-modular (flat / modular, generation 3, from 3 s)'
 
 
+def test_report_from_reads_each_gait_past_the_start_up(runs, tmp_path, capsys, no_simulation):
+  out = tmp_path / 'r'
+  cli.main(
+    ['report', *map(str, runs), '--out', str(out), '--no-hand', '--videos', 'none', '--from', '3']
+  )
+  assert Path(capsys.readouterr().out.strip()) == out / 'index.html'
+  rows = json.loads((out / 'gaits.json').read_text())
+  assert [(r['seed'], r['label']) for r in rows[:2]] == [(0, 'trot'), (1, 'bound')]
+  assert all(r['report']['windows'][0]['start'] == pytest.approx(3.0) for r in rows if r['report'])
+  assert (
+    'Gaits read from 3 s of each episode on, past the start-up.' in (out / 'index.md').read_text()
+  )
+  assert 'Gaits read from 3 s' in (out / 'index.html').read_text()
+  with pytest.raises(SystemExit):
+    cli.main(['report', str(runs[0]), '--out', str(out), '--no-hand', '--from', '8'])
+  assert 'the episode of' in capsys.readouterr().err
+
+
 @pytest.mark.parametrize(
   'argv, message',
   [

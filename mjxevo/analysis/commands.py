@@ -85,6 +85,19 @@ def check_every(run_dir: Path, every: int | None) -> int | None:
   return every
 
 
+def _from_option(p: argparse.ArgumentParser):
+  """`--from SECONDS` of gait and report."""
+  p.add_argument(
+    '--from',
+    dest='from_s',
+    type=_seconds,
+    default=0.0,
+    metavar='SECONDS',
+    help='read the gaits from this time of the episode on, past the start-up (default 0: '
+    "the whole episode; the study's census reads the second half)",
+  )
+
+
 def check_from(run_dir: Path, from_s: float) -> None:
   """`--from` checked against the run's episode length (RunError without a config)."""
   from mjxevo import runio
@@ -127,15 +140,7 @@ def cmd_gait(argv: list[str]):
     default=None,
     help='sampling rate (control steps) for champions that must be recorded',
   )
-  p.add_argument(
-    '--from',
-    dest='from_s',
-    type=_seconds,
-    default=0.0,
-    metavar='SECONDS',
-    help='read the gait from this time of the episode on, past the start-up (default 0: '
-    "the whole episode; the study's census reads the second half)",
-  )
+  _from_option(p)
   p.add_argument('--json', action='store_true', help='one JSON list on stdout')
   args = p.parse_args(argv)
   from mjxevo.analysis import plots, report
@@ -246,6 +251,7 @@ def cmd_report(argv: list[str]):
     help='champions to film: best of each run (default), all, none',
   )
   _video_options(p, '--video-seconds', 'length of each video (default: the whole episode)')
+  _from_option(p)
   args = p.parse_args(argv)
   from mjxevo.analysis import render
 
@@ -255,7 +261,17 @@ def cmd_report(argv: list[str]):
   run_dirs = _run_dirs(args.run_dirs)
   hand_arg = None if args.no_hand else ('auto' if args.hand is None else args.hand)
   try:
-    index = report.build(run_dirs, args.out, hand_arg, args.videos, args.video_seconds, args.fps)
+    for run_dir in run_dirs:
+      check_from(run_dir, args.from_s)
+    index = report.build(
+      run_dirs,
+      args.out,
+      hand_arg,
+      args.videos,
+      args.video_seconds,
+      args.fps,
+      from_s=args.from_s,
+    )
   except _user_errors() as e:
     _fail(str(e))
   print(index)

@@ -90,11 +90,12 @@ def gait_spans(report, t0: float, t1: float) -> list[tuple[float, float, str]]:
 
   The labels switch at the report's changes; windows that straddle a switch (labelled
   'irregular' because they mix two gaits) belong to the switch, not to a gait of their own.
+  They start at the first window (a report read past the start-up: `report.analyze`).
   """
   if not report.windows:
     return [(t0, t1, report.label)]
   label = report.changes[0].from_label if report.changes else report.windows[0].label
-  spans, start = [], t0
+  spans, start = [], max(t0, report.windows[0].start)  # a report read from a later time on
   for c in report.changes:
     spans.append((start, c.time, label))
     start, label = c.time, c.to_label

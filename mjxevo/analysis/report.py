@@ -144,10 +144,11 @@ def champion_gaits(
   return gaits_of(recs, name or run_dir.name, run_dir, from_s)
 
 
-def hand_designed(cfg) -> tuple[ChampionGait, record.Recording]:
-  """The hand-designed controller (§3.2) on a run's config: its fitness line and its gait."""
+def hand_designed(cfg, from_s: float = 0.0) -> tuple[ChampionGait, record.Recording]:
+  """The hand-designed controller (§3.2) on a run's config: its fitness line and its gait
+  (`analyze` from ``from_s`` seconds on)."""
   rec = record.record_config(record.hand_config(cfg))
-  rep, note = analyze(rec)
+  rep, note = analyze(rec, from_s)
   return ChampionGait(
     'hand-designed', '', cfg.experiment, 'hand', -1, -1, rec.fitness, rec.diverged, rep, note
   ), rec
@@ -201,6 +202,7 @@ def build(
   video_seconds: float | None = None,
   fps: float = 30,
   progress: bool = True,
+  from_s: float = 0.0,
 ) -> Path:
   """Writes the report of `run_dirs` into folder `out`; returns the path of index.html.
 
@@ -208,6 +210,8 @@ def build(
   episode each) for the Fig. 6 line and a Fig. 4 plot; a number is used as its fitness for
   every experiment; None leaves it out. `videos`: 'best' (the best champion of each run),
   'all' or 'none'; if no OpenGL is available the videos are left out with a warning.
+  `from_s`: every gait is read from that time of its episode on (`analyze`), past the
+  start-up; the leg-angle plots still show the whole episode.
   """
   from mjxevo.analysis import render, viewer
   from mjxevo.progress import bar as progress_bar
@@ -231,7 +235,7 @@ def build(
     for cfg in configs:
       if cfg.experiment in hand_fit:
         continue  # the first run's config stands for its experiment
-      champ, rec = hand_designed(cfg)
+      champ, rec = hand_designed(cfg, from_s)
       hand_fit[cfg.experiment] = champ.fitness
       rel = f'angles/hand-{_slug(cfg.experiment)}.png'
       _angles_png(rec, champ, cfg, out / rel, f'hand-designed ({cfg.experiment})')
@@ -245,7 +249,7 @@ def build(
   gl_note = ''
   for run_dir, name, cfg in zip(run_dirs, names, configs):
     recs = record.run_recordings(run_dir, progress=progress)
-    champs = gaits_of(recs, name, run_dir)
+    champs = gaits_of(recs, name, run_dir, from_s)
     xml = (run_dir / 'model.xml').read_text()
     best = max(champs, key=lambda c: c.fitness).seed
     for c in progress_bar(champs, desc=f'plot {name}', unit='champion', enabled=progress):
@@ -285,8 +289,9 @@ def build(
   table = [e.champ.to_dict() for e in hand_rows + entries]
   files.write_text(out / 'gaits.json', json.dumps(table, indent=1))
   meta = _runs_table(run_dirs, names, configs, hand_fit)
-  files.write_text(out / 'index.md', _markdown(names, meta, hand_rows, entries, gl_note))
-  files.write_text(out / 'index.html', _html(names, meta, hand_rows, entries, gl_note))
+  read = _reading(from_s)
+  files.write_text(out / 'index.md', _markdown(names, meta, hand_rows, entries, gl_note, read))
+  files.write_text(out / 'index.html', _html(names, meta, hand_rows, entries, gl_note, read))
   return out / 'index.html'
 
 
@@ -367,7 +372,14 @@ def _md_row(cells) -> str:
   return '| ' + ' | '.join(str(c).replace('|', '\\|') for c in cells) + ' |'
 
 
-def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
+def _reading(from_s: float) -> str:
+  """What part of each episode the gait table reads."""
+  if not from_s:
+    return 'Gaits read over the whole episode.'
+  return f'Gaits read from {from_s:g} s of each episode on, past the start-up.'
+
+
+def _markdown(names, meta, hand_rows, entries, gl_note, reading='') -> str:
   lines = [
     f'# {_title(names)}',
     '',
@@ -385,6 +397,8 @@ def _markdown(names, meta, hand_rows, entries, gl_note) -> str:
     '![champion fitness per generation](learning_curves.png)',
     '',
     '## Gaits of the champions',
+    '',
+    reading,
     '',
     _md_row(_GAIT_HEAD),
     _md_row(['---'] * 9),
@@ -417,7 +431,7 @@ text-align:left}th{background:#f0f0f0}img{max-width:100%}video{display:block;mar
 code{font-size:90%}"""
 
 
-def _html(names, meta, hand_rows, entries, gl_note) -> str:
+def _html(names, meta, hand_rows, entries, gl_note, reading='') -> str:
   """The report as HTML that is also well-formed XML (void elements closed), for checking."""
   esc = lambda s: html.escape(str(s), quote=True)  # noqa: E731
 
@@ -442,6 +456,7 @@ def _html(names, meta, hand_rows, entries, gl_note) -> str:
     '<h2>Learning curves (Fig. 6)</h2>',
     '<img src="learning_curves.png" alt="champion fitness per generation"/>',
     '<h2>Gaits of the champions</h2>',
+    f'<p>{esc(reading)}</p>',
     table(_GAIT_HEAD, [_gait_cells(e.champ) for e in hand_rows + entries]),
     '<h2>Leg angles and videos (Fig. 4, 8)</h2>',
   ]
