@@ -404,6 +404,8 @@ def test_census_reads_the_steady_state_not_the_start_up():
   assert sg.gait_of(angles, DT_REC, names).label == 'pronk→trot'
   steady = sg.steady_gait(angles, DT_REC, names, 'modular', 0)
   assert (steady.label, steady.named, steady.crippled) == ('trot', True, False)
+  i0 = int(len(t) * sg.CENSUS_FROM)
+  assert steady.rep.windows[0].start == pytest.approx(i0 * DT_REC)  # on the episode's clock
 
 
 def test_census_bars_are_the_table_s_shares(study):

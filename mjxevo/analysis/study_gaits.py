@@ -81,9 +81,12 @@ def steady_gait(angles, dt, leg_names, controller='', seed=-1) -> ChampionGait:
   starts in step (a pronk) and its legs take seconds to reach the gait they keep; read over
   the whole episode, that start-up would make each such champion a switch or irregular. On
   the bumps the share holds the walls (most champions reach the first after 30 s): there it
-  is the gait on them; `switching` reads the change at the first wall."""
+  is the gait on them; `switching` reads the change at the first wall. Its windows and
+  changes are on the episode's clock, as report.analyze's from a time on."""
   a = np.asarray(angles)
-  return gait_of(a[int(len(a) * CENSUS_FROM) :], dt, leg_names, controller, seed)
+  i0 = int(len(a) * CENSUS_FROM)
+  g = gait_of(a[i0:], dt, leg_names, controller, seed)
+  return g._replace(rep=gait.offset(g.rep, i0 * dt)) if g.rep is not None else g
 
 
 def gaits_of_file(rob: dict) -> list[ChampionGait]:
