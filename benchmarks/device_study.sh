@@ -25,7 +25,11 @@
 set -u
 export PYTHONUNBUFFERED=1 JAX_DEFAULT_MATMUL_PRECISION=highest
 STUDY=${STUDY:-benchmarks/reproduction/study}
-BUDGET=${BUDGET:-500}
+BUDGET=${BUDGET:-520}
+# Of the budget, kept for the robust evaluation after a piece's last share: below the study's
+# default of 60 s, which left most of it unused (NOTES §4f). RESERVE=10 for a short piece
+# that reaches no robust generation.
+RESERVE=${RESERVE:-35}
 export JAX_COMPILATION_CACHE_DIR=${CACHE:-$PWD/.jaxcache}
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=0 JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES=0
 mkdir -p "$JAX_COMPILATION_CACHE_DIR"
@@ -35,7 +39,7 @@ pack() {  # $1: the archive's name under $OUT; the rest: tar's arguments
   shift
   tar czf - "$@" | split -b 15M -d - "$OUT/$name."
 }
-python3 -m mjxevo.cli study study.dir="$STUDY" study.budget_s="$BUDGET" "$@" 2>&1 \
+python3 -m mjxevo.cli study study.dir="$STUDY" study.budget_s="$BUDGET" study.reserve_s="$RESERVE" "$@" 2>&1 \
   | grep -v -i -E 'warp|cuda_dnn|absl' | tee "$OUT/study.log"
 pack study.tgz "$STUDY"
 if [[ ${PACK_CACHE:-0} == 1 ]]; then
