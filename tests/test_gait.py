@@ -376,8 +376,9 @@ def test_bad_input_raises_one_line_value_error(angles, dt, kwargs, message):
 
 
 def test_too_short_for_one_period_raises():
+  # Typed (both ValueErrors), so that the study and the report tell a result from bad input.
   rng = np.random.default_rng(10)
-  with pytest.raises(ValueError, match='too short'):
+  with pytest.raises(gait.TooShort, match='too short'):
     analyze(swinging(gait.QUADRUPED_PATTERNS['trot'], 1.0, 0.6, rng), DT)
-  with pytest.raises(ValueError, match='fewer than 2 periods'):
+  with pytest.raises(gait.WindowTooShort, match='fewer than 2 periods'):
     analyze(rotating(gait.QUADRUPED_PATTERNS['trot'], 1.0, 20.0, rng), DT, window_s=1.5)

@@ -56,6 +56,15 @@ N_HARMONICS = 8  # Fourier harmonics fitted, so sawtooth-like swings count as pe
 _TINY = 1e-12
 
 
+class TooShort(ValueError):
+  """No leg of a series completes MIN_CYCLES cycles, in the whole or in any window: too
+  short an input, or legs that barely move (to a study, a result: a crippled gait)."""
+
+
+class WindowTooShort(ValueError):
+  """A `window_s` that holds fewer than MIN_CYCLES periods of the series' gait."""
+
+
 class GaitWindow(NamedTuple):
   """The gait of one sliding window [start, end) in seconds."""
 
@@ -491,7 +500,7 @@ def analyze(
   labelled alike. `changes` are their label switches, short 'irregular' runs between two
   labels being the windows that straddle a switch; each is placed by `_refine_switch`.
   A series in which no leg oscillates, over the whole or in any window, while some leg moves
-  more slowly than MIN_CYCLES allows is too short (ValueError); a slow drift that outweighs
+  more slowly than MIN_CYCLES allows is too short (TooShort); a slow drift that outweighs
   a leg's swing over the whole series is not, as long as the windows hold the swing.
   """
   x, dt, names = _validate(angles, dt, leg_names, joint)
@@ -504,14 +513,14 @@ def analyze(
     window_s = max(4 * whole.period, 5.0) if has_period else 5.0
   window_s = _positive('window_s', window_s)
   if has_period and window_s < MIN_CYCLES * whole.period:
-    raise ValueError(
+    raise WindowTooShort(
       f'window_s={window_s:g} holds fewer than {MIN_CYCLES:g} periods of the '
       f'gait (period {whole.period:.3g} s); use a longer window'
     )
   step_s = _positive('step_s', 1.0 if step_s is None else step_s)
   windows, active_somewhere = _windows(x, dt, window_s, step_s, table, tolerance, whole)
   if whole.only_slow and not active_somewhere.any():
-    raise ValueError(
+    raise TooShort(
       f'series of {x.shape[0] * dt:.2f} s is too short: no leg completes '
       f'{MIN_CYCLES:g} cycles; give at least two periods of motion'
     )

@@ -99,9 +99,9 @@ def analyze(rec: record.Recording, from_s: float = 0.0):
   seconds = len(angles) * rec.dt
   try:
     return gait.offset(gait.analyze(angles, rec.dt, rec.leg_names), i0 * rec.dt), ''
+  except gait.TooShort:
+    return None, f'no leg completes {gait.MIN_CYCLES:g} cycles in {seconds:g} s'
   except ValueError as e:
-    if 'too short' in str(e):
-      return None, f'no leg completes {gait.MIN_CYCLES:g} cycles in {seconds:g} s'
     return None, str(e)
 
 

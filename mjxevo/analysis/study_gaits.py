@@ -63,9 +63,9 @@ def gait_of(angles, dt, leg_names, controller='', seed=-1, window_s=None) -> Cha
   try:
     rep = gait.analyze(a, dt, list(leg_names), window_s=window_s)
   except ValueError as e:
-    if window_s is not None and 'use a longer window' in str(e):
+    if window_s is not None and isinstance(e, gait.WindowTooShort):
       return gait_of(a, dt, leg_names, controller, seed, None)
-    note = NO_MOTION if 'too short' in str(e) else str(e)
+    note = NO_MOTION if isinstance(e, gait.TooShort) else str(e)
     legs = (
       tuple(str(n) for n, r in zip(leg_names, np.ptp(a[..., 0], axis=0)) if r < gait.MIN_AMPLITUDE)
       if a.ndim == 3
