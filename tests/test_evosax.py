@@ -273,18 +273,7 @@ def test_a_run_of_one_strategy_does_not_resume_as_another(references, tmp_path):
     assert '\n' not in msg and 'config differs in evolution.strategy' in msg, msg
 
 
-CPU_ARGS = [
-  'population=6',
-  'generations=6',
-  'seeds=[0,1]',
-  'sim.episode_s=0.5',
-  'sim.backend=mujoco',
-  'sim.threads=1',
-  'run.generations_per_call=2',
-  'run.checkpoint_every=2',
-  'run.keep_checkpoints=2',
-  'run.progress=false',
-]
+CPU_ARGS = ['population=6', 'generations=6', *SMALL[2:]]  # SMALL but for the sizes
 
 
 @pytest.mark.parametrize('name', [pytest.param('openes', marks=pytest.mark.slow), 'cma_es'])
