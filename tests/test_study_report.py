@@ -557,6 +557,29 @@ def test_report_files(report_dir):
   assert '<script' not in page and 'http' not in page.replace('http-equiv', '')
 
 
+def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir):
+  rows = study_report.gap_table(study)
+  assert [(r['experiment'], r['generation'], r['milestone']) for r in rows] == [
+    ('flat', 2, True),
+    ('flat', 4, True),
+    ('bumps', 2, True),
+  ]
+  for r in rows:
+    m = sc.greater(study, r['experiment'], r['generation'])
+    h = sc.greater(study, r['experiment'], r['generation'], 'modular', 'hand')
+    assert (r['p'], r['modular'], r['nonmodular']) == (m.p, *m.values.values())
+    assert (r['p_hand'], r['hand']) == (h.p, h.values['hand'])
+    assert r['ratio'] == pytest.approx(r['modular'] / r['nonmodular'])
+  flat4 = rows[1]
+  assert flat4['modular'] == pytest.approx(np.median(LEVELS['flat', 'modular']), abs=1e-5)
+  assert flat4['hand'] == pytest.approx(HAND['flat'], abs=1e-5)
+  assert flat4['p'] == pytest.approx(2 / math.comb(12, 6))  # exact MWU, seeds fully apart
+  data = json.loads((report_dir / 'claims.json').read_text())
+  assert [r['generation'] for r in data['gaps']] == [2, 4, 2]
+  md = (report_dir / 'REPORT.md').read_text()
+  assert '| flat | 4 (milestone) |' in md
+
+
 def test_checks_section_renders_the_study_folders_account(tmp_path, study, report_dir):
   """Section 7 is the study folder's hand-written checks.md (headings, paragraphs, bullets
   with continuation lines), escaped in the page; a study without one has no section 7."""

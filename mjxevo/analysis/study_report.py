@@ -11,8 +11,9 @@ simulating anything:
     DIR/figure6.png       Fig. 6 (a)-(d) in the paper's layout
     DIR/switch_<exp>.png  leg angles of the clearest gait switch at the first wall (Fig. 8)
 
-Sections: 1 Figure 6; 2 robust against saved fitness; 3 the claims of §4 and §5 with their
-verdicts; 4 the gait census; 5 gait switching on the bumps (§4.3); 6 jobs and pieces. A
+Sections: 1 Figure 6; 2 robust against saved fitness, and the gaps at every robust generation;
+3 the claims of §4 and §5 with their verdicts; 4 the gait census; 5 gait switching on the bumps
+(§4.3); 6 jobs and pieces; 7 what was checked (the study folder's checks.md). A
 user's mistake (no such folder, not a study folder, a corrupt file) is one line, exit 2.
 """
 
@@ -30,7 +31,7 @@ import numpy as np
 from mjxevo.analysis import files, gait, plots
 from mjxevo.analysis import study_claims as sc
 from mjxevo.analysis import study_gaits as sg
-from mjxevo.analysis.study_claims import NAME, fmt
+from mjxevo.analysis.study_claims import NAME, fmt, pfmt
 
 COLORS = plots.CONTROLLER_COLORS
 MARKERS = {'modular': 'o', 'nonmodular': 's'}
@@ -249,6 +250,34 @@ def robust_table(study: sc.Study) -> list[dict]:
   return out
 
 
+def gap_table(study: sc.Study) -> list[dict]:
+  """Section 2, its second table: at every robust generation, the modular median against the
+  non-modular's (RULES['greater']: two-sided MWU) and against the hand's (signed rank), as
+  claims 1–3a, 6 and 9 compare them. Descriptive between the milestones: a claim is judged
+  at the milestones alone (section 3), chosen before the data."""
+  out = []
+  for e in _order(study.spec['experiments']):
+    for g in sorted(study.robust.get(e, {})):
+      m = sc.greater(study, e, g)
+      if m.p is None:  # a controller without robust numbers there
+        continue
+      h = sc.greater(study, e, g, 'modular', 'hand')
+      out.append(
+        {
+          'experiment': e,
+          'generation': g,
+          'milestone': g in study.spec['milestones'],
+          'modular': m.values['modular'],
+          'nonmodular': m.values['nonmodular'],
+          'ratio': sc.ratio(m.values['modular'], m.values['nonmodular']),
+          'p': m.p,
+          'hand': h.values.get('hand'),
+          'p_hand': h.p,
+        }
+      )
+  return out
+
+
 def census_table(study: sc.Study) -> list[dict]:
   """Section 4: gaits of the champions at each experiment's last robust generation with a
   recording (sc.last_recorded), and of the hand-designed controller's start 0."""
@@ -444,13 +473,23 @@ def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
   sections = (
     _figure6_section(doc, study, out),
     _robust_section(doc, study),
+    _gaps_block(doc, study),
     _claims_section(doc, study, claims),
     _census_section(doc, study, out),
     _switch_section(doc, study, out),
     _jobs_section(doc, study, jobs),
     _checks_section(doc, study, claims),
   )
-  keys = ('figure6', 'robust_vs_saved', 'claims', 'census', 'switching', 'pieces', 'checks')
+  keys = (
+    'figure6',
+    'robust_vs_saved',
+    'gaps',
+    'claims',
+    'census',
+    'switching',
+    'pieces',
+    'checks',
+  )
   data = {
     'study': spec.get('name'),
     'spec': spec,
@@ -565,6 +604,45 @@ def _robust_section(doc: Doc, study: sc.Study):
     ],
   )
   return rt
+
+
+def _gaps_block(doc: Doc, study: sc.Study):
+  """Section 2, continued: gap_table."""
+  gt = gap_table(study)
+  if not gt:
+    return gt
+  doc.p(
+    'Modular against non-modular and against the hand-designed controller at every robust '
+    'generation (medians over seeds of the per-champion robust medians, m; p two-sided, as the '
+    "rule 'greater' of section 3 computes it, the medians giving the direction). Between "
+    'the milestones this is a description: the claims are judged at the milestones alone.'
+  )
+  doc.table(
+    [
+      'experiment',
+      'generation',
+      'modular',
+      'non-modular',
+      'ratio',
+      'p (MWU)',
+      'hand-designed',
+      'modular vs hand: p (signed rank)',
+    ],
+    [
+      [
+        r['experiment'],
+        f'{r["generation"]} (milestone)' if r['milestone'] else r['generation'],
+        fmt(r['modular']),
+        fmt(r['nonmodular']),
+        fmt(r['ratio']),
+        pfmt(r['p']),
+        '–' if r['hand'] is None else fmt(r['hand']),
+        '–' if r['p_hand'] is None else pfmt(r['p_hand']),
+      ]
+      for r in gt
+    ],
+  )
+  return gt
 
 
 def _claims_section(doc: Doc, study: sc.Study, claims: list):
