@@ -17,11 +17,12 @@
 # a call; here, before the call:
 #   git ls-files -coz --exclude-standard | xargs -0 du -cb | tail -1; du -sb .whl
 # The study needs no rendering, so its wheels can leave out mujoco-studio, pyopengl,
-# glfw and tensorboardx (mujoco imports its renderers only if they are there), 19 MB
-# instead of 30 (a toy study and its report run without them: NOTES §4c); from about
-# generation 250 the call fits only with these:
+# glfw and tensorboardx (mujoco imports its renderers only if they are there; a toy study
+# and its report run without them: NOTES §4c), and MJX's own test models (read only by its
+# tests: NOTES §4f), 13 MB instead of 30; from about generation 250 the call fits only so:
 #   mkdir -p .whl-study && cp .whl/*.whl .whl-study/ && echo /.whl-study/ >> .git/info/exclude
 #   rm .whl-study/{mujoco_studio,pyopengl,glfw,tensorboardx}-*.whl    # carry .whl-study
+#   zip -q -d .whl-study/mujoco_mjx-*.whl 'mujoco/mjx/test_data/*'
 set -u
 export PYTHONUNBUFFERED=1 JAX_DEFAULT_MATMUL_PRECISION=highest
 STUDY=${STUDY:-benchmarks/reproduction/study}
