@@ -376,7 +376,8 @@ def test_bad_input_raises_one_line_value_error(angles, dt, kwargs, message):
 
 
 def test_too_short_for_one_period_raises():
-  # Typed (both ValueErrors), so that the study and the report tell a result from bad input.
+  # Typed, so that the study and the report tell a result from bad input; ValueErrors still.
+  assert issubclass(gait.TooShort, ValueError) and issubclass(gait.WindowTooShort, ValueError)
   rng = np.random.default_rng(10)
   with pytest.raises(gait.TooShort, match='too short'):
     analyze(swinging(gait.QUADRUPED_PATTERNS['trot'], 1.0, 0.6, rng), DT)

@@ -578,6 +578,24 @@ def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir):
   assert [r['generation'] for r in data['gaps']] == [2, 4, 2]
   md = (report_dir / 'REPORT.md').read_text()
   assert '| flat | 4 (milestone) |' in md
+  # A generation between the milestones is listed, unmarked; a group without robust
+  # numbers at a generation (the bumps' non-modular runs here) is left out.
+  bumps = {
+    g: {**rob, 'controllers': np.where(rob['controllers'] == 'nonmodular', 'other', 'modular')}
+    for g, rob in study.robust['bumps'].items()
+  }
+  other = study._replace(
+    spec={**study.spec, 'milestones': [4]}, robust={**study.robust, 'bumps': bumps}
+  )
+  assert [
+    (r['experiment'], r['generation'], r['milestone']) for r in study_report.gap_table(other)
+  ] == [
+    ('flat', 2, False),
+    ('flat', 4, True),
+  ]
+  doc = study_report.Doc('t')
+  study_report._gaps_block(doc, other)
+  assert '| flat | 2 | 12.50 | 4.50 |' in doc.markdown()
 
 
 def test_checks_section_renders_the_study_folders_account(tmp_path, study, report_dir):

@@ -253,8 +253,8 @@ def robust_table(study: sc.Study) -> list[dict]:
 def gap_table(study: sc.Study) -> list[dict]:
   """Section 2, its second table: at every robust generation, the modular median against the
   non-modular's (RULES['greater']: two-sided MWU) and against the hand's (signed rank), as
-  claims 1–3a, 6 and 9 compare them. Descriptive between the milestones: a claim is judged
-  at the milestones alone (section 3), chosen before the data."""
+  claims 1, 2, 3a, 3b, 6, 9a and 9b compare them. Descriptive between the milestones: a claim
+  is judged at the milestones alone (section 3), chosen before the data."""
   out = []
   for e in _order(study.spec['experiments']):
     for g in sorted(study.robust.get(e, {})):
