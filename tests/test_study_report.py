@@ -21,8 +21,8 @@ from planted import append_metrics
 
 from mjxevo import config, runio
 from mjxevo.analysis import study_claims as sc
+from mjxevo.analysis import study_figures, study_report, study_tables
 from mjxevo.analysis import study_gaits as sg
-from mjxevo.analysis import study_report
 
 SEEDS = [0, 1, 2, 3, 4, 5]
 STARTS = 8
@@ -409,8 +409,8 @@ def test_census_reads_the_steady_state_not_the_start_up():
 
 
 def test_census_bars_are_the_table_s_shares(study):
-  ct = study_report.census_table(study)
-  ax = study_report.census_bars(ct).axes[0]
+  ct = study_tables.census_table(study)
+  ax = study_figures.census_bars(ct).axes[0]
   rows = [r for r in ct if r['n']]
   ticks = sorted(zip(ax.get_yticks(), (t.get_text() for t in ax.get_yticklabels())))
   assert [name for _, name in ticks[::-1]] == [
@@ -469,9 +469,9 @@ def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkey
   assert sc.last_recorded(study, 'flat') == 2 and sc.study_gaits(study, 'flat', 4) == []
   assert sc.last_switching(study, 'bumps')['generation'] == 2
   figures = []
-  save = study_report.plots.save
+  save = study_figures.plots.save
   monkeypatch.setattr(
-    study_report.plots, 'save', lambda fig, out: figures.append(fig) or save(fig, out)
+    study_figures.plots, 'save', lambda fig, out: figures.append(fig) or save(fig, out)
   )
   out = tmp_path / 'report'
   study_report.write_report(study, out)
@@ -558,7 +558,7 @@ def test_report_files(report_dir):
 
 
 def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir):
-  rows = study_report.gap_table(study)
+  rows = study_tables.gap_table(study)
   assert [(r['experiment'], r['generation'], r['milestone']) for r in rows] == [
     ('flat', 2, True),
     ('flat', 4, True),
@@ -588,12 +588,12 @@ def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir):
     spec={**study.spec, 'milestones': [4]}, robust={**study.robust, 'bumps': bumps}
   )
   assert [
-    (r['experiment'], r['generation'], r['milestone']) for r in study_report.gap_table(other)
+    (r['experiment'], r['generation'], r['milestone']) for r in study_tables.gap_table(other)
   ] == [
     ('flat', 2, False),
     ('flat', 4, True),
   ]
-  doc = study_report.Doc('t')
+  doc = study_tables.Doc('t')
   study_report._gaps_block(doc, other)
   assert '| flat | 2 | 12.50 | 4.50 |' in doc.markdown()
 
@@ -607,7 +607,7 @@ def test_checks_section_renders_the_study_folders_account(tmp_path, study, repor
   )
   claims = [{'id': i, 'verdict': v} for i, v in [('1', 'not reproduced'), ('2', 'reversed'),
             ('3a', 'reversed'), ('4b', 'reproduced'), ('5', 'not measured')]]  # fmt: skip
-  doc = study_report.Doc('t')
+  doc = study_tables.Doc('t')
   text = study_report._checks_section(doc, SimpleNamespace(root=tmp_path), claims)
   md = doc.markdown()
   assert text.startswith('### Physics') and '## 7. What was checked' in md
@@ -616,7 +616,7 @@ def test_checks_section_renders_the_study_folders_account(tmp_path, study, repor
   assert 'no heading above names: 2.' in md  # reversed and unchecked; 1 and 3a are headed
   page = doc.page()
   assert '<h3>Physics (1, 3a)</h3>' in page and '<li>&lt;b&gt;x&lt;/b&gt;</li>' in page
-  assert study_report._checks_section(study_report.Doc('t'), study, claims) is None  # no file
+  assert study_report._checks_section(study_tables.Doc('t'), study, claims) is None  # no file
   assert '7. What was checked' not in (report_dir / 'REPORT.md').read_text()
 
 

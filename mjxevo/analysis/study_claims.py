@@ -106,6 +106,12 @@ class Study(NamedTuple):
   switch: dict = {}  # (experiment, generation) -> switching() on bumps (filled by load_study)
 
 
+def paper_order(experiments) -> list[str]:
+  """The paper's panel order (a flat, b bumps, c hexapod, d universal), others after."""
+  known = [e for e in PAPER_LETTERS if e in experiments]
+  return known + [e for e in experiments if e not in PAPER_LETTERS]
+
+
 # ------------------------------------------------------------------------------- reading
 
 

@@ -13,28 +13,28 @@ simulating anything:
 
 Sections: 1 Figure 6; 2 robust against saved fitness, and the gaps at every robust generation;
 3 the claims of §4 and §5 with their verdicts; 4 the gait census; 5 gait switching on the bumps
-(§4.3); 6 jobs and pieces; 7 what was checked (the study folder's checks.md). A
+(§4.3); 6 jobs and pieces; 7 what was checked (the study folder's checks.md). The numbers come
+from study_claims (and study_gaits), the tables and the page's blocks from study_tables, the
+figures from study_figures; this module writes the sections and the files. A
 user's mistake (no such folder, not a study folder, a corrupt file) is one line, exit 2.
 """
 
 from __future__ import annotations
 
-import html
 import json
 import math
 import re
-import warnings
 from pathlib import Path
 
 import numpy as np
 
-from mjxevo.analysis import files, gait, plots
+from mjxevo.analysis import files, gait
 from mjxevo.analysis import study_claims as sc
 from mjxevo.analysis import study_gaits as sg
 from mjxevo.analysis.study_claims import NAME, fmt, pfmt
+from mjxevo.analysis.study_figures import census_figure, figure6, switch_figure
+from mjxevo.analysis.study_tables import Doc, census_table, gap_table, jobs_table, robust_table
 
-COLORS = plots.CONTROLLER_COLORS
-MARKERS = {'modular': 'o', 'nonmodular': 's'}
 PAPER_GAITS = {  # what §4 says the champions' gaits are, for the census
   'flat': 'modular: pronk, pace, bound, trot; non-modular: one or two legs of limited '
   'mobility (§4.2)',
@@ -44,363 +44,8 @@ PAPER_GAITS = {  # what §4 says the champions' gaits are, for the census
 }
 
 
-def _order(experiments) -> list[str]:
-  """The paper's panel order (a flat, b bumps, c hexapod, d universal), others after."""
-  known = [e for e in sc.PAPER_LETTERS if e in experiments]
-  return known + [e for e in experiments if e not in sc.PAPER_LETTERS]
-
-
-def _letter(i: int, experiment: str) -> str:
-  return sc.PAPER_LETTERS.get(experiment, 'abcdefghijklmnop'[i])
-
-
-# ----------------------------------------------------------------------------- figures
-
-
-def figure6(study: sc.Study, out: Path) -> Path:
-  """Fig. 6: champion fitness (saved, metrics.jsonl) mean ± std over seeds, against
-  generations completed; robust means of the per-seed medians (± std) as markers; the
-  hand-designed median over its starts with its interquartile range."""
-  from matplotlib.figure import Figure
-
-  exps = _order(study.spec['experiments'])
-  cols = 2 if len(exps) > 1 else 1
-  rows = math.ceil(len(exps) / cols)
-  fig = Figure(figsize=(6.4 * cols, 4.3 * rows + 0.5), dpi=plots.DPI)
-  axes = np.atleast_1d(fig.subplots(rows, cols, squeeze=False).ravel())
-  n_gen = int(study.spec['generations'])
-  for i, (ax, e) in enumerate(zip(axes, exps)):
-    for c in study.spec['controllers']:
-      table = study.champion[e, c]
-      color, name = COLORS.get(c), NAME.get(c, c)
-      if table.size:
-        with warnings.catch_warnings():
-          warnings.simplefilter('ignore', RuntimeWarning)  # generations no seed reached
-          m, s = np.nanmean(table, axis=0), np.nanstd(table, axis=0)
-        g = np.arange(1, table.shape[1] + 1)
-        ax.plot(g, m, color=color, lw=2, label=f'{name} (saved, {table.shape[0]} seeds)')
-        ax.fill_between(g, m - s, m + s, color=color, alpha=0.22, lw=0)
-      gs = sorted(study.robust.get(e, {}))
-      meds = [sc.champions(study.robust[e][g], c).median for g in gs]
-      keep = [k for k, x in enumerate(meds) if x.size]
-      if keep:
-        ax.errorbar(
-          [gs[k] for k in keep],
-          [np.mean(meds[k]) for k in keep],
-          [np.std(meds[k]) for k in keep],
-          fmt=MARKERS.get(c, 'D'),
-          color=color,
-          mec='black',
-          ms=7,
-          capsize=3,
-          zorder=5,
-          label=f'{name} robust',
-        )
-    h = study.hand.get(e)
-    if h is not None:
-      q25, med, q75 = np.percentile(np.asarray(h['fitness'], float), [25, 50, 75])
-      ax.axhline(med, color='black', lw=1.5, label=f'hand-designed (median {med:.2f})')
-      ax.axhspan(q25, q75, color='black', alpha=0.1, lw=0)
-    ax.set_xlim(0, n_gen)
-    plots.fitness_axes(ax, f'({_letter(i, e)}) {e}')
-  head = f'Figure 6 — study {study.spec.get("name", "")}: mean ± std over seeds'
-  plots.finish_panels(fig, axes, len(exps), head, fontsize=11)
-  return plots.save(fig, out)
-
-
-CENSUS_COLORS = {  # sg.CENSUS_ORDER's categories; the named gaits as plots.GAIT_COLORS
-  **plots.GAIT_COLORS,
-  'walk': '#ffed6f',
-  'wave-antiphase': '#f4a6d0',
-  'wave-reverse': '#e78ac3',
-  'wave-antiphase-reverse': '#c76ba6',
-  'switch': '#fb8072',
-}
-
-
-def census_figure(ct: list[dict], out: Path) -> Path:
-  """`census_bars(ct)` saved as PNG at `out`."""
-  return plots.save(census_bars(ct), out)
-
-
-def census_bars(ct: list[dict]):
-  """Section 4 as bars: per (experiment, controller) row of census_table, the share of
-  its analysed champions in each gait of sg.CENSUS_ORDER, locked legs written beside."""
-  from matplotlib.figure import Figure
-
-  rows = [r for r in ct if r['n']]
-  present = [k for k in sg.CENSUS_ORDER if any(r['gaits'].get(k) for r in rows)]
-  fig = Figure(figsize=(9.5, 0.42 * len(rows) + 2.0), dpi=plots.DPI)
-  ax = fig.subplots()
-  y = np.arange(len(rows))[::-1]
-  left = np.zeros(len(rows))
-  for k in present:
-    width = np.array([r['gaits'].get(k, 0) / r['n'] for r in rows])
-    ax.barh(y, width, left=left, color=CENSUS_COLORS.get(k, '#cccccc'), ec='white', label=k)
-    left = left + width
-  for yi, r in zip(y, rows):
-    if r['locked_leg']:
-      ax.text(1.01, yi, f'locked leg {r["locked_leg"]}/{r["n"]}', va='center', fontsize=8)
-  ax.set_yticks(
-    y, [f'{r["experiment"]} · {NAME.get(r["controller"], r["controller"])}' for r in rows]
-  )
-  ax.set_xlim(0, 1.22)
-  ax.set_xticks(np.linspace(0, 1, 6), [f'{x:.0%}' for x in np.linspace(0, 1, 6)])
-  ax.set_xlabel('share of the champions (hand-designed: its one controller)')
-  fig.legend(loc='lower center', ncol=6, fontsize=8, frameon=False)
-  gens = sorted({r['generation'] for r in rows if r['generation'] is not None})
-  head = f'Gait census: the steady state (start 0 from {sg.CENSUS_FROM:.0%} of its episode on)'
-  head += f', generation {", ".join(map(str, gens))}' if gens else ''
-  fig.suptitle(head, fontsize=10)
-  legend_rows = math.ceil(len(present) / 6)
-  fig.tight_layout(rect=(0, (0.12 + 0.18 * legend_rows) / fig.get_figheight(), 1, 1))
-  fig.mjxevo_title = head
-  return fig
-
-
-def switch_figure(study: sc.Study, sw: dict, out: Path) -> tuple[Path, str]:
-  """Leg angles (Fig. 8) of the clearest switch at the first wall, the wall time marked;
-  without a switch, the best modular champion that reaches the wall. (path, caption)."""
-  e = sw['experiment']
-  rob = study.robust[e][sw['generation']]
-  rows = [r for r in sw['rows'] if r['controller'] == 'modular']
-  switched = [r for r in rows if r['status'] == 'switch']
-  if switched:
-    pick = max(switched, key=lambda r: r['clarity'])
-    what = f'clearest switch: {pick["before"]}→{pick["after"]}'
-  else:
-    reach = [r for r in rows if r['t_wall'] is not None] or rows or sw['rows']
-    pick = max(reach, key=lambda r: float(np.median(rob['fitness'][r['index']])))
-    what = f'no modular champion switches; {NAME[pick["controller"]]} seed {pick["seed"]} shown'
-  i = pick['index']
-  names = [str(n) for n in rob['leg_names']]
-  g = sg.gait_of(rob['angles'][i], float(rob['dt_record']), names, window_s=sg.SWITCH_WINDOW_S)
-  title = f'{e}, generation {sw["generation"]}, {NAME[pick["controller"]]} seed {pick["seed"]}'
-  fig = plots.leg_angles_figure(
-    np.asarray(rob['time'], float),
-    rob['angles'][i],
-    names,
-    [str(n) for n in rob['joint_names']],
-    report=g.rep,
-    title=title,
-    note=g.note,
-  )
-  if pick['t_wall'] is not None:
-    for ax in fig.axes:
-      ax.axvline(pick['t_wall'], color='tab:green', lw=2)
-    fig.axes[0].text(
-      pick['t_wall'],
-      1.05,
-      ' first wall',
-      color='tab:green',
-      fontsize=9,
-      transform=fig.axes[0].get_xaxis_transform(),
-      va='bottom',
-    )
-  plots.save(fig, out)
-  wall = '' if pick['t_wall'] is None else f'; green line: first wall at {pick["t_wall"]:.1f} s'
-  return out, f'{what} ({title}{wall}; dashed: gait changes found by gait.analyze)'
-
-
-# ------------------------------------------------------------------------------ tables
-
-
 def _share(k: int, n: int) -> str:
   return f'{k}/{n} ({k / n:.0%})' if n else '–'
-
-
-def robust_table(study: sc.Study) -> list[dict]:
-  """Section 2: saved score against robust figures, per experiment × controller × generation."""
-  out = []
-  for e in _order(study.spec['experiments']):
-    for g in sorted(study.robust.get(e, {})):
-      for c in study.spec['controllers']:
-        ch = sc.champions(study.robust[e][g], c)
-        if ch.median.size:
-          out.append(
-            {
-              'experiment': e,
-              'controller': c,
-              'generation': g,
-              'seeds': int(ch.median.size),
-              'saved_mean': float(np.mean(ch.saved)),
-              'robust_mean': float(np.mean(ch.median)),
-              'robust_median': float(np.median(ch.median)),
-              'iqr_median': float(np.median(ch.iqr)),
-              'diverged_share': float(np.mean(ch.diverged)),
-            }
-          )
-    h = study.hand.get(e)
-    if h is not None:
-      f = np.asarray(h['fitness'], float)
-      q25, q50, q75 = np.percentile(f, [25, 50, 75])
-      out.append(
-        {
-          'experiment': e,
-          'controller': 'hand',
-          'generation': None,
-          'seeds': int(f.size),
-          'saved_mean': None,
-          'robust_mean': float(f.mean()),
-          'robust_median': float(q50),
-          'iqr_median': float(q75 - q25),
-          'diverged_share': float(np.mean(h['diverged'])),
-        }
-      )
-  return out
-
-
-def gap_table(study: sc.Study) -> list[dict]:
-  """Section 2, its second table: at every robust generation, the modular median against the
-  non-modular's (RULES['greater']: two-sided MWU) and against the hand's (signed rank), as
-  claims 1, 2, 3a, 3b, 6, 9a and 9b compare them. Descriptive between the milestones: a claim
-  is judged at the milestones alone (section 3), chosen before the data."""
-  out = []
-  for e in _order(study.spec['experiments']):
-    for g in sorted(study.robust.get(e, {})):
-      m = sc.greater(study, e, g)
-      if m.p is None:  # a controller without robust numbers there
-        continue
-      h = sc.greater(study, e, g, 'modular', 'hand')
-      out.append(
-        {
-          'experiment': e,
-          'generation': g,
-          'milestone': g in study.spec['milestones'],
-          'modular': m.values['modular'],
-          'nonmodular': m.values['nonmodular'],
-          'ratio': sc.ratio(m.values['modular'], m.values['nonmodular']),
-          'p': m.p,
-          'hand': h.values.get('hand'),
-          'p_hand': h.p,
-        }
-      )
-  return out
-
-
-def census_table(study: sc.Study) -> list[dict]:
-  """Section 4: gaits of the champions at each experiment's last robust generation with a
-  recording (sc.last_recorded), and of the hand-designed controller's start 0."""
-  out = []
-  for e in _order(study.spec['experiments']):
-    g = sc.last_recorded(study, e)
-    if g is not None:
-      rows = sc.study_gaits(study, e, g)
-      for c in study.spec['controllers']:
-        out.append(
-          {
-            'experiment': e,
-            'controller': c,
-            'generation': g,
-            **sg.census([r for r in rows if r.controller == c]),
-          }
-        )
-    h = study.hand.get(e)
-    if h is not None:
-      r = sg.steady_gait(
-        h['angles'][0], float(h['dt_record']), [str(n) for n in h['leg_names']], 'hand'
-      )
-      out.append({'experiment': e, 'controller': 'hand', 'generation': None, **sg.census([r])})
-  return out
-
-
-def jobs_table(study: sc.Study) -> list[dict]:
-  """Section 6: how far each job got; its seconds summed over the pieces (both runs of a
-  job are one batch and train in one program, so they share the experiment's seconds)."""
-  out = []
-  for e in study.spec['experiments']:
-    runs = [j for p in study.pieces for j in p.get('jobs', []) if j.get('experiment') == e]
-    seconds = sum(float(j.get('seconds') or 0) for j in runs)
-    for c in study.spec['controllers']:
-      out.append(
-        {
-          'experiment': e,
-          'controller': c,
-          'reached': sc.reached(study, e, c),
-          'planned': int(study.spec['generations']),
-          'seeds': int(study.champion[e, c].shape[0]),
-          'robust': sorted(study.robust.get(e, {})),
-          'seconds': seconds,
-          'pieces': len(runs),
-        }
-      )
-  return out
-
-
-# ------------------------------------------------------------------------- the document
-
-
-def _table_md(head, rows) -> list[str]:
-  esc = lambda x: str(x).replace('|', '\\|').replace('\n', ' ')  # noqa: E731
-  lines = ['| ' + ' | '.join(map(esc, head)) + ' |', '|' + '---|' * len(head)]
-  return lines + ['| ' + ' | '.join(map(esc, r)) + ' |' for r in rows] + ['']
-
-
-def _td(x) -> str:
-  text = str(x)
-  verdict = next((v for v in sc.VERDICTS if text.startswith(v)), None)
-  cls = f' class="v-{verdict.replace(" ", "-")}"' if verdict else ''
-  return f'<td{cls}>{html.escape(text)}</td>'
-
-
-def _table_html(head, rows) -> str:
-  th = ''.join(f'<th>{html.escape(str(h))}</th>' for h in head)
-  body = ''.join('<tr>' + ''.join(map(_td, r)) + '</tr>' for r in rows)
-  return f'<table><thead><tr>{th}</tr></thead><tbody>{body}</tbody></table>'
-
-
-CSS = """body{font-family:sans-serif;max-width:1150px;margin:1em auto;color:#222;line-height:1.4}
-table{border-collapse:collapse;margin:.6em 0;font-size:13px}td,th{border:1px solid #bbb;
-padding:3px 6px;vertical-align:top}th{background:#eee}img{max-width:100%;border:1px solid #ddd}
-.v-reproduced{background:#d7f5d7}.v-reversed{background:#f8d0d0}.v-not-reproduced{background:
-#fbeec8}.v-not-measured{background:#eee;color:#777}section{margin-bottom:2em}"""
-
-
-class Doc:
-  """Blocks rendered both as Markdown and as HTML (sections become <section id=...>)."""
-
-  def __init__(self, title: str):
-    self.title, self.md, self.html = title, [f'# {title}', ''], []
-
-  def section(self, sid: str, title: str):
-    if self.html:
-      self.html.append('</section>')
-    self.md += [f'## {title}', '']
-    self.html.append(f'<section id="{sid}"><h2>{html.escape(title)}</h2>')
-
-  def p(self, text: str):
-    self.md += [text, '']
-    self.html.append(f'<p>{html.escape(text)}</p>')
-
-  def bullets(self, items):
-    self.md += [f'- {x}' for x in items] + ['']
-    self.html.append('<ul>' + ''.join(f'<li>{html.escape(x)}</li>' for x in items) + '</ul>')
-
-  def h3(self, title: str):
-    self.md += [f'### {title}', '']
-    self.html.append(f'<h3>{html.escape(title)}</h3>')
-
-  def table(self, head, rows):
-    self.md += _table_md(head, rows)
-    self.html.append(_table_html(head, rows))
-
-  def img(self, src: str, caption: str):
-    self.md += [f'![{caption}]({src})', '', f'*{caption}*', '']
-    self.html.append(
-      f'<figure><img src="{html.escape(src)}" alt="{html.escape(caption)}">'
-      f'<figcaption>{html.escape(caption)}</figcaption></figure>'
-    )
-
-  def markdown(self) -> str:
-    return '\n'.join(self.md)
-
-  def page(self) -> str:
-    body = '\n'.join(self.html + (['</section>'] if self.html else []))
-    return (
-      f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>'
-      f'{html.escape(self.title)}</title><style>{CSS}</style></head><body><h1>'
-      f'{html.escape(self.title)}</h1>\n{body}\n</body></html>\n'
-    )
 
 
 def _dt(study) -> str:
@@ -719,7 +364,7 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
   """Section 5: each champion at the first wall, and the clearest switch."""
   doc.section('switch', '5. Gait switching on the bumps (§4.3, Figure 8)')
   switch_data = {
-    e: sw for e in _order(study.spec['experiments']) if (sw := sc.last_switching(study, e))
+    e: sw for e in sc.paper_order(study.spec['experiments']) if (sw := sc.last_switching(study, e))
   }
   if not switch_data:
     doc.p('not measured: no bumps experiment with a robust recording in this study.')
