@@ -288,11 +288,15 @@ def test_cli_report(runs, tmp_path, capsys, no_simulation):
     (['report', '{empty}', '--out', '{tmp}'], 'not a run folder (no config.json)'),
     (['report', '{run}', '--out', '{tmp}', '--videos', 'some'], "invalid choice: 'some'"),
     (['report', '{run}', '--out', '{tmp}', '--hand', '2', '--no-hand'], 'not allowed with'),
+    (['gait', '{run}', '--from', '8'], '--from 8: the episode of {run} lasts 8 s'),
+    (['gait', '{run}', '--from', '-1'], "--from: '-1': expected a number of seconds, 0 or more"),
+    (['gait', '{run}', '--from', 'x'], "--from: 'x': expected a number of seconds"),
   ],
 )
-def test_cli_report_mistakes_are_one_line(runs, tmp_path, capsys, argv, message):
+def test_cli_report_and_gait_mistakes_are_one_line(runs, tmp_path, capsys, argv, message):
   (tmp_path / 'empty').mkdir()
   argv = [a.format(run=runs[0], tmp=tmp_path / 'out', empty=tmp_path / 'empty') for a in argv]
+  message = message.format(run=runs[0])
   with pytest.raises(SystemExit) as e:
     cli.main(argv)
   assert e.value.code == 2
@@ -347,23 +351,6 @@ def test_report_from_reads_each_gait_past_the_start_up(runs, tmp_path, capsys, n
   with pytest.raises(SystemExit):
     cli.main(['report', str(runs[0]), '--out', str(out), '--no-hand', '--from', '8'])
   assert 'the episode of' in capsys.readouterr().err
-
-
-@pytest.mark.parametrize(
-  'argv, message',
-  [
-    (['gait', '{run}', '--from', '8'], '--from 8: the episode of {run} lasts 8 s'),
-    (['gait', '{run}', '--from', '-1'], "--from: '-1': expected a number of seconds, 0 or more"),
-    (['gait', '{run}', '--from', 'x'], "--from: 'x': expected a number of seconds"),
-  ],
-)
-def test_cli_gait_from_mistakes_are_one_line(runs, capsys, argv, message):
-  message = message.format(run=runs[0])
-  with pytest.raises(SystemExit) as e:
-    cli.main([a.format(run=runs[0]) for a in argv])
-  assert e.value.code == 2
-  err = capsys.readouterr().err.strip().splitlines()
-  assert len(err) == 1 and err[0].startswith('mjxevo: error: ') and message in err[0], err
 
 
 @pytest.mark.slow
