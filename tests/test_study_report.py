@@ -449,11 +449,15 @@ def test_gait_switch_at_the_first_wall(study):
   rows = {(r['controller'], r['seed']): r for r in sw['rows']}
   assert rows['modular', 0]['t_wall'] == pytest.approx(WALL_T, abs=DT_REC)
   assert (rows['modular', 0]['before'], rows['modular', 0]['after']) == ('bound', 'trot')
+  b, a = rows['modular', 0]['before_window'], rows['modular', 0]['after_window']
+  assert b[1] <= rows['modular', 0]['t_wall'] <= a[0]  # the windows each side of the wall
+  assert b[1] - b[0] == a[1] - a[0] == pytest.approx(sg.SWITCH_WINDOW_S)
   assert rows['modular', 3]['status'] == 'same gait'
   assert rows['nonmodular', 0]['status'] == 'same gait'  # irregular throughout
   t = np.arange(100) * 0.1
   far = sg.switch_at_wall(t, np.zeros((100, 2)), None, 9.05)
   assert far['status'] == 'never reaches the wall' and far['t_wall'] is None
+  assert far['before_window'] is None and far['after_window'] is None
 
 
 def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkeypatch):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import math
+import textwrap
 from pathlib import Path
 from typing import Mapping, NamedTuple, Sequence
 
@@ -31,6 +32,7 @@ GAIT_COLORS = {
 }
 TWO_PI = 2 * math.pi
 DPI = 110
+TITLE_WIDTH = 120  # characters of a figure title line (11 pt on an 11-inch figure)
 
 
 def _figure(width: float, height: float):
@@ -186,7 +188,7 @@ def leg_angles_figure(
   head = title or 'Leg angles'
   if report is not None:
     head += f' — {report.summary()}'
-  fig.suptitle(head, fontsize=11)
+  fig.suptitle(textwrap.fill(head, TITLE_WIDTH), fontsize=11)  # a report's summary runs long
   fig.tight_layout()
   fig.mjxevo_title = head
   return fig

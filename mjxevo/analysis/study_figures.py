@@ -156,15 +156,41 @@ def switch_figure(study: sc.Study, sw: dict, out: Path) -> tuple[Path, str]:
   if pick['t_wall'] is not None:
     for ax in fig.axes:
       ax.axvline(pick['t_wall'], color='tab:green', lw=2)
-    fig.axes[0].text(
-      pick['t_wall'],
-      1.05,
-      ' first wall',
-      color='tab:green',
-      fontsize=9,
-      transform=fig.axes[0].get_xaxis_transform(),
-      va='bottom',
-    )
+    _mark(fig.axes[-1], pick['t_wall'], 0.03, 'first wall ', 'tab:green', ha='right')
+  for side in ('before', 'after'):  # the windows the rule reads, above the bands
+    if pick[f'{side}_window'] is not None:
+      a, b = pick[f'{side}_window']
+      strip = fig.axes[0]
+      strip.plot(
+        [a, b],
+        [1.12, 1.12],
+        '|-',
+        color='k',
+        lw=1.5,
+        clip_on=False,
+        transform=strip.get_xaxis_transform(),
+      )
+      _mark(strip, (a + b) / 2, 1.22, f'{side}: {pick[side]}', 'k', ha='center')
   plots.save(fig, out)
   wall = '' if pick['t_wall'] is None else f'; green line: first wall at {pick["t_wall"]:.1f} s'
-  return out, f'{what} ({title}{wall}; dashed: gait changes found by gait.analyze)'
+  return out, (
+    f'{what} ({title}{wall}; bands and dashed lines: the gaits and changes gait.analyze finds '
+    'over the episode, short irregular runs merged into the gait around them; brackets: the '
+    'two windows the wall rule reads, as the table gives them)'
+  )
+
+
+def _mark(ax, x: float, y: float, text: str, color: str, ha: str):
+  """`text` at data x, axes-fraction y of `ax`, on a white ground."""
+  ax.text(
+    x,
+    y,
+    text,
+    color=color,
+    fontsize=9,
+    ha=ha,
+    va='bottom',
+    transform=ax.get_xaxis_transform(),
+    clip_on=False,
+    bbox=dict(facecolor='white', edgecolor='none', pad=1, alpha=0.8),
+  )

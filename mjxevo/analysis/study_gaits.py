@@ -152,32 +152,43 @@ def wall_rule(cfg: dict) -> tuple[float, float] | None:
 
 
 def switch_at_wall(time, xy, rep: gait.GaitReport | None, threshold: float) -> dict:
-  """The gait before and after the robot first reaches the wall (§4.3, Fig. 8; RULES['wall'])."""
+  """The gait before and after the robot first reaches the wall (§4.3, Fig. 8; RULES['wall']):
+  t_wall (s), the two labels, the [start, end] (s) of the windows that give them
+  (before_window, after_window; None where missing) and the status."""
   cheb = np.max(np.abs(np.asarray(xy, float)), axis=1)
   hit = np.flatnonzero(cheb >= threshold)
+  none = {'before': None, 'after': None, 'before_window': None, 'after_window': None}
   if not hit.size:
-    return {'t_wall': None, 'before': None, 'after': None, 'status': 'never reaches the wall'}
+    return {'t_wall': None, **none, 'status': 'never reaches the wall'}
   t_wall = float(np.asarray(time)[hit[0]])
   windows = rep.windows if rep is not None else ()
   before = [w for w in windows if w.end <= t_wall + 1e-9]
   after = [w for w in windows if t_wall - 1e-9 <= w.start <= t_wall + AFTER_S]
+  span = lambda w: [float(w.start), float(w.end)]  # noqa: E731
   if not before or not after:
     return {
       't_wall': t_wall,
-      'before': before[-1].label if before else None,
-      'after': None,
+      **none,
+      **({'before': before[-1].label, 'before_window': span(before[-1])} if before else {}),
       'status': 'no window before the wall' if not before else 'no window after it',
     }
-  b = before[-1].label
-  named = [w.label for w in after if w.label != gait.IRREGULAR]
-  a = named[0] if named else gait.IRREGULAR
-  if b == a:
+  b = before[-1]
+  named = [w for w in after if w.label != gait.IRREGULAR]
+  a = named[0] if named else after[0]
+  if b.label == a.label:
     status = 'same gait'
-  elif gait.IRREGULAR in (a, b):
-    status = 'loses its gait' if a == gait.IRREGULAR else 'finds a gait'
+  elif gait.IRREGULAR in (a.label, b.label):
+    status = 'loses its gait' if a.label == gait.IRREGULAR else 'finds a gait'
   else:
     status = 'switch'
-  return {'t_wall': t_wall, 'before': b, 'after': a, 'status': status}
+  return {
+    't_wall': t_wall,
+    'before': b.label,
+    'after': a.label,
+    'before_window': span(b),
+    'after_window': span(a),
+    'status': status,
+  }
 
 
 def switching(rob: dict, cfg: dict, controllers) -> dict | None:

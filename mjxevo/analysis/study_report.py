@@ -360,6 +360,11 @@ def _census_section(doc: Doc, study: sc.Study, out: Path):
   return ct
 
 
+def _read(label, window) -> str:
+  """A gait the wall rule read, with its window: 'trot (14.0–19.0 s)'."""
+  return '–' if label is None else f'{label} ({window[0]:.1f}–{window[1]:.1f} s)'
+
+
 def _switch_section(doc: Doc, study: sc.Study, out: Path):
   """Section 5: each champion at the first wall, and the clearest switch."""
   doc.section('switch', '5. Gait switching on the bumps (§4.3, Figure 8)')
@@ -389,8 +394,8 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
         'seed',
         'robust median',
         'reaches the wall at',
-        'gait before',
-        'gait after',
+        'gait before (its window)',
+        'gait after (its window)',
         'at the wall',
       ],
       [
@@ -399,8 +404,8 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
           r['seed'],
           fmt(float(np.median(rob['fitness'][r['index']]))),
           '–' if r['t_wall'] is None else f'{r["t_wall"]:.1f} s',
-          r['before'] or '–',
-          r['after'] or '–',
+          _read(r['before'], r['before_window']),
+          _read(r['after'], r['after_window']),
           r['status'],
         ]
         for r in sw['rows']
