@@ -69,7 +69,7 @@ def champion_curves(run: Path) -> np.ndarray:
 
 
 def main(root: Path, experiment: str = 'flat', overrides: list[str] = ()):
-  from mjxevo.analysis.study_claims import mwu
+  from mjxevo.analysis.study_stats import mwu
 
   root.mkdir(parents=True, exist_ok=True)
   runs = {c: train(root, experiment, c, list(overrides)) for c in CONTROLLERS}

@@ -129,7 +129,7 @@ def table(docs: list[dict]) -> str:
   score and of the seed's median over the starts, the two-sided MWU p of both, the hand's
   median [IQR] over the starts, each controller's median IQR over a champion's starts, and
   how many champions' start-0 episodes end on the mirror plane (|y| < MIRROR_M)."""
-  from mjxevo.analysis.study_claims import mwu
+  from mjxevo.analysis.study_stats import mwu
 
   def span(x):
     return f'{np.median(x):.2f} [{x.min():.2f}, {x.max():.2f}]'

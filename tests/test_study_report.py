@@ -1,4 +1,5 @@
-"""The study report (mjxevo.analysis.study_claims, study_report) on a synthetic study folder.
+"""The study report (mjxevo.analysis.study_data, study_stats, study_claims, study_verdicts,
+study_report) on a synthetic study folder.
 
 `make_study` writes a folder exactly as `mjxevo study` does (study.json, pieces.jsonl,
 jobs/, robust/, hand/) with numbers and gaits chosen here, so every verdict, count and
@@ -21,8 +22,11 @@ from planted import append_metrics
 
 from mjxevo import config, runio
 from mjxevo.analysis import study_claims as sc
+from mjxevo.analysis import study_data as sd
 from mjxevo.analysis import study_figures, study_report, study_tables
 from mjxevo.analysis import study_gaits as sg
+from mjxevo.analysis import study_stats as ss
+from mjxevo.analysis import study_verdicts as sv
 
 SEEDS = [0, 1, 2, 3, 4, 5]
 STARTS = 8
@@ -222,12 +226,12 @@ def swapped(study, experiment):
 
 @pytest.fixture(scope='module')
 def study(tmp_path_factory):
-  return sc.load_study(make_study(tmp_path_factory.mktemp('s') / 'study'))
+  return sd.load_study(make_study(tmp_path_factory.mktemp('s') / 'study'))
 
 
 @pytest.fixture(scope='module')
 def claims(study):
-  return {c['id']: c for c in sc.evaluate_claims(study)}
+  return {c['id']: c for c in sv.evaluate_claims(study)}
 
 
 def test_reached_and_robust_figures(study):
@@ -238,7 +242,7 @@ def test_reached_and_robust_figures(study):
     ('bumps', 'nonmodular'): 3,
   }
   assert sorted(study.robust['flat']) == [2, 4] and sorted(study.robust['bumps']) == [2]
-  ch = sc.champions(study.robust['flat'][4], 'modular')
+  ch = ss.champions(study.robust['flat'][4], 'modular')
   np.testing.assert_allclose(ch.median, LEVELS['flat', 'modular'], atol=1e-5)
   np.testing.assert_allclose(ch.saved, np.array(LEVELS['flat', 'modular']) + 3.3, atol=1e-5)
   np.testing.assert_allclose(ch.iqr, 0.3, atol=1e-5)  # quartiles of linspace(-.3, .3, 8)
@@ -287,7 +291,7 @@ def test_claims_verdicts_from_numbers(claims):
 
 
 def test_reversed_data_reads_reversed(study):
-  claims = {c['id']: c for c in sc.evaluate_claims(swapped(study, 'flat'))}
+  claims = {c['id']: c for c in sv.evaluate_claims(swapped(study, 'flat'))}
   assert claims['1']['verdict'] == 'reversed'
   assert claims['1']['cells']['2']['verdict'] == 'reversed'
   # flat modular now 2..7 m against the hand's 6.5: below, but one seed of six above
@@ -297,7 +301,7 @@ def test_reversed_data_reads_reversed(study):
 def test_hand_stall_needs_the_first_wall(study):
   def at(x):
     hand = {**study.hand['bumps'], 'final_xy': np.tile([x, 0.0], (STARTS, 1))}
-    return sc._stall(study._replace(hand={**study.hand, 'bumps': hand})).verdict
+    return sc.stall(study._replace(hand={**study.hand, 'bumps': hand})).verdict
 
   assert at(12.0) == 'reproduced'  # between the first wall and the second
   assert at(15.5) == 'reproduced'  # at the second wall (15 m), not past it
@@ -325,8 +329,8 @@ def test_all_four_experiments(tmp_path):
     hand=FOUR_HAND,
     reached={'flat': 2, 'bumps': 2, 'hexapod': 2, 'universal': 2},
   )
-  study = sc.load_study(root)
-  claims = {c['id']: c for c in sc.evaluate_claims(study)}
+  study = sd.load_study(root)
+  claims = {c['id']: c for c in sv.evaluate_claims(study)}
   ids = ('4b', '4c', '4d', '5', '6', '6a', '6b', '10', '11')
   cell = {k: claims[k]['cells']['2'] for k in ids}
   for k in ids:
@@ -342,12 +346,12 @@ def test_all_four_experiments(tmp_path):
   assert cell['6a']['values']['ratio'] == pytest.approx(13.25 / 3.5)  # 3.8: in [3, 5]
   assert cell['6b']['values']['relative_difference'] == pytest.approx(13.25 / 11.5 - 1)  # +15 %
   assert cell['10']['values']['share'] == 1.0 and cell['11']['values']['share'] == 1.0
-  hexa = sg.census([r for r in sc.study_gaits(study, 'hexapod', 2)])
+  hexa = sg.census([r for r in sd.study_gaits(study, 'hexapod', 2)])
   assert hexa['gaits']['wave'] == 6 and hexa['locked_leg'] == 6 and hexa['n'] == 12
-  univ = [r for r in sc.study_gaits(study, 'universal', 2) if r.controller == 'nonmodular']
+  univ = [r for r in sd.study_gaits(study, 'universal', 2) if r.controller == 'nonmodular']
   assert all(r.locked == ('LF',) and r.fixed_joints == 2 for r in univ)
   # the widening and the 4x rule read the other way round when the gaps shrink
-  claims = {c['id']: c for c in sc.evaluate_claims(swapped(study, 'universal'))}
+  claims = {c['id']: c for c in sv.evaluate_claims(swapped(study, 'universal'))}
   for k in ('4d', '6', '6a'):
     assert claims[k]['verdict'] == 'reversed', k
   assert claims['6b']['verdict'] == 'reversed'  # modular 3.5 against the hand's 11.5
@@ -358,40 +362,40 @@ def test_rules_that_need_more_than_a_direction(study):
   """'nearly four times' needs significance, 'slightly above' a bound, '≈' equivalence."""
   x = np.array([35.0, 34.0, 0.5, 0.6, 36.0, 0.4])  # bimodal: ratio of medians 3.35
   y = np.array([10.0, 0.55, 0.45, 11.0, 10.5, 0.65])
-  assert 3 < sc.ratio(np.median(x), np.median(y)) < 5 and sc.mwu(x, y)[0] > 0.05
+  assert 3 < ss.ratio(np.median(x), np.median(y)) < 5 and ss.mwu(x, y)[0] > 0.05
   levels = {**LEVELS, ('flat', 'modular'): x.tolist(), ('flat', 'nonmodular'): y.tolist()}
   root = make_study(study.root.parent / 'bimodal', levels=levels)
-  assert sc._four_times(sc.load_study(root), 'flat', 2).verdict == 'not reproduced'
-  far = sc._slightly_above(study, 'flat', 2)  # modular 12.5 against the hand's 6.5: +92 %
+  assert sc.four_times(sd.load_study(root), 'flat', 2).verdict == 'not reproduced'
+  far = sc.slightly_above(study, 'flat', 2)  # modular 12.5 against the hand's 6.5: +92 %
   assert far.verdict == 'not reproduced' and 'far above' in far.text
-  wide = sc._approx(study, 'flat', 2)  # non-modular 2..7 against the hand's 6.5: not shown
+  wide = sc.approx(study, 'flat', 2)  # non-modular 2..7 against the hand's 6.5: not shown
   assert wide.verdict == 'not reproduced' and wide.p > 0.05
 
 
 def test_rules_of_approx_ratio_and_widening():
   a = np.array([10.0, 11.0, 12.0, 13.0])
-  assert sc.mwu(a, a / 4) == (pytest.approx(2 / 70), 1)
-  assert sc.mwu(a / 4, a)[1] == -1
+  assert ss.mwu(a, a / 4) == (pytest.approx(2 / 70), 1)
+  assert ss.mwu(a / 4, a)[1] == -1
   b = np.arange(10.0)  # 10 against 10, separated: exact 2/C(20, 10), not the normal 1.8e-4
-  assert sc.mwu(b + 10, b) == (pytest.approx(2 / 184756), 1)
-  assert sc.signed_rank(b, -1.0) == (pytest.approx(2 / 1024), 1)
-  assert sc.signed_rank(b, 4.5)[0] == 1.0 and sc.signed_rank(b, 9.5)[1] == -1
-  assert sc.ratio(12.0, 3.0) == 4.0 and sc.ratio(1.0, 0.0) == math.inf
+  assert ss.mwu(b + 10, b) == (pytest.approx(2 / 184756), 1)
+  assert ss.signed_rank(b, -1.0) == (pytest.approx(2 / 1024), 1)
+  assert ss.signed_rank(b, 4.5)[0] == 1.0 and ss.signed_rank(b, 9.5)[1] == -1
+  assert ss.ratio(12.0, 3.0) == 4.0 and ss.ratio(1.0, 0.0) == math.inf
   # ratio 8 against ratio 1.1, seeds well separated: the gap widens, bootstrap p small
-  assert sc.bootstrap_p(a * 8, a, a * 1.1, a) < 0.05
-  assert sc.bootstrap_p(a, a, a, a) == 1.0
+  assert ss.bootstrap_p(a * 8, a, a * 1.1, a) < 0.05
+  assert ss.bootstrap_p(a, a, a, a) == 1.0
 
 
 def test_gait_census(study):
-  flat = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'modular'])
+  flat = sg.census([r for r in sd.study_gaits(study, 'flat', 4) if r.controller == 'modular'])
   assert flat['n'] == 6 and flat['gaits']['trot'] == 6 and flat['named'] == 6
   assert flat['crippled'] == 0 and flat['locked_leg'] == 0
-  non = sg.census([r for r in sc.study_gaits(study, 'flat', 4) if r.controller == 'nonmodular'])
+  non = sg.census([r for r in sd.study_gaits(study, 'flat', 4) if r.controller == 'nonmodular'])
   assert non['gaits']['irregular'] == 6 and non['locked_leg'] == 6 and non['crippled'] == 6
   assert non['fixed_joint'] == 6
   # the census reads the episode's second half: the switchers' bound (first 10 s of 20) is
   # before it, and their switch at the wall is section 5's (test_gait_switch_at_the_first_wall)
-  bumps = sg.census([r for r in sc.study_gaits(study, 'bumps', 2) if r.controller == 'modular'])
+  bumps = sg.census([r for r in sd.study_gaits(study, 'bumps', 2) if r.controller == 'modular'])
   assert bumps['gaits']['switch'] == 0 and bumps['gaits']['trot'] == 6
 
 
@@ -442,8 +446,8 @@ def test_unanalysable_recordings_are_left_out():
 
 
 def test_gait_switch_at_the_first_wall(study):
-  sw = sc.last_switching(study, 'bumps')
-  assert sc.last_switching(study, 'flat') is None and list(study.switch) == [('bumps', 2)]
+  sw = sd.last_switching(study, 'bumps')
+  assert sd.last_switching(study, 'flat') is None and list(study.switch) == [('bumps', 2)]
   assert sw['generation'] == 2 and sw['threshold'] == pytest.approx(9.05)
   assert sw['switches'] == {'modular': 3, 'nonmodular': 0}
   rows = {(r['controller'], r['seed']): r for r in sw['rows']}
@@ -467,11 +471,11 @@ def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkey
   root = make_study(
     tmp_path / 'study', reached={'flat': 4, 'bumps': 4}, unrecorded={4}, milestones=(2, 6)
   )
-  study = sc.load_study(root)
+  study = sd.load_study(root)
   assert sorted(study.robust['flat']) == [2, 4] and not sg.recorded(study.robust['flat'][4])
   assert sorted(study.gaits) == [('bumps', 2), ('flat', 2)] and list(study.switch) == [('bumps', 2)]
-  assert sc.last_recorded(study, 'flat') == 2 and sc.study_gaits(study, 'flat', 4) == []
-  assert sc.last_switching(study, 'bumps')['generation'] == 2
+  assert sd.last_recorded(study, 'flat') == 2 and sd.study_gaits(study, 'flat', 4) == []
+  assert sd.last_switching(study, 'bumps')['generation'] == 2
   figures = []
   save = study_figures.plots.save
   monkeypatch.setattr(
@@ -493,7 +497,7 @@ def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkey
   assert data['switching']['bumps']['generation'] == 2 and (out / 'switch_bumps.png').is_file()
   # generation 4 made a milestone after it was evaluated: its fitness judged, its gaits not
   later = study._replace(spec={**study.spec, 'milestones': [2, 4, 6]})
-  claims = {c['id']: c for c in sc.evaluate_claims(later)}
+  claims = {c['id']: c for c in sv.evaluate_claims(later)}
   assert claims['1']['cells']['4']['verdict'] == 'reproduced'
   assert claims['8a']['cells']['2']['verdict'] == 'reproduced'
   for cid in ('8a', '8b', '12'):
@@ -503,8 +507,8 @@ def test_files_without_trajectories_count_for_fitness_not_gaits(tmp_path, monkey
   with np.load(root / 'robust' / 'flat' / 'g0002.npz') as z:
     np.savez(bad, **{k: z[k] for k in z.files if k != 'xy'})
   shutil.move(bad, root / 'robust' / 'flat' / 'g0002.npz')
-  with pytest.raises(sc.StudyError, match='g0002.npz: missing xy of its recording'):
-    sc.load_study(root)
+  with pytest.raises(sd.StudyError, match='g0002.npz: missing xy of its recording'):
+    sd.load_study(root)
 
 
 @pytest.fixture(scope='module')

@@ -6,7 +6,8 @@
 - `plots`, `report`: the paper's figures and one report folder for a set of runs.
 - `render` (mp4, MuJoCo's renderer) and `viewer` (brax's interactive HTML page): drawn
   from recorded poses.
-- `study_gaits`, `study_claims`, `study_report`: the reproduction study's gaits, the
-  paper's claims tested on it, its report.
+- `study_data`, `study_gaits`, `study_stats`, `study_claims`, `study_verdicts`,
+  `study_report`: the reproduction study read, its gaits, its robust figures and tests, the
+  rules that test the paper's claims on it, the claims' verdicts, its report.
 - `files`: atomic writes of the outputs; `commands`: the analysis verbs of the CLI.
 """

@@ -1,4 +1,4 @@
-"""The study report's figures, drawn from a study (study_claims.load_study) without simulating
+"""The study report's figures, drawn from a study (study_data.load_study) without simulating
 anything, each saved as PNG: Figure 6 (a)-(d) in the paper's layout, the gait census as bars
 (study_tables.census_table's rows), and the leg angles of the clearest gait switch at the
 first wall (§4.3, Figure 8).
@@ -13,8 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from mjxevo.analysis import plots
-from mjxevo.analysis import study_claims as sc
+from mjxevo.analysis import study_data as sd
 from mjxevo.analysis import study_gaits as sg
+from mjxevo.analysis import study_stats as ss
 from mjxevo.analysis.study_claims import NAME
 
 COLORS = plots.CONTROLLER_COLORS
@@ -22,16 +23,16 @@ MARKERS = {'modular': 'o', 'nonmodular': 's'}
 
 
 def _letter(i: int, experiment: str) -> str:
-  return sc.PAPER_LETTERS.get(experiment, 'abcdefghijklmnop'[i])
+  return sd.PAPER_LETTERS.get(experiment, 'abcdefghijklmnop'[i])
 
 
-def figure6(study: sc.Study, out: Path) -> Path:
+def figure6(study: sd.Study, out: Path) -> Path:
   """Fig. 6: champion fitness (saved, metrics.jsonl) mean ± std over seeds, against
   generations completed; robust means of the per-seed medians (± std) as markers; the
   hand-designed median over its starts with its interquartile range."""
   from matplotlib.figure import Figure
 
-  exps = sc.paper_order(study.spec['experiments'])
+  exps = sd.paper_order(study.spec['experiments'])
   cols = 2 if len(exps) > 1 else 1
   rows = math.ceil(len(exps) / cols)
   fig = Figure(figsize=(6.4 * cols, 4.3 * rows + 0.5), dpi=plots.DPI)
@@ -49,7 +50,7 @@ def figure6(study: sc.Study, out: Path) -> Path:
         ax.plot(g, m, color=color, lw=2, label=f'{name} (saved, {table.shape[0]} seeds)')
         ax.fill_between(g, m - s, m + s, color=color, alpha=0.22, lw=0)
       gs = sorted(study.robust.get(e, {}))
-      meds = [sc.champions(study.robust[e][g], c).median for g in gs]
+      meds = [ss.champions(study.robust[e][g], c).median for g in gs]
       keep = [k for k, x in enumerate(meds) if x.size]
       if keep:
         ax.errorbar(
@@ -126,7 +127,7 @@ def census_bars(ct: list[dict]):
   return fig
 
 
-def switch_figure(study: sc.Study, sw: dict, out: Path) -> tuple[Path, str]:
+def switch_figure(study: sd.Study, sw: dict, out: Path) -> tuple[Path, str]:
   """Leg angles (Fig. 8) of the clearest switch at the first wall, the wall time marked;
   without a switch, the best modular champion that reaches the wall. (path, caption)."""
   e = sw['experiment']

@@ -2,7 +2,7 @@
 the episode) and the switch at the first wall (§4.3, Fig. 8; the whole episode), from
 mjxevo.analysis.gait on each champion's start 0.
 
-Pure functions of the arrays of robust/ and hand/ files (study_claims reads them) and of a
+Pure functions of the arrays of robust/ and hand/ files (study_data reads them) and of a
 job's config.json document; nothing is simulated. A robust file keeps start 0's recording
 (RECORDING) only at the study's milestones and last generation (study.StudyConfig.recorded):
 the others have no gaits to read, and give none.

@@ -2,8 +2,8 @@
 
     mjxevo study-report STUDY_DIR --out DIR
 
-writes, from a study folder of `mjxevo study` (read and judged by study_claims), without
-simulating anything:
+writes, from a study folder of `mjxevo study` (read by study_data, judged by study_claims),
+without simulating anything:
 
     DIR/REPORT.md         the report as Markdown
     DIR/index.html        the same page: one file plus the PNGs beside it, no JS, no CDN
@@ -14,9 +14,10 @@ simulating anything:
 Sections: 1 Figure 6; 2 robust against saved fitness, and the gaps at every robust generation;
 3 the claims of §4 and §5 with their verdicts; 4 the gait census; 5 gait switching on the bumps
 (§4.3); 6 jobs and pieces; 7 what was checked (the study folder's checks.md). The numbers come
-from study_claims (and study_gaits), the tables and the page's blocks from study_tables, the
-figures from study_figures; this module writes the sections and the files. A
-user's mistake (no such folder, not a study folder, a corrupt file) is one line, exit 2.
+from study_data, study_stats, study_claims and study_verdicts (and study_gaits), the tables
+and the page's blocks from study_tables, the figures from study_figures; this module writes
+the sections and the files. A user's mistake (no such folder, not a study folder, a corrupt
+file) is one line, exit 2.
 """
 
 from __future__ import annotations
@@ -28,9 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mjxevo import runio
 from mjxevo.analysis import files, gait
 from mjxevo.analysis import study_claims as sc
+from mjxevo.analysis import study_data as sd
 from mjxevo.analysis import study_gaits as sg
+from mjxevo.analysis import study_verdicts as sv
 from mjxevo.analysis.study_claims import NAME, fmt, pfmt
 from mjxevo.analysis.study_figures import census_figure, figure6, switch_figure
 from mjxevo.analysis.study_tables import Doc, census_table, gap_table, jobs_table, robust_table
@@ -87,7 +91,7 @@ def _claim_rows(claims, milestones):
   return rows
 
 
-def build_doc(study: sc.Study, claims, out: Path) -> tuple[Doc, dict]:
+def build_doc(study: sd.Study, claims, out: Path) -> tuple[Doc, dict]:
   """The page and the machine-readable data; writes the figures into `out`."""
   spec = study.spec
   jobs = jobs_table(study)
@@ -150,7 +154,7 @@ CHECKS = 'checks.md'  # the study folder's hand-written account of what was chec
 CHECKED = re.compile(r'^### .*\(([0-9a-z, ]+)\)[ \t]*$', re.M)  # a heading's claim ids
 
 
-def _checks_section(doc: Doc, study: sc.Study, claims: list) -> str | None:
+def _checks_section(doc: Doc, study: sd.Study, claims: list) -> str | None:
   """Section 7, where the study folder has CHECKS: what its developers checked to rule out
   a bug behind the claims that do not reproduce. Written by hand, not from the numbers, so
   the section says so; its blocks (split at blank lines) are paragraphs, '- ' bullet lists
@@ -195,7 +199,7 @@ def _checks_section(doc: Doc, study: sc.Study, claims: list) -> str | None:
   return text
 
 
-def _figure6_section(doc: Doc, study: sc.Study, out: Path):
+def _figure6_section(doc: Doc, study: sd.Study, out: Path):
   """Section 1: Fig. 6 (a)-(d)."""
   doc.section('figure6', '1. Figure 6')
   fig6 = figure6(study, out / 'figure6.png')
@@ -219,7 +223,7 @@ def _job_cells(r: dict) -> list:
   ]
 
 
-def _robust_section(doc: Doc, study: sc.Study):
+def _robust_section(doc: Doc, study: sd.Study):
   """Section 2: saved scores against the robust figures."""
   doc.section('robust', '2. Robust against saved fitness')
   rt = robust_table(study)
@@ -251,7 +255,7 @@ def _robust_section(doc: Doc, study: sc.Study):
   return rt
 
 
-def _gaps_block(doc: Doc, study: sc.Study):
+def _gaps_block(doc: Doc, study: sd.Study):
   """Section 2, continued: gap_table."""
   gt = gap_table(study)
   if not gt:
@@ -290,7 +294,7 @@ def _gaps_block(doc: Doc, study: sc.Study):
   return gt
 
 
-def _claims_section(doc: Doc, study: sc.Study, claims: list):
+def _claims_section(doc: Doc, study: sd.Study, claims: list):
   """Section 3: the claims table and its rules."""
   doc.section('claims', '3. The claims of §4 and §5')
   milestones = [int(g) for g in study.spec['milestones']]
@@ -307,7 +311,7 @@ def _claims_section(doc: Doc, study: sc.Study, claims: list):
   return claims
 
 
-def _census_section(doc: Doc, study: sc.Study, out: Path):
+def _census_section(doc: Doc, study: sd.Study, out: Path):
   """Section 4: the gait census against what the paper says, as a figure and a table."""
   doc.section('census', '4. Gait census')
   ct = census_table(study)
@@ -365,11 +369,11 @@ def _read(label, window) -> str:
   return '–' if label is None else f'{label} ({window[0]:.1f}–{window[1]:.1f} s)'
 
 
-def _switch_section(doc: Doc, study: sc.Study, out: Path):
+def _switch_section(doc: Doc, study: sd.Study, out: Path):
   """Section 5: each champion at the first wall, and the clearest switch."""
   doc.section('switch', '5. Gait switching on the bumps (§4.3, Figure 8)')
   switch_data = {
-    e: sw for e in sc.paper_order(study.spec['experiments']) if (sw := sc.last_switching(study, e))
+    e: sw for e in sd.paper_order(study.spec['experiments']) if (sw := sd.last_switching(study, e))
   }
   if not switch_data:
     doc.p('not measured: no bumps experiment with a robust recording in this study.')
@@ -416,7 +420,7 @@ def _switch_section(doc: Doc, study: sc.Study, out: Path):
   return switch_data
 
 
-def _jobs_section(doc: Doc, study: sc.Study, jobs: list):
+def _jobs_section(doc: Doc, study: sd.Study, jobs: list):
   """Section 6: how far each job got; each piece's device, software, revision."""
   doc.section('jobs', '6. Jobs and pieces')
   doc.table(
@@ -516,14 +520,14 @@ def build(study_dir: Path, out: Path) -> Path:
   """Writes the report of the study folder `study_dir` into `out`; returns index.html."""
   out = Path(out)
   if out.exists() and not out.is_dir():
-    raise sc.StudyError(f'--out {out}: is a file, not a folder')
-  return write_report(sc.load_study(Path(study_dir)), out)
+    raise sd.StudyError(f'--out {out}: is a file, not a folder')
+  return write_report(sd.load_study(Path(study_dir)), out)
 
 
-def write_report(study: sc.Study, out: Path) -> Path:
-  """The report of a study read by study_claims.load_study, into folder `out`."""
+def write_report(study: sd.Study, out: Path) -> Path:
+  """The report of a study read by study_data.load_study, into folder `out`."""
   out = Path(out)
-  claims = sc.evaluate_claims(study)
+  claims = sv.evaluate_claims(study)
   out.mkdir(parents=True, exist_ok=True)
   doc, data = build_doc(study, claims, out)
   files.write_text(out / 'claims.json', json.dumps(_plain(data), indent=1, ensure_ascii=False))
@@ -552,7 +556,7 @@ def cmd_study_report(argv: list[str]):
   args = p.parse_args(argv)
   try:
     index = build(Path(args.study_dir), args.out)
-  except sc.runio.RunError as e:  # StudyError, and a corrupt file read through runio
+  except runio.RunError as e:  # StudyError, and a corrupt file read through runio
     _fail(str(e))
   print(index)
 

@@ -10,18 +10,20 @@ import html
 import numpy as np
 
 from mjxevo.analysis import study_claims as sc
+from mjxevo.analysis import study_data as sd
 from mjxevo.analysis import study_gaits as sg
+from mjxevo.analysis import study_stats as ss
 
 # ------------------------------------------------------------------------------ tables
 
 
-def robust_table(study: sc.Study) -> list[dict]:
+def robust_table(study: sd.Study) -> list[dict]:
   """Section 2: saved score against robust figures, per experiment × controller × generation."""
   out = []
-  for e in sc.paper_order(study.spec['experiments']):
+  for e in sd.paper_order(study.spec['experiments']):
     for g in sorted(study.robust.get(e, {})):
       for c in study.spec['controllers']:
-        ch = sc.champions(study.robust[e][g], c)
+        ch = ss.champions(study.robust[e][g], c)
         if ch.median.size:
           out.append(
             {
@@ -56,13 +58,13 @@ def robust_table(study: sc.Study) -> list[dict]:
   return out
 
 
-def gap_table(study: sc.Study) -> list[dict]:
+def gap_table(study: sd.Study) -> list[dict]:
   """Section 2, its second table: at every robust generation, the modular median against the
   non-modular's (RULES['greater']: two-sided MWU) and against the hand's (signed rank), as
   claims 1, 2, 3a, 3b, 6, 9a and 9b compare them. Descriptive between the milestones: a claim
   is judged at the milestones alone (section 3), chosen before the data."""
   out = []
-  for e in sc.paper_order(study.spec['experiments']):
+  for e in sd.paper_order(study.spec['experiments']):
     for g in sorted(study.robust.get(e, {})):
       m = sc.greater(study, e, g)
       if m.p is None:  # a controller without robust numbers there
@@ -75,7 +77,7 @@ def gap_table(study: sc.Study) -> list[dict]:
           'milestone': g in study.spec['milestones'],
           'modular': m.values['modular'],
           'nonmodular': m.values['nonmodular'],
-          'ratio': sc.ratio(m.values['modular'], m.values['nonmodular']),
+          'ratio': ss.ratio(m.values['modular'], m.values['nonmodular']),
           'p': m.p,
           'hand': h.values.get('hand'),
           'p_hand': h.p,
@@ -84,14 +86,14 @@ def gap_table(study: sc.Study) -> list[dict]:
   return out
 
 
-def census_table(study: sc.Study) -> list[dict]:
+def census_table(study: sd.Study) -> list[dict]:
   """Section 4: gaits of the champions at each experiment's last robust generation with a
-  recording (sc.last_recorded), and of the hand-designed controller's start 0."""
+  recording (sd.last_recorded), and of the hand-designed controller's start 0."""
   out = []
-  for e in sc.paper_order(study.spec['experiments']):
-    g = sc.last_recorded(study, e)
+  for e in sd.paper_order(study.spec['experiments']):
+    g = sd.last_recorded(study, e)
     if g is not None:
-      rows = sc.study_gaits(study, e, g)
+      rows = sd.study_gaits(study, e, g)
       for c in study.spec['controllers']:
         out.append(
           {
@@ -110,7 +112,7 @@ def census_table(study: sc.Study) -> list[dict]:
   return out
 
 
-def jobs_table(study: sc.Study) -> list[dict]:
+def jobs_table(study: sd.Study) -> list[dict]:
   """Section 6: how far each job got; its seconds summed over the pieces (both runs of a
   job are one batch and train in one program, so they share the experiment's seconds)."""
   out = []
@@ -122,7 +124,7 @@ def jobs_table(study: sc.Study) -> list[dict]:
         {
           'experiment': e,
           'controller': c,
-          'reached': sc.reached(study, e, c),
+          'reached': sd.reached(study, e, c),
           'planned': int(study.spec['generations']),
           'seeds': int(study.champion[e, c].shape[0]),
           'robust': sorted(study.robust.get(e, {})),
