@@ -67,7 +67,9 @@ def test_champion_is_never_a_diverged_robot(unstable_run):
   # Re-evaluated by the very program training ran, every robot of a population the
   # champion: none diverges, and generation 0 scores the saved fitness. To float32 rounding,
   # not always bit for bit: XLA's CPU code may take another vectorised path for some lanes
-  # of a batch (a lane has differed by 1 ulp), and best is the max over lanes.
+  # of a batch (a lane has differed by 1 ulp), and best is the max over lanes. This unstable
+  # servo amplifies such a difference: on an AVX-512 CPU one lane of 16 ends 0.8 % off
+  # (mean 0.40798 against 0.40818), so the mean is held to 1 %.
   pop = UNSTABLE.evolution.population
   state = train.init_states(exp)._replace(
     population=jnp.asarray(np.repeat(champs['genomes'][:, None], pop, axis=1))
@@ -75,7 +77,7 @@ def test_champion_is_never_a_diverged_robot(unstable_run):
   m = train.run_call(step, (state,)).metrics[0]  # the loop's step: a batch of one
   assert np.all(m['diverged'][:, 0] == 0)
   np.testing.assert_allclose(m['best'][:, 0], champs['fitness'], rtol=1e-6)
-  np.testing.assert_allclose(m['mean'][:, 0], champs['fitness'], rtol=1e-6)
+  np.testing.assert_allclose(m['mean'][:, 0], champs['fitness'], rtol=1e-2)
 
 
 @pytest.mark.slow
