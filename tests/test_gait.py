@@ -273,9 +273,14 @@ def test_leg_locked_for_a_while_gives_two_changes(make, period):
 
 def test_a_one_window_gait_switches_in_and_out_in_time_order():
   # A champion's leg angles (CPU pilot, flat ground, 60 s episode, modular, seed 0; 13 s of
-  # it): one window reads trot between irregular ones, and the two switches' fits overlap.
+  # it), read without the walk's mirror image: one window reads trot between irregular
+  # ones, and the two switches' fits overlap. With it, every window is that walk (front-rear
+  # lag 0.32, 0.035 from it and 0.095 from the trot).
   data = np.load(Path(__file__).parent / 'data' / 'gait_brief_trot.npz')
-  report = analyze(data['angles'], float(data['dt']), list(data['leg_names']))
+  args = data['angles'], float(data['dt']), list(data['leg_names'])
+  assert {w.label for w in analyze(*args).windows} == {'walk-reverse'}
+  table = {k: v for k, v in gait.QUADRUPED_PATTERNS.items() if k != 'walk-reverse'}
+  report = analyze(*args, patterns=table)
   labels = [w.label for w in report.windows]
   assert labels.count('trot') == 1 and labels[0] == labels[-1] == 'irregular'
   changes = [(c.from_label, c.to_label) for c in report.changes]
@@ -307,10 +312,15 @@ def test_custom_pattern_table_is_data():
   assert analyze(angles, DT, patterns={'gallop': gallop}).label == 'gallop'
 
 
-def test_four_beat_walk_is_named():
+def test_four_beat_walk_is_named_in_both_footfall_sequences():
   rng = np.random.default_rng(8)
   angles = rotating(gait.QUADRUPED_PATTERNS['walk'], 1.25, 20.0, rng, 0.1)
   assert analyze(angles, DT).label == 'walk'
+  # the front-rear mirror image: legs RR, RF, LR, LF in turn (the flat study's champions
+  # at generation 250, left-right antiphase and the rear leg a quarter period ahead)
+  angles = rotating((0.0, 0.5, 0.27, 0.77), 1.1, 20.0, rng, 0.1)
+  assert analyze(angles, DT).label == 'walk-reverse'
+  assert gait.QUADRUPED_PATTERNS['walk-reverse'] == (0.0, 0.5, 0.25, 0.75)
 
 
 @pytest.mark.parametrize('system', ['quadruped', 'hexapod'])
@@ -322,10 +332,19 @@ def test_named_patterns_are_the_cell_systems(system):
 
   with open(f'{cli.configs_dir()}/cell_system/{system}.yaml') as f:
     shipped = yaml.safe_load(f)['patterns']
-  table = gait.patterns_for(len(next(iter(shipped.values()))))
-  assert set(table) == set(shipped)
+  legs = {4: gait.QUADRUPED_LEGS, 6: gait.HEXAPOD_LEGS}[len(next(iter(shipped.values())))]
+  table = gait.patterns_for(len(legs))
   for name, phases in shipped.items():
     assert table[name] == pytest.approx(tuple(phases), abs=1e-12), name
+  # and the mirror images the files lack: the quadruped's walk, none of the hexapod's
+  assert set(table) - set(shipped) == ({'walk-reverse'} if len(legs) == 4 else set())
+  row = {'F': 'R', 'M': 'M', 'R': 'F'}
+  mirror = [legs.index(leg[0] + row[leg[1]]) for leg in legs]
+  side = [legs.index({'L': 'R', 'R': 'L'}[leg[0]] + leg[1]) for leg in legs]
+  for name, phases in table.items():  # closed under both of the body's mirrors
+    for perm in (mirror, side):
+      image = [phases[j] for j in perm]
+      assert min(distance_to_pattern(image, p) for p in table.values()) < 1e-3, (name, perm)
 
 
 def test_named_patterns_are_further_apart_than_the_tolerance():

@@ -67,7 +67,8 @@ RULES = {
   '(second wall + the same reach); reversed if more than half end beyond it',
   'named': f'gait.analyze on start 0 from {CENSUS_FROM:.0%} of its episode on (its steady '
   'state; study_gaits.steady_gait) names the gait (pronk, pace, bound, trot, walk, tripod, '
-  'a wave) or a switch between named gaits; crippled = irregular or a locked leg; '
+  'a wave; each with its front-rear mirror image, as the walk-reverse) or a switch between '
+  'named gaits; crippled = irregular or a locked leg; '
   'shares compared by a two-sided Fisher exact test over all experiments measured',
   'typically': f"at least {TYPICAL:.0%} of the modular champions in the paper's gait",
   'often': f'at least {OFTEN:.0%} of the modular champions seen at the first wall (see wall) '

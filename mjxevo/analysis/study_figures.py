@@ -80,6 +80,7 @@ def figure6(study: sd.Study, out: Path) -> Path:
 CENSUS_COLORS = {  # sg.CENSUS_ORDER's categories; the named gaits as plots.GAIT_COLORS
   **plots.GAIT_COLORS,
   'walk': '#ffed6f',
+  'walk-reverse': '#d9c83a',
   'wave-antiphase': '#f4a6d0',
   'wave-reverse': '#e78ac3',
   'wave-antiphase-reverse': '#c76ba6',

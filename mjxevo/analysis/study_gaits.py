@@ -107,6 +107,7 @@ CENSUS_ORDER = (
   'bound',
   'trot',
   'walk',
+  'walk-reverse',
   'tripod',
   'wave',
   'wave-antiphase',
