@@ -26,6 +26,7 @@ GAIT_COLORS = {
   'pace': '#fdb462',
   'bound': '#bebada',
   'trot': '#80b1d3',
+  'walk': '#ffed6f',
   'tripod': '#b3de69',
   'wave': '#fccde5',
   'irregular': '#e0e0e0',

@@ -79,7 +79,6 @@ def figure6(study: sd.Study, out: Path) -> Path:
 
 CENSUS_COLORS = {  # sg.CENSUS_ORDER's categories; the named gaits as plots.GAIT_COLORS
   **plots.GAIT_COLORS,
-  'walk': '#ffed6f',
   'walk-reverse': '#d9c83a',
   'wave-antiphase': '#f4a6d0',
   'wave-reverse': '#e78ac3',
@@ -158,7 +157,7 @@ def switch_figure(study: sd.Study, sw: dict, out: Path) -> tuple[Path, str]:
   if pick['t_wall'] is not None:
     for ax in fig.axes:
       ax.axvline(pick['t_wall'], color='tab:green', lw=2)
-    _mark(fig.axes[-1], pick['t_wall'], 0.03, 'first wall ', 'tab:green', ha='right')
+    _mark(fig.axes[-1], pick['t_wall'], 0.03, 'first wall ', 'tab:green', ha='right', va='bottom')
   for side in ('before', 'after'):  # the windows the rule reads, above the bands
     if pick[f'{side}_window'] is not None:
       a, b = pick[f'{side}_window']
@@ -172,7 +171,9 @@ def switch_figure(study: sd.Study, sw: dict, out: Path) -> tuple[Path, str]:
         clip_on=False,
         transform=strip.get_xaxis_transform(),
       )
-      _mark(strip, (a + b) / 2, 1.22, f'{side}: {pick[side]}', 'k', ha='center')
+      # each label outside its bracket, so that two windows side by side keep both legible
+      x, ha = (a, 'right') if side == 'before' else (b, 'left')
+      _mark(strip, x, 1.12, f' {side}: {pick[side]} ', 'k', ha=ha, va='center')
   plots.save(fig, out)
   wall = '' if pick['t_wall'] is None else f'; green line: first wall at {pick["t_wall"]:.1f} s'
   return out, (
@@ -182,7 +183,7 @@ def switch_figure(study: sd.Study, sw: dict, out: Path) -> tuple[Path, str]:
   )
 
 
-def _mark(ax, x: float, y: float, text: str, color: str, ha: str):
+def _mark(ax, x: float, y: float, text: str, color: str, ha: str, va: str):
   """`text` at data x, axes-fraction y of `ax`, on a white ground."""
   ax.text(
     x,
@@ -191,7 +192,7 @@ def _mark(ax, x: float, y: float, text: str, color: str, ha: str):
     color=color,
     fontsize=9,
     ha=ha,
-    va='bottom',
+    va=va,
     transform=ax.get_xaxis_transform(),
     clip_on=False,
     bbox=dict(facecolor='white', edgecolor='none', pad=1, alpha=0.8),
