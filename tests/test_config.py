@@ -371,9 +371,12 @@ def test_shipped_files_hold_only_what_differs_from_the_defaults():
 def test_the_gait_analysis_names_the_cell_systems_patterns():
   """configs/cell_system/ is the one statement of the shipped gait patterns; the analysis
   adds only their front-rear mirror images (tests/test_gait.py)."""
-  from mjxevo.analysis import gait
+  from mjxevo.analysis import gait_patterns
 
-  for table, system in ((gait.QUADRUPED_PATTERNS, 'quadruped'), (gait.HEXAPOD_PATTERNS, 'hexapod')):
+  for table, system in (
+    (gait_patterns.QUADRUPED_PATTERNS, 'quadruped'),
+    (gait_patterns.HEXAPOD_PATTERNS, 'hexapod'),
+  ):
     shipped = dict(config.stock_cell_system(system).patterns)
     assert {k: v for k, v in table.items() if k in shipped} == shipped
     assert all(k.endswith('-reverse') for k in set(table) - set(shipped))

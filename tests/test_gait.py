@@ -9,13 +9,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjxevo.analysis import gait
+from mjxevo.analysis import gait, gait_patterns
 from mjxevo.analysis.gait import analyze
 
 DT = 0.01
-TROT_PHASES = np.array(gait.QUADRUPED_PATTERNS['trot'])
-ALL_PATTERNS = [(4, name) for name in gait.QUADRUPED_PATTERNS] + [
-  (6, name) for name in gait.HEXAPOD_PATTERNS
+TROT_PHASES = np.array(gait_patterns.QUADRUPED_PATTERNS['trot'])
+ALL_PATTERNS = [(4, name) for name in gait_patterns.QUADRUPED_PATTERNS] + [
+  (6, name) for name in gait_patterns.HEXAPOD_PATTERNS
 ]
 
 
@@ -74,7 +74,7 @@ def check_gait(report, name, pattern, period, phase_tol=0.02):
 @pytest.mark.parametrize('noise', [0.0, 0.2])
 def test_rotating_legs_every_named_gait(n_legs, name, noise):
   rng = np.random.default_rng([n_legs, len(name), int(noise * 10)])
-  pattern = gait.patterns_for(n_legs)[name]
+  pattern = gait_patterns.patterns_for(n_legs)[name]
   period, duration = rng.uniform(0.5, 2.0), rng.uniform(20.0, 35.0)
   report = analyze(rotating(pattern, period, duration, rng, noise), DT)
   check_gait(report, name, pattern, period)
@@ -87,7 +87,7 @@ def test_rotating_legs_every_named_gait(n_legs, name, noise):
 @pytest.mark.parametrize('shape,noise', [('sine', 0.0), ('sine', 0.1), ('sawtooth', 0.1)])
 def test_swinging_legs_every_named_gait(n_legs, name, shape, noise):
   rng = np.random.default_rng([n_legs, len(name), len(shape), int(noise * 10)])
-  pattern = gait.patterns_for(n_legs)[name]
+  pattern = gait_patterns.patterns_for(n_legs)[name]
   period, duration = rng.uniform(0.5, 2.0), rng.uniform(20.0, 35.0)
   report = analyze(swinging(pattern, period, duration, rng, noise, shape), DT)
   check_gait(report, name, pattern, period)
@@ -102,7 +102,7 @@ def test_swinging_legs_every_named_gait(n_legs, name, shape, noise):
 
 def test_backward_and_wrapped_rotation_keep_gait():
   rng = np.random.default_rng(1)
-  pattern = gait.QUADRUPED_PATTERNS['bound']
+  pattern = gait_patterns.QUADRUPED_PATTERNS['bound']
   backward = rotating(pattern, 0.9, 25.0, rng, 0.05, direction=-1.0)
   wrapped = np.mod(rotating(pattern, 0.9, 25.0, rng, 0.05), 2 * np.pi)  # Fig. 4 sawtooth
   for angles in (backward, wrapped):
@@ -112,8 +112,8 @@ def test_backward_and_wrapped_rotation_keep_gait():
 def test_hexapod_wave_direction_is_distinguished():
   # 'wave': rows 0, 1/3, 2/3 — in time rear, then middle, then front move (§4.4).
   rng = np.random.default_rng(2)
-  wave = gait.HEXAPOD_PATTERNS['wave']
-  reverse = gait.HEXAPOD_PATTERNS['wave-reverse']
+  wave = gait_patterns.HEXAPOD_PATTERNS['wave']
+  reverse = gait_patterns.HEXAPOD_PATTERNS['wave-reverse']
   assert analyze(rotating(wave, 1.2, 20.0, rng), DT).label == 'wave'
   assert analyze(rotating(reverse, 1.2, 20.0, rng), DT).label == 'wave-reverse'
 
@@ -121,7 +121,7 @@ def test_hexapod_wave_direction_is_distinguished():
 def test_three_dimensional_input_uses_first_joint_unless_told():
   # Universal hips (§4.5): longitudinal trot, lateral a quarter period behind, all in step.
   rng = np.random.default_rng(3)
-  trot = np.array(gait.QUADRUPED_PATTERNS['trot'])
+  trot = np.array(gait_patterns.QUADRUPED_PATTERNS['trot'])
   longitudinal = swinging(trot, 1.1, 25.0, rng, 0.05)
   lateral = swinging(trot - 0.25, 1.1, 25.0, rng, 0.05)
   pronk_lateral = swinging(np.zeros(4), 1.1, 25.0, rng, 0.05)
@@ -134,7 +134,7 @@ def test_three_dimensional_input_uses_first_joint_unless_told():
 @pytest.mark.parametrize('seed', range(4))
 def test_random_relative_phases_are_irregular(n_legs, seed):
   rng = np.random.default_rng(100 + seed)
-  table = gait.patterns_for(n_legs)
+  table = gait_patterns.patterns_for(n_legs)
   while True:  # phases at least 0.2 of a period from every named pattern
     phases = np.concatenate([[0.0], rng.uniform(0, 1, n_legs - 1)])
     if min(distance_to_pattern(phases, p) for p in table.values()) > 0.2:
@@ -143,7 +143,7 @@ def test_random_relative_phases_are_irregular(n_legs, seed):
   report = analyze(make(phases, rng.uniform(0.5, 2.0), 25.0, rng, noise=0.1), DT)
   assert report.label == 'irregular'
   assert report.locked == ()
-  assert report.mismatch > gait.PHASE_TOL
+  assert report.mismatch > gait_patterns.PHASE_TOL
   assert np.all(circ(report.phases, phases) < 0.02)  # the phases themselves are still right
   assert report.regularity > 0.8  # periodic, just not a named pattern
 
@@ -151,7 +151,7 @@ def test_random_relative_phases_are_irregular(n_legs, seed):
 @pytest.mark.parametrize('noise', [0.0, 0.1])
 def test_locked_leg_is_irregular_and_listed(noise):
   rng = np.random.default_rng(4)
-  trot = gait.QUADRUPED_PATTERNS['trot']
+  trot = gait_patterns.QUADRUPED_PATTERNS['trot']
   angles = rotating(trot, 0.8, 25.0, rng, noise)
   angles[:, 2] = 0.3 + noise * rng.standard_normal(angles.shape[0])  # LR held still
   report = analyze(angles, DT)
@@ -168,7 +168,7 @@ def test_slow_drift_reports_its_raw_range_not_an_ill_conditioned_fit():
   """A leg that drifts through less than one cycle (a universal champion's rear legs, NOTES
   §4d): its amplitude is the range it covers, not a Fourier fit spanning < MIN_CYCLES."""
   rng = np.random.default_rng(6)
-  angles = swinging(gait.QUADRUPED_PATTERNS['trot'], 0.9, 60.0, rng)
+  angles = swinging(gait_patterns.QUADRUPED_PATTERNS['trot'], 0.9, 60.0, rng)
   t = times(60.0)
   angles[:, 2] = 0.25 * np.sin(2 * np.pi * t / 125.0) + 0.1  # under half a 125 s cycle
   report = analyze(angles, DT)
@@ -207,7 +207,7 @@ def test_a_swing_under_a_slow_drift_is_read_in_the_windows_not_too_short():
 
 def test_leg_at_other_frequency_is_irregular_not_locked():
   rng = np.random.default_rng(5)
-  angles = rotating(gait.QUADRUPED_PATTERNS['pronk'], 1.0, 25.0, rng)
+  angles = rotating(gait_patterns.QUADRUPED_PATTERNS['pronk'], 1.0, 25.0, rng)
   angles[:, 3] = rotating([0.0], 1.4, 25.0, rng)[:, 0]
   report = analyze(angles, DT)
   assert report.label == 'irregular' and report.locked == ()
@@ -230,8 +230,8 @@ def _circ_diff(a, b):
 def switching_angles(make, period, duration, switch, rng, noise):
   """Bound before `switch` s, trot after (§4.3, Fig. 8); phases ramp over one period."""
   t = times(duration)[:, None]
-  bound = np.array(gait.QUADRUPED_PATTERNS['bound'])
-  trot = np.array(gait.QUADRUPED_PATTERNS['trot'])
+  bound = np.array(gait_patterns.QUADRUPED_PATTERNS['bound'])
+  trot = np.array(gait_patterns.QUADRUPED_PATTERNS['trot'])
   step = np.clip((t - switch) / period + 0.5, 0.0, 1.0)
   phases = bound + step * _circ_diff(trot, bound)
   base = make(np.zeros(4), period, duration, rng, noise)  # carries global offsets and noise
@@ -257,7 +257,7 @@ def test_planted_switch_bound_to_trot_found_within_a_period(make, noise):
 @pytest.mark.parametrize('make,period', [(rotating, 0.8), (swinging, 1.1)])
 def test_leg_locked_for_a_while_gives_two_changes(make, period):
   rng = np.random.default_rng(11)
-  angles = make(gait.QUADRUPED_PATTERNS['trot'], period, 40.0, rng, noise=0.1)
+  angles = make(gait_patterns.QUADRUPED_PATTERNS['trot'], period, 40.0, rng, noise=0.1)
   stop, restart = 15.2, 15.2 + 9 * period  # restart in step, so the gait is trot again
   i0, i1 = int(round(stop / DT)), int(round(restart / DT))
   angles[i1:, 2] -= angles[i1, 2] - angles[i0, 2]
@@ -279,7 +279,7 @@ def test_a_one_window_gait_switches_in_and_out_in_time_order():
   data = np.load(Path(__file__).parent / 'data' / 'gait_brief_trot.npz')
   args = data['angles'], float(data['dt']), list(data['leg_names'])
   assert {w.label for w in analyze(*args).windows} == {'walk-reverse'}
-  table = {k: v for k, v in gait.QUADRUPED_PATTERNS.items() if k != 'walk-reverse'}
+  table = {k: v for k, v in gait_patterns.QUADRUPED_PATTERNS.items() if k != 'walk-reverse'}
   report = analyze(*args, patterns=table)
   labels = [w.label for w in report.windows]
   assert labels.count('trot') == 1 and labels[0] == labels[-1] == 'irregular'
@@ -293,13 +293,13 @@ def test_a_one_window_gait_switches_in_and_out_in_time_order():
 
 def test_windows_default_length_and_step():
   rng = np.random.default_rng(7)
-  report = analyze(rotating(gait.QUADRUPED_PATTERNS['pace'], 1.5, 30.0, rng), DT)
+  report = analyze(rotating(gait_patterns.QUADRUPED_PATTERNS['pace'], 1.5, 30.0, rng), DT)
   length = max(4 * report.period, 5.0)
   assert [w.start for w in report.windows] == pytest.approx(np.arange(len(report.windows)))
   assert all(w.end - w.start == pytest.approx(length, abs=DT) for w in report.windows)
   assert report.windows[-1].end <= 30.0 < report.windows[-1].end + 1.0 + DT
   short = analyze(
-    rotating(gait.QUADRUPED_PATTERNS['pace'], 1.5, 30.0, rng), DT, window_s=4.0, step_s=2.0
+    rotating(gait_patterns.QUADRUPED_PATTERNS['pace'], 1.5, 30.0, rng), DT, window_s=4.0, step_s=2.0
   )
   assert len(short.windows) == 14 and short.windows[1].start == pytest.approx(2.0)
 
@@ -314,13 +314,13 @@ def test_custom_pattern_table_is_data():
 
 def test_four_beat_walk_is_named_in_both_footfall_sequences():
   rng = np.random.default_rng(8)
-  angles = rotating(gait.QUADRUPED_PATTERNS['walk'], 1.25, 20.0, rng, 0.1)
+  angles = rotating(gait_patterns.QUADRUPED_PATTERNS['walk'], 1.25, 20.0, rng, 0.1)
   assert analyze(angles, DT).label == 'walk'
   # the front-rear mirror image: legs RR, RF, LR, LF in turn (the flat study's champions
   # at generation 250, left-right antiphase and the rear leg a quarter period ahead)
   angles = rotating((0.0, 0.5, 0.27, 0.77), 1.1, 20.0, rng, 0.1)
   assert analyze(angles, DT).label == 'walk-reverse'
-  assert gait.QUADRUPED_PATTERNS['walk-reverse'] == (0.0, 0.5, 0.25, 0.75)
+  assert gait_patterns.QUADRUPED_PATTERNS['walk-reverse'] == (0.0, 0.5, 0.25, 0.75)
 
 
 @pytest.mark.parametrize('system', ['quadruped', 'hexapod'])
@@ -333,7 +333,7 @@ def test_named_patterns_are_the_cell_systems(system):
   with open(f'{cli.configs_dir()}/cell_system/{system}.yaml') as f:
     shipped = yaml.safe_load(f)['patterns']
   legs = {4: gait.QUADRUPED_LEGS, 6: gait.HEXAPOD_LEGS}[len(next(iter(shipped.values())))]
-  table = gait.patterns_for(len(legs))
+  table = gait_patterns.patterns_for(len(legs))
   for name, phases in shipped.items():
     assert table[name] == pytest.approx(tuple(phases), abs=1e-12), name
   # and the mirror images the files lack: the quadruped's walk, none of the hexapod's
@@ -349,16 +349,16 @@ def test_named_patterns_are_the_cell_systems(system):
 
 def test_named_patterns_are_further_apart_than_the_tolerance():
   for n_legs in (4, 6):
-    table = gait.patterns_for(n_legs)
+    table = gait_patterns.patterns_for(n_legs)
     for a in table:
       for b in table:
         if a < b:
-          assert distance_to_pattern(table[a], table[b]) > gait.PHASE_TOL, (a, b)
+          assert distance_to_pattern(table[a], table[b]) > gait_patterns.PHASE_TOL, (a, b)
 
 
 def test_report_serializes_and_summarizes():
   rng = np.random.default_rng(9)
-  report = analyze(rotating(gait.QUADRUPED_PATTERNS['trot'], 0.82, 20.0, rng), DT)
+  report = analyze(rotating(gait_patterns.QUADRUPED_PATTERNS['trot'], 0.82, 20.0, rng), DT)
   data = json.loads(json.dumps(report.to_dict(), allow_nan=False))
   assert data['label'] == 'trot' and data['leg_names'] == ['LF', 'RF', 'LR', 'RR']
   assert data['period'] == pytest.approx(0.82, rel=0.01)
@@ -399,6 +399,6 @@ def test_too_short_for_one_period_raises():
   assert issubclass(gait.TooShort, ValueError) and issubclass(gait.WindowTooShort, ValueError)
   rng = np.random.default_rng(10)
   with pytest.raises(gait.TooShort, match='too short'):
-    analyze(swinging(gait.QUADRUPED_PATTERNS['trot'], 1.0, 0.6, rng), DT)
+    analyze(swinging(gait_patterns.QUADRUPED_PATTERNS['trot'], 1.0, 0.6, rng), DT)
   with pytest.raises(gait.WindowTooShort, match='fewer than 2 periods'):
-    analyze(rotating(gait.QUADRUPED_PATTERNS['trot'], 1.0, 20.0, rng), DT, window_s=1.5)
+    analyze(rotating(gait_patterns.QUADRUPED_PATTERNS['trot'], 1.0, 20.0, rng), DT, window_s=1.5)

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from mjxevo import cli, config, runio, train
-from mjxevo.analysis import gait, record
+from mjxevo.analysis import gait, gait_patterns, record
 
 EVERY = 2
 GENERATION = 2
@@ -278,7 +278,7 @@ def test_cli_gait_json_and_text(copy, capsys, no_simulation):
   ]
   for r in rows:
     assert r['fitness'] == pytest.approx(recs[r['seed']].fitness)
-    assert r['label'] in (*gait.QUADRUPED_PATTERNS, gait.IRREGULAR)
+    assert r['label'] in (*gait_patterns.QUADRUPED_PATTERNS, gait.IRREGULAR)
     assert (r['report'] is None) == bool(r['note'])
   cli.main(['gait', str(copy), '--seed', '1'])
   out = capsys.readouterr().out.splitlines()

@@ -159,9 +159,12 @@ def test_hexapod_phase_table_gives_pronk_pace_and_the_four_waves(hexa):
 
 
 def test_phase_table_agrees_with_the_gait_analysis_names(quad, hexa):
-  from mjxevo.analysis import gait
+  from mjxevo.analysis import gait_patterns
 
-  for system, table in ((quad, gait.QUADRUPED_PATTERNS), (hexa, gait.HEXAPOD_PATTERNS)):
+  for system, table in (
+    (quad, gait_patterns.QUADRUPED_PATTERNS),
+    (hexa, gait_patterns.HEXAPOD_PATTERNS),
+  ):
     for row in symmetry.phase_table(system):
       np.testing.assert_allclose(
         symmetry.circular_distance(row.phases, table[row.pattern]), 0, atol=1e-9

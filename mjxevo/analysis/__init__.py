@@ -1,6 +1,7 @@
 """Seeing and measuring evolved behaviour (§4): from run and study folders, after training.
 
-- `gait`: gaits from leg joint angles (pure numpy, imports nothing of mjxevo).
+- `gait_patterns`, `gait`: the named gaits' phase patterns (read from configs/cell_system/)
+  and gaits from leg joint angles (pure numpy).
 - `record`: champions' trajectories, re-simulated (through `train` and `sim`) and saved in
   the run folder; everything else here reads them and simulates nothing.
 - `plots`, `report`: the paper's figures and one report folder for a set of runs.

@@ -3,8 +3,7 @@
 The paper reads gaits by eye from plots of leg angles over time (§3.2 Fig. 4, §4.3 Fig. 8).
 Here a gait is what §2.2 derives from the coupled cell system: one period T shared by all legs
 plus fixed phase shifts between them; a named gait is a row of per-leg phase shifts (§1 Fig. 1,
-§2.2 Table 1; §4.4 for six legs), read from the cell systems' files (configs/cell_system/,
-config.stock_cell_system). Pure numpy otherwise.
+§2.2 Table 1; §4.4 for six legs: mjxevo.analysis.gait_patterns). Pure numpy.
 
 Phase convention (§2.2, "x_3(t) = x_1(t + T/2)"): leg j has phase θ_j, a fraction of a period in
 [0, 1), when x_j(t) = x_ref(t + θ_j T), ref being the first leg that oscillates. It is measured
@@ -27,58 +26,16 @@ from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
-from mjxevo import config
+from mjxevo.analysis.gait_patterns import (
+  HEXAPOD_LEGS,
+  IRREGULAR,
+  PHASE_TOL,
+  QUADRUPED_LEGS,
+  check_patterns,
+  patterns_for,
+)
+from mjxevo.analysis.gait_patterns import nearest as nearest_pattern
 
-QUADRUPED_LEGS = ('LF', 'RF', 'LR', 'RR')
-HEXAPOD_LEGS = ('LF', 'RF', 'LM', 'RM', 'LR', 'RR')
-IRREGULAR = 'irregular'
-
-
-def _leg_patterns(system: str, legs: Sequence[str]) -> dict[str, tuple[float, ...]]:
-  """The named patterns of the shipped cell system ``system`` (configs/cell_system/, their
-  only statement: §2.2 Table 1 and §1 Fig. 1 for the quadruped, §4.4 for the hexapod), as
-  phases of ``legs`` in order (each leg's is the phase of the cell that controls it), with
-  their front–rear mirror images (`_reversed`)."""
-  cs = config.stock_cell_system(system)
-  cell = [cs.legs.index(leg) for leg in legs]
-  return _reversed({name: tuple(phases[c] for c in cell) for name, phases in cs.patterns}, legs)
-
-
-def _reversed(patterns: dict, legs: Sequence[str]) -> dict[str, tuple[float, ...]]:
-  """`patterns` closed under the body's front–rear mirror, each missing image named
-  '<name>-reverse'. Which end of the body is its front is the direction it walks, which
-  the fitness (a Chebyshev distance, §4.1) ignores, so a gait and its mirror image are one
-  gait walked the other way: the hexapod's waves come in both directions (§4.4), and the
-  quadruped's four-beat walk (LR, RF, RR, LF in turn) gains its image, the same walk in
-  the other footfall sequence (RR, RF, LR, LF). Legs are named side then row ('LF', 'RM')."""
-  rows = {'F': 'R', 'M': 'M', 'R': 'F'}
-  mirror = [legs.index(leg[0] + rows[leg[1]]) for leg in legs]
-  out = dict(patterns)
-  for name, phases in patterns.items():
-    image = tuple(phases[j] - phases[mirror[0]] for j in mirror)  # leg i as its mirror leg
-    image = tuple(float(p % 1.0) for p in image)
-    if not any(_distance(image, p) < 1e-9 for p in out.values()):
-      out[f'{name}-reverse'] = image
-  return out
-
-
-def _circ(d):
-  """Signed circular difference of phases in fractions of a period, in [-0.5, 0.5)."""
-  return (np.asarray(d) + 0.5) % 1.0 - 0.5
-
-
-def _distance(a, b) -> float:
-  """Max circular difference of two phase patterns (fractions of a period) after the best
-  (circular-mean) common shift."""
-  d = np.asarray(a, float) - np.asarray(b, float)
-  shift = np.angle(np.mean(np.exp(2j * np.pi * d))) / (2 * np.pi)
-  return float(np.max(np.abs(_circ(d - shift))))
-
-
-QUADRUPED_PATTERNS = _leg_patterns('quadruped', QUADRUPED_LEGS)
-HEXAPOD_PATTERNS = _leg_patterns('hexapod', HEXAPOD_LEGS)
-
-PHASE_TOL = 0.1  # max circular phase error (fraction of a period) to carry a pattern's name
 MIN_AMPLITUDE = 0.05  # rad peak-to-peak; a leg moving less is locked
 MIN_CONCENTRATION = 0.3  # fraction of a leg's variance its periodic fit must explain
 FREQ_TOL = 0.05  # relative difference of a leg's own frequency from the common one
@@ -204,22 +161,6 @@ class _Segment(NamedTuple):
   only_slow: bool  # nothing oscillates, but some leg moves more slowly than MIN_CYCLES allows
 
 
-def patterns_for(n_legs: int) -> dict[str, tuple[float, ...]]:
-  """The named patterns for a robot with `n_legs` legs (only 'pronk' beyond 4 and 6)."""
-  table = {4: QUADRUPED_PATTERNS, 6: HEXAPOD_PATTERNS}.get(n_legs)
-  return dict(table) if table else {'pronk': (0.0,) * n_legs}
-
-
-def _match(phases, patterns):
-  """Nearest pattern and its max circular error after the best (circular-mean) global shift."""
-  best, best_err = IRREGULAR, math.inf
-  for name, pattern in patterns.items():
-    err = _distance(phases, pattern)
-    if err < best_err:
-      best, best_err = name, err
-  return best, best_err
-
-
 def _leg_signal(theta):
   """(signal, rotating): exp(i·angle) of a leg turning full circles, else the detrended angle."""
   theta = np.unwrap(theta)  # wrapped angles (mod 2π) of a rotating leg become a ramp again
@@ -333,7 +274,7 @@ def _segment(x, dt, patterns, tol):
   regularity = float(np.mean(np.where(active, r2_c, 0.0)))
   nearest, mismatch = IRREGULAR, math.nan
   if active.all():
-    nearest, mismatch = _match(phases, patterns)
+    nearest, mismatch = nearest_pattern(phases, patterns)
   named = active.all() and shared.all() and mismatch <= tol
   return _Segment(
     nearest if named else IRREGULAR,
@@ -476,16 +417,6 @@ def _validate(angles, dt, leg_names, joint):
   return a, dt, leg_names
 
 
-def _check_patterns(patterns, n_legs):
-  out = {}
-  for name, pattern in patterns.items():
-    pattern = tuple(float(p) for p in pattern)
-    if name == IRREGULAR or len(pattern) != n_legs or not all(map(math.isfinite, pattern)):
-      raise ValueError(f'pattern {name!r} must be {n_legs} finite phases; got {pattern}')
-    out[str(name)] = pattern
-  return out
-
-
 def _positive(name, value):
   if not (isinstance(value, (int, float, np.number)) and math.isfinite(value) and value > 0):
     raise ValueError(f'{name} must be a positive number of seconds; got {value!r}')
@@ -531,7 +462,7 @@ def analyze(
   x, dt, names = _validate(angles, dt, leg_names, joint)
   if not 0 < tolerance < 0.5:
     raise ValueError(f'tolerance must lie in (0, 0.5) of a period; got {tolerance!r}')
-  table = _check_patterns(patterns_for(len(names)) if patterns is None else patterns, len(names))
+  table = check_patterns(patterns_for(len(names)) if patterns is None else patterns, len(names))
   whole = _segment(x, dt, table, tolerance)
   has_period = math.isfinite(whole.period)
   if window_s is None:
