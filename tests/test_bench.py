@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -163,3 +164,15 @@ def test_strategy_comparison_runs_resumes_and_tables(tmp_path, capsys):
   assert (tmp_path / 'strategies.png').read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
   assert strategies.main([a if a != 'paper,openes' else 'paper,nes' for a in args]) == 2
   assert "Could not find 'evolution/nes'" in capsys.readouterr().err
+
+
+def test_census_sampling_finds_the_legs_frequency():
+  """benchmarks.census_sampling.dominant_hz: a leg turning full circles at 2 Hz (a complex
+  signal) and one swinging at 3 Hz (a real one), sampled at 0.01 s."""
+  from benchmarks import census_sampling
+
+  t = np.arange(3000) * 0.01
+  turning = np.stack([2 * np.pi * 2.0 * t + k for k in range(4)], axis=1)[..., None]
+  swinging = np.stack([0.4 * np.sin(2 * np.pi * 3.0 * t + k) for k in range(4)], axis=1)[..., None]
+  assert census_sampling.dominant_hz(turning, 0.01) == pytest.approx(2.0, abs=0.04)
+  assert census_sampling.dominant_hz(swinging, 0.01) == pytest.approx(3.0, abs=0.04)
