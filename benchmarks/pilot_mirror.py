@@ -36,7 +36,7 @@ def pushes(nv: int) -> np.ndarray:
 
 
 def run(root: Path, name: str, controller: str, plane: float):
-  from mjxevo import runio, study, train
+  from mjxevo import runio, study, study_robust, train
   from mjxevo.sim import mujoco_cpu
 
   folder = root / name / controller
@@ -44,7 +44,7 @@ def run(root: Path, name: str, controller: str, plane: float):
   genomes, seeds, saved = z['genomes'], z['seeds'], z['fitness']
   exp = train.make_experiment(runio.read_config(folder))
   nv, n = exp.sim.model.nv, len(genomes)
-  starts = study.starts_noise(study.from_dict({}), nv)[:2]
+  starts = study_robust.starts_noise(study.from_dict({}), nv)[:2]
   tr = mujoco_cpu.record(
     exp.sim, np.repeat(genomes, 2, axis=0), every=10, dqvel=np.tile(starts, (n, 1))
   )

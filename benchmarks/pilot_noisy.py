@@ -5,7 +5,7 @@ Beyond the paper, and not its method. benchmarks/NOTES.md §12f found that CPU M
 knife-edge gaits that a 1e-6 push undoes; the study's float32 MJX breaks that symmetry by
 round-off. Here the pilot's evolution (benchmarks/pilot_cpu.py: its configs, seeds, GA and
 keys) is run again with every episode of every generation started from joint velocities
-perturbed by ``eps``·N(0, 1) (the study's robust starts are 1e-6: study.starts_noise), drawn
+perturbed by ``eps``·N(0, 1) (the study's robust starts are 1e-6: study_robust.starts_noise), drawn
 afresh for each robot and generation from the seed's run key (``fold_in``: the GA's own
 stream is untouched, so ``--eps 0`` is pilot_cpu's run to the bit). The champions are then
 judged on the study's 32 starts like the pilot's (benchmarks/pilot_robust.py).

@@ -4,7 +4,7 @@ A CPU MuJoCo episode has no float32 lane to be lucky in, but it is chaotic all t
 champion's saved score is the episode of one start. Here each pilot champion (the last
 generation of ``ROOT/EXPERIMENT/CONTROLLER``, benchmarks/pilot_cpu.py's folders) and the
 experiment's hand-designed controller run from the study's starts
-(``study.starts_noise``: start 0 the model's own, the others with joint velocities
+(``study_robust.starts_noise``: start 0 the model's own, the others with joint velocities
 perturbed by 1e-6 rad/s, the same starts as the study's), in float64 on the run's own
 backend and episode, and the table gives each seed's median and interquartile range over
 the starts, the controllers' medians of those medians, and a two-sided Mann–Whitney U
@@ -51,13 +51,13 @@ def robust_scores(cfg, genomes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
   """Fitness (n, S) and final (x, y) (n, S, 2) of each genome (n, G) from each of the
   study's S starts under ``cfg`` (its backend must be CPU MuJoCo), in one batch of n·S
   robots; a diverged episode scores 0 (as mujoco_cpu.evaluate scores it)."""
-  from mjxevo import study, train
+  from mjxevo import study, study_robust, train
   from mjxevo.sim import mujoco_cpu
 
   exp = train.make_experiment(cfg)
   if not exp.on_host:
     raise SystemExit(f'pilot_robust: sim.backend={cfg.sim.backend}, not CPU MuJoCo')
-  noise = study.starts_noise(study.from_dict({}), exp.sim.model.nv)
+  noise = study_robust.starts_noise(study.from_dict({}), exp.sim.model.nv)
   n, S = len(genomes), len(noise)
   batch = np.repeat(np.asarray(genomes, np.float32), S, axis=0)
   out = mujoco_cpu.evaluate(exp.sim, batch, dqvel=np.tile(noise, (n, 1)))

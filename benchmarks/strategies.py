@@ -19,7 +19,7 @@ Written to DIR after every piece (``--table-only``: only that, from the folders 
 - ``strategies.json``: per run, the generation reached, each seed's champion fitness as
   saved (the lane it scored at) and, once the run is finished, on MJX with
   ``--robust-starts`` K > 0, its median over K starts whose joint velocities differ by
-  1e-6·N(0, 1) (study.py's robust fitness: a float32 episode is chaotic, one lane's score is
+  1e-6·N(0, 1) (study_robust.py's robust fitness: a float32 episode is chaotic, one lane's score is
   one draw; computed once, kept in DIR/robust/), seconds per generation, the device and
   versions;
 - ``strategies.md``: the table (median over seeds, [min, max]);
@@ -141,7 +141,7 @@ def advance(jobs: list[Job], cfgs: dict, out: Path, budget_s: float | None, log=
 
 def robust_fitness(cfg, genomes: np.ndarray, starts: int, eps: float = 1e-6) -> np.ndarray:
   """(seeds,) median fitness of each genome over ``starts`` starts 1e-6·N(0, 1) apart in
-  joint velocity (start 0 unperturbed), as study.py judges champions; one MJX batch."""
+  joint velocity (start 0 unperturbed), as study_robust.py judges champions; one MJX batch."""
   import jax
   import jax.numpy as jnp
 
@@ -232,7 +232,7 @@ def markdown(rows: list[dict], env: dict) -> str:
     f'{env["mujoco"]}, revision {env["revision"]}, written {env["written"]}.',
     '',
     'Champion fitness (m) at the generation reached: median over seeds [min, max]; '
-    '"robust": each champion\'s median over perturbed starts (study.py).',
+    '"robust": each champion\'s median over perturbed starts (study_robust.py).',
     '',
     '| experiment | controller | strategy | generation | population × episode | seeds '
     '| saved champion | robust champion | s / generation |',
@@ -289,10 +289,10 @@ def figure(jobs: list[Job], out: Path, title: str) -> Path | None:
 def write_outputs(jobs: list[Job], cfgs: dict, out: Path, robust_starts: int) -> dict:
   import datetime
 
-  from mjxevo import runio, study
+  from mjxevo import runio, study_pieces
 
   now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
-  env = {**study.environment(), 'written': now}
+  env = {**study_pieces.environment(), 'written': now}
   rows = summarise(jobs, cfgs, out, robust_starts)
   doc = {'environment': env, 'runs': rows}
   runio.atomic_write_bytes(out / 'strategies.json', json.dumps(doc, indent=1).encode())

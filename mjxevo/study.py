@@ -8,7 +8,7 @@
                                       multiple of robust_every, and the last generation)
     STUDY/robust/<experiment>/g0025.npz
                                       both runs' champions of generation 25, re-evaluated
-                                      on ``robust_starts`` perturbed starts (robust_eval);
+                                      on ``robust_starts`` perturbed starts (study_robust);
                                       start 0's trajectories only at the milestones and
                                       the last generation (StudyConfig.recorded)
     STUDY/hand/<experiment>.npz       the hand-designed controller (§3.2) on the same starts
@@ -33,28 +33,17 @@ them, at the milestones and the last generation, and the fitness of every start 
 one (Figure 6). The champions of every re-evaluated generation stay in history/, so any
 generation's trajectories can be simulated again.
 
-Robust champion fitness. A float32 episode is chaotic: the last bit of a lane's round-off
-moves a champion's fitness by tens of percent, so its saved training score is one lucky
-draw. Each kept champion (every 25th generation's, and the last) is re-evaluated from
-``robust_starts`` initial states whose joint velocities differ by ``robust_eps``·N(0, 1)
-(start 0 unperturbed; the same starts for every champion and for the hand-designed
-controller), and judged by the median over them.
-Perturbed starts rather than the lanes of a training-shaped batch: lane round-off is a
-property of one compiled program (batch size, backend, XLA version), whereas a perturbed
-start asks what the controller does near its initial condition on any backend, and it is the
-measure the hand-designed baselines were calibrated with (benchmarks/NOTES.md §2d).
+Robust champion fitness: each kept champion (every ``robust_every``-th generation's, and the
+last) and the hand-designed controller on ``robust_starts`` perturbed starts, judged by the
+median (mjxevo/study_robust.py says why). What each piece ran, where, and how long:
+pieces.jsonl (mjxevo/study_pieces.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import datetime
 import io
 import json
-import os
-import platform
-import socket
-import subprocess
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -63,7 +52,7 @@ from typing import Callable
 import numpy as np
 
 from mjxevo import batch as batch_lib
-from mjxevo import checkpoint, runio
+from mjxevo import checkpoint, runio, study_pieces
 from mjxevo import config as config_lib
 from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError
@@ -239,11 +228,11 @@ def hand_overrides(s: StudyConfig, experiment: str) -> list[str]:
 # ---------------------------------------------------------------------------- the folder
 
 
-def _write_json(path: Path, doc):
+def write_json(path: Path, doc):
   runio.atomic_write_bytes(path, (json.dumps(doc, indent=1) + '\n').encode())
 
 
-def _npz_bytes(**arrays) -> bytes:
+def npz_bytes(**arrays) -> bytes:
   buf = io.BytesIO()
   np.savez_compressed(buf, **arrays)
   return buf.getvalue()
@@ -279,7 +268,7 @@ def open_study(s: StudyConfig, root: Path) -> dict:
       )
   elif any(root.iterdir()):
     raise RunError(f'{root} is not empty and holds no study.json; choose another study.dir')
-  _write_json(path, doc)
+  write_json(path, doc)
   return doc
 
 
@@ -338,285 +327,6 @@ def _keep_history(s: StudyConfig, root: Path, experiment: str) -> Callable[[int]
   return on_saved
 
 
-# ---------------------------------------------------------------------------- robust fitness
-
-
-def starts_noise(s: StudyConfig, nv: int) -> np.ndarray:
-  """(robust_starts, nv) joint-velocity perturbations: row 0 zero, the rest eps·N(0, 1),
-  the same for every champion of every study with these settings."""
-  noise = np.random.default_rng(20081).standard_normal((s.robust_starts, nv)) * s.robust_eps
-  noise[0] = 0.0
-  return noise.astype(np.float32)
-
-
-_EVALUATORS: dict = {}
-
-
-def _evaluator(cfg: Config, record_every: int):
-  """(Experiment, jitted mjx_rollout.from_starts) of ``cfg``, built and traced once per
-  process: a piece re-evaluates the champions of several generations of one job."""
-  key = (cfg.results_hash(), record_every)
-  if key not in _EVALUATORS:
-    import jax
-
-    from mjxevo import train
-    from mjxevo.sim import mjx_rollout
-
-    exp = train.make_experiment(cfg)
-    _EVALUATORS[key] = (
-      exp,
-      jax.jit(lambda g, dq, k: mjx_rollout.from_starts(exp.sim, g, dq, k, record_every)),
-    )
-  return _EVALUATORS[key]
-
-
-def _simulate(cfg: Config, genomes: np.ndarray, s: StudyConfig, copies: int):
-  """Every genome on the study's starts under ``cfg``: (fitness, diverged, final_xy) as
-  (n, S[, 2]), and start 0's trajectory of each genome (time, angles (n, T, legs, joints),
-  xy (n, T, 2)); and the Experiment."""
-  import jax
-  import jax.numpy as jnp
-
-  exp, fn = _evaluator(cfg, s.record_every)
-  nv = int(exp.sim.data0.qvel.shape[0])
-  noise = starts_noise(s, nv)
-  S = s.robust_starts
-  batch = np.repeat(np.asarray(genomes, np.float32), S, axis=0)
-  dqvel = np.tile(noise, (copies, 1))
-  keep = np.arange(copies) * S
-  traj = jax.tree.map(np.asarray, fn(jnp.asarray(batch), jnp.asarray(dqvel), jnp.asarray(keep)))
-  out = traj.outcome
-  return (
-    out.fitness.reshape(copies, S),
-    out.diverged.reshape(copies, S),
-    out.final_xy.reshape(copies, S, 2),
-    traj.time,
-    traj.angles,
-    traj.qpos[..., :2],
-  ), exp
-
-
-def _meta(exp, s: StudyConfig) -> dict:
-  spec = exp.spec
-  return dict(
-    starts=np.int64(s.robust_starts),
-    eps=np.float64(s.robust_eps),
-    dt_record=np.float64(exp.cfg.sim.dt * s.record_every),
-    leg_names=np.asarray(spec.leg_names),
-    joint_names=np.asarray(spec.joint_names),
-    hip=np.asarray(exp.cfg.robot.hip),
-  )
-
-
-def robust_eval(
-  s: StudyConfig, root: Path, experiment: str, generation: int, job: tuple[Config, ...]
-):
-  """Both runs' champions of ``generation`` (history/), each on the study's starts, in one
-  batch in the genome space of their batch (batch.host: the non-modular one, as the job
-  trains them); written to robust/<experiment>/gNNNN.npz. ``job``: the runs' configs, in
-  CONTROLLERS' order. Returns its path."""
-  from mjxevo import train
-
-  exps = [_evaluator(c, s.record_every)[0] for c in job]  # built once per process
-  host = batch_lib.host(job)
-  host_exp = _evaluator(host, s.record_every)[0]
-  genomes, controllers, seeds, saved = [], [], [], []
-  for c, e in zip(CONTROLLERS, exps):
-    champs = _load_history(history_path(root, experiment, c, generation), e.controller.genome_size)
-    genomes.append(np.asarray(train.to_host(e.controller.layout, host_exp, champs['genomes'])))
-    controllers += [c] * len(champs['seeds'])
-    seeds += champs['seeds'].tolist()
-    saved += champs['fitness'].tolist()
-  genomes = np.concatenate(genomes)
-  (fit, div, final_xy, t, angles, xy), host_exp = _simulate(host, genomes, s, len(genomes))
-  # Start 0's trajectories (~0.5 MB a file) only where they are analysed: the episodes are
-  # simulated alike either way, so the numbers kept are the same.
-  record = dict(time=t, angles=angles, xy=xy) if s.recorded(generation) else {}
-  path = robust_path(root, experiment, generation)
-  runio.ensure_dir(path.parent)
-  runio.atomic_write_bytes(
-    path,
-    _npz_bytes(
-      generation=np.int64(generation),
-      controllers=np.asarray(controllers),
-      seeds=np.asarray(seeds, np.int64),
-      saved=np.asarray(saved, np.float32),
-      fitness=fit,
-      diverged=div,
-      final_xy=final_xy,
-      **record,
-      **_meta(host_exp, s),
-    ),
-  )
-  return path
-
-
-def _load_history(path: Path, genome_size: int) -> dict:
-  try:
-    with np.load(path, allow_pickle=False) as z:
-      out = {k: z[k] for k in ('seeds', 'genomes', 'fitness')}
-  except (OSError, ValueError, KeyError) as e:
-    raise RunError(f'{path}: unreadable champions ({type(e).__name__}: {e})') from None
-  if out['genomes'].ndim != 2 or out['genomes'].shape[1] != genome_size:
-    raise RunError(
-      f'{path}: genomes of shape {out["genomes"].shape}, expected (seeds, {genome_size})'
-    )
-  return out
-
-
-def hand_eval(s: StudyConfig, root: Path, experiment: str, hand: Config) -> Path:
-  """The hand-designed controller on the study's starts: hand/<experiment>.npz."""
-  (fit, div, final_xy, t, angles, xy), exp = _simulate(hand, np.zeros((1, 0), np.float32), s, 1)
-  path = hand_path(root, experiment)
-  runio.ensure_dir(path.parent)
-  # The experiment's settings (robot, terrain, sim) for the report, before any job has run.
-  _write_json(path.with_suffix('.config.json'), runio.config_doc(hand))
-  runio.atomic_write_bytes(
-    path,
-    _npz_bytes(
-      fitness=fit[0],
-      diverged=div[0],
-      final_xy=final_xy[0],
-      time=t,
-      angles=angles,
-      xy=xy,
-      **_meta(exp, s),
-    ),
-  )
-  return path
-
-
-# ---------------------------------------------------------------------------- pieces
-
-
-# /proc/cpuinfo flag → the name host_cpu gives it, widest first
-_ISAS = (('avx512f', 'avx512'), ('avx2', 'avx2'), ('avx', 'avx'), ('sse4_2', 'sse4_2'))
-
-
-def host_cpu() -> str:
-  """The host CPU's vendor and widest x86 vector extension, e.g. 'AuthenticAMD avx2'
-  (Linux; elsewhere platform.processor()). XLA's CPU code and numpy's kernels are chosen
-  for it, so two CPUs of different classes round float32 (and float64) work differently,
-  and a chaotic episode ends elsewhere: CPU results are bit-identical only on one class."""
-  try:
-    info = Path('/proc/cpuinfo').read_text()
-  except OSError:
-    return platform.processor() or platform.machine()
-  fields = dict(
-    (k.strip(), v.strip()) for k, _, v in (line.partition(':') for line in info.splitlines())
-  )
-  flags = set(fields.get('flags', '').split())
-  isa = next((name for flag, name in _ISAS if flag in flags), 'other')
-  return f'{fields.get("vendor_id", platform.machine())} {isa}'
-
-
-def environment() -> dict:
-  """Where this piece runs: device, software versions, code revision, host and its CPU."""
-  import importlib.metadata as md
-
-  import jax
-
-  dev = jax.devices()[0]
-
-  def version(name):
-    try:
-      return md.version(name)
-    except md.PackageNotFoundError:
-      return None
-
-  rev = os.environ.get('MJXEVO_REVISION')
-  if not rev:
-    try:
-      rev = subprocess.run(
-        ['git', 'rev-parse', '--short=12', 'HEAD'],
-        capture_output=True,
-        text=True,
-        cwd=Path(__file__).parent,
-        timeout=5,
-      ).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-      rev = ''
-  return {
-    'device': getattr(dev, 'device_kind', str(dev)),
-    'backend': jax.default_backend(),
-    'jax': jax.__version__,
-    'mujoco': version('mujoco'),
-    'mujoco_mjx': version('mujoco-mjx'),
-    'revision': rev or 'unknown',
-    'host': socket.gethostname(),
-    'cpu': host_cpu(),
-  }
-
-
-def _now() -> str:
-  return datetime.datetime.now(datetime.timezone.utc).isoformat(timespec='seconds')
-
-
-class _Pieces:
-  """pieces.jsonl, this piece's line rewritten as it advances (a killed piece keeps what it
-  had done by its last job, marked 'running')."""
-
-  def __init__(self, root: Path, record: dict):
-    self.path = Path(root) / 'pieces.jsonl'
-    self.before = self.path.read_text().splitlines() if self.path.is_file() else []
-    self.record = record
-    self.write()
-
-  def write(self):
-    lines = self.before + [json.dumps(self.record)]
-    runio.atomic_write_bytes(self.path, ('\n'.join(lines) + '\n').encode())
-
-
-def _jobs_on(root: Path, experiment: str, device: str) -> list[tuple[float, float, int]]:
-  """(compile s, seconds, generations) of each of the experiment's jobs on this kind of
-  device, from pieces.jsonl: its robust evaluations are in its seconds, and a job of none
-  but robust evaluations (after a killed piece) advanced 0 generations."""
-  path = Path(root) / 'pieces.jsonl'
-  out = []
-  for line in path.read_text().splitlines() if path.is_file() else []:
-    try:
-      rec = json.loads(line)
-    except json.JSONDecodeError:
-      continue
-    if rec.get('device') != device:
-      continue
-    for j in rec.get('jobs', []):
-      if j.get('experiment') == experiment:
-        out.append(
-          (j.get('compile_s', 0.0), j.get('seconds', 0.0), j.get('to', 0) - j.get('from', 0))
-        )
-  return out
-
-
-def _least_cost(root: Path, experiment: str, device: str) -> float:
-  """Seconds the experiment's last job on this kind of device took for its compile and one
-  generation (0 when none ran yet): a piece starts no job that cannot fit that."""
-  ran = [j for j in _jobs_on(root, experiment, device) if j[2] > 0]
-  if not ran:
-    return 0.0
-  compile_s, seconds, n = ran[-1]
-  return compile_s + (seconds - compile_s) / n
-
-
-def seconds_left(s: StudyConfig, root: Path, device: str, reached: dict) -> float | None:
-  """Seconds of generations the study still needs on this kind of device: each unfinished
-  job's generations left (``s.generations`` less ``reached[experiment]``, reached_generation's)
-  at its seconds per generation there over all its pieces (their robust evaluations in, as
-  often as those pieces met them; compiles out); None while an unfinished job has advanced
-  no generation there."""
-  total = 0.0
-  for e in s.experiments:
-    todo = s.generations - reached[e]
-    if todo <= 0:
-      continue
-    jobs = _jobs_on(root, e, device)
-    generations = sum(n for *_, n in jobs)
-    if generations <= 0:
-      return None
-    total += todo * sum(sec - c for c, sec, _ in jobs) / generations
-  return total
-
-
 def _pending_robust(s: StudyConfig, root: Path, experiment: str, reached: int) -> list[int]:
   return [
     g
@@ -643,7 +353,7 @@ def run(
   an even share of the time left (less ``reserve_s``, kept for the robust evaluations), each
   followed by the robust evaluation of the generations it reached.
   """
-  from mjxevo import loop
+  from mjxevo import loop, study_robust
 
   t0 = clock()
   deadline = t0 + s.budget_s
@@ -658,15 +368,15 @@ def run(
     batch_lib.check(cfgs)
   open_study(s, root)
   record = {
-    'started': _now(),
+    'started': study_pieces.now(),
     'ended': None,
     'budget_s': s.budget_s,
     'wall_s': 0.0,
-    **environment(),
+    **study_pieces.environment(),
     'jobs': [],
     'stopped': 'running',
   }
-  pieces = _Pieces(root, record)
+  pieces = study_pieces.Pieces(root, record)
   work = [e for e in s.experiments if not s.only or e in s.only]  # this piece's
   log(
     f'mjxevo study: {root}: {len(s.experiments)} experiments × {len(CONTROLLERS)} '
@@ -681,7 +391,7 @@ def run(
   for e in work:
     if not hand_path(root, e).is_file():
       t = clock()
-      hand_eval(s, root, e, hands[e])
+      study_robust.hand_eval(s, root, e, hands[e])
       log(
         f'mjxevo study: {e}: hand-designed controller on {s.robust_starts} starts '
         f'({clock() - t:.1f} s)'
@@ -719,7 +429,7 @@ def run(
       entry.update(to=summary['reached'], compile_s=round(summary['compile_s'], 2))
       prune_checkpoints(root, e)  # the run has ended: one checkpoint a run to carry on
     for g in _pending_robust(s, root, e, entry['to']):
-      robust_eval(s, root, e, g, jobs[e])
+      study_robust.robust_eval(s, root, e, g, jobs[e])
       entry['robust'].append(g)
       log(f'mjxevo study: {e}: champions of generation {g} on {s.robust_starts} starts')
     entry['seconds'] = round(clock() - t, 2)
@@ -735,7 +445,7 @@ def run(
     ]
     for i, e in enumerate(todo):
       spare = left() - s.reserve_s
-      if spare <= 0 or spare < _least_cost(root, e, record['device']):
+      if spare <= 0 or spare < study_pieces.least_cost(root, e, record['device']):
         stopped = 'budget'
         break
       share_end = clock() + spare / (len(todo) - i)
@@ -752,12 +462,12 @@ def run(
     if any(reached_generation(root, e) < target for e in work):
       stopped = 'budget'
       break
-  record.update(ended=_now(), wall_s=round(clock() - t0, 2), stopped=stopped)
+  record.update(ended=study_pieces.now(), wall_s=round(clock() - t0, 2), stopped=stopped)
   pieces.write()
   status = {e: reached_generation(root, e) for e in s.experiments}
   finished = all(g >= s.generations for g in status.values())
   head = 'done' if finished else 'stopped at the budget' if stopped == 'budget' else 'stopped'
-  eta = None if finished else seconds_left(s, root, record['device'], status)
+  eta = None if finished else study_pieces.seconds_left(s, root, record['device'], status)
   log(
     f'mjxevo study: {head}: '
     + ', '.join(f'{e} {g}/{s.generations}' for e, g in status.items())

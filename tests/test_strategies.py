@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjxevo import checkpoint, cli, evolution, loop, networks, study, symmetry
+from mjxevo import checkpoint, cli, evolution, loop, networks, study_pieces, symmetry
 from mjxevo.config import CellSystemConfig
 from mjxevo.robots.table import leg_names
 from mjxevo.strategies import champion, paper_ga
@@ -32,7 +32,7 @@ DEFAULT = ('flat-modular',)  # the rest are marked slow (the pair's bits: tests/
 # The run state's leaves before EvoState.strategy, which the digest of a checkpoint covers.
 OLD_LEAVES = ('key', 'population', 'generation', 'champion', 'champion_fitness', 'champion_lane')
 
-# Digests by the host CPU's class (study.host_cpu): XLA's CPU code is built for the host's
+# Digests by the host CPU's class (study_pieces.host_cpu): XLA's CPU code is built for the host's
 # vector extensions, so a run's float32 bits are the same only on CPUs of one class
 # (benchmarks/NOTES.md §13). Each class's digests are of code whose results are those of
 # c792c99, the commit before strategies/.
@@ -157,7 +157,7 @@ PINNED = {
 
 def pinned(name: str) -> dict:
   """RUNS[name]'s digests on this host's CPU class; a class with none recorded skips."""
-  cpu = study.host_cpu()
+  cpu = study_pieces.host_cpu()
   if cpu not in PINNED:
     pytest.skip(
       f'no digests recorded on a {cpu!r} CPU (have: {", ".join(PINNED)}): record them with '
@@ -302,4 +302,4 @@ if __name__ == '__main__':  # records PINNED of this host's class (on a commit w
     with tempfile.TemporaryDirectory() as d:
       out[name] = digests(name, Path(d))
     print(name, json.dumps(out[name]), flush=True)
-  print(f'PINNED[{study.host_cpu()!r}] =', json.dumps(out, indent=1))
+  print(f'PINNED[{study_pieces.host_cpu()!r}] =', json.dumps(out, indent=1))

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjxevo import checkpoint, study
+from mjxevo import checkpoint, study, study_pieces
 from mjxevo.config import ConfigError
 from mjxevo.runio import RunError, read_metrics
 
@@ -46,31 +46,6 @@ def test_the_committed_study_folder_continues_with_the_paper_s_settings(tmp_path
             for e in s.experiments]  # fmt: skip
   assert [study.reached_generation(tmp_path / 'study', e) for e in s.experiments] == logged
   assert all(study.hand_path(tmp_path / 'study', e).is_file() for e in s.experiments)
-
-
-def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path):
-  """The end-of-piece estimate: generations left × seconds per generation over all of a job's
-  pieces on this kind of device (compiles out, a robust-only job's seconds in); a piece's
-  admission uses the last job that advanced."""
-  jobs = [  # flat on device X: 30 s for 10 generations, then 20 s for 10; bumps elsewhere
-    {'device': 'X', 'jobs': [{'experiment': 'flat', 'from': 0, 'to': 10, 'seconds': 40.0,
-                              'compile_s': 10.0}]},
-    {'device': 'Y', 'jobs': [{'experiment': 'bumps', 'from': 0, 'to': 5, 'seconds': 9.0,
-                              'compile_s': 4.0}]},
-    {'device': 'X', 'jobs': [{'experiment': 'flat', 'from': 10, 'to': 20, 'seconds': 25.0,
-                              'compile_s': 5.0}]},
-    {'device': 'X', 'jobs': [{'experiment': 'flat', 'from': 20, 'to': 20, 'seconds': 3.0,
-                              'compile_s': 0.0, 'robust': [20]}]},  # a killed piece's robust
-  ]  # fmt: skip
-  (tmp_path / 'pieces.jsonl').write_text(''.join(json.dumps(p) + '\n' for p in jobs))
-  s = study.from_dict({'experiments': ['flat', 'bumps'], 'generations': 100})
-  assert study.seconds_left(s, tmp_path, 'Y', {'flat': 20, 'bumps': 5}) is None  # no flat on Y
-  # flat done: only the bumps' 95 generations at 1 s each
-  assert study.seconds_left(s, tmp_path, 'Y', {'flat': 100, 'bumps': 5}) == pytest.approx(95.0)
-  left = study.seconds_left(s, tmp_path, 'X', {'flat': 20, 'bumps': 100})
-  assert left == pytest.approx(80 * (30.0 + 20.0 + 3.0) / 20)
-  assert study._least_cost(tmp_path, 'flat', 'X') == pytest.approx(5.0 + 20.0 / 10)  # last run
-  assert study._least_cost(tmp_path, 'flat', 'Y') == 0.0
 
 
 @pytest.mark.parametrize(
@@ -125,13 +100,6 @@ def test_cli_takes_any_study_key_and_refuses_unknown_ones(tmp_path):
   typo = study_cli('study.budgett_s=10')
   assert typo.returncode == 2 and 'study.budgett_s: no such key' in typo.stderr
   assert not (tmp_path / 'st').exists()
-
-
-def test_starts_are_fixed_and_start_zero_is_unperturbed():
-  s = study.from_dict({'robust_starts': 8})
-  a, b = study.starts_noise(s, 10), study.starts_noise(s, 10)
-  assert a.shape == (8, 10) and np.array_equal(a, b)
-  assert not a[0].any() and 1e-7 < np.abs(a[1:]).mean() < 1e-5
 
 
 def _save_checkpoints(root, generations):
@@ -245,7 +213,8 @@ def test_toy_study_killed_resumed_and_reported(tmp_path, toy):
   pieces = [json.loads(x) for x in (root / 'pieces.jsonl').read_text().splitlines()]
   assert [p['stopped'] for p in pieces] == ['running', 'done']
   assert pieces[1]['device'] == 'cpu' and pieces[1]['mujoco_mjx']
-  assert pieces[1]['cpu'] == study.host_cpu() and pieces[1]['cpu']  # e.g. 'AuthenticAMD avx2'
+  # e.g. 'AuthenticAMD avx2'
+  assert pieces[1]['cpu'] == study_pieces.host_cpu() and pieces[1]['cpu']
   from mjxevo import resume, runio
 
   for e in experiments:

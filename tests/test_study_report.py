@@ -91,7 +91,7 @@ def _arrays(angles):
 
 
 def robust_file(path, experiment, generation, levels=LEVELS, recorded=True):
-  """A robust file as study.robust_eval writes it; without start 0's trajectories (time,
+  """A robust file as study_robust.robust_eval writes it; without start 0's trajectories (time,
   angles, xy) where not ``recorded`` (a generation neither a milestone nor the last)."""
   t = np.arange(int(DURATION / DT_REC)) * DT_REC
   rows = [(c, s) for c in ('modular', 'nonmodular') for s in SEEDS]

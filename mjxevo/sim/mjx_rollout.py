@@ -523,7 +523,7 @@ def from_starts(
   and the trajectories of the lanes ``keep`` (K,) sampled after every ``record_every``-th
   step (Trajectory fields with a leading K axis; ``outcome`` is of all N).
 
-  The robust champion fitness of the study (study.py): a float32 episode is chaotic, so a
+  The robust champion fitness of the study (study_robust.py): a float32 episode is chaotic, so a
   champion's saved score is one draw; its median over starts 1e-6 apart says what the
   controller does, whatever batch, lane or backend it runs in. Only ``qvel`` differs
   between the starts: mjx.step recomputes every derived quantity from the state.
