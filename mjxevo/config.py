@@ -8,7 +8,13 @@ The dataclasses are the schema: each field states its default, and its allowed v
 as a ``Literal`` type (names) or a :class:`Range` in its metadata (numbers, :func:`setting`);
 :func:`validate` reads them (:func:`choices`), and the YAML files of ``configs/`` hold only
 what differs from these defaults. What one field cannot say alone (a range that depends on
-another key, a rule between keys) is checked by the section's own function below.
+another key, a rule between keys) is checked by the section's own function in
+config_check.py.
+
+Where each topic lives: the schema, the sections, Config, its hashes and what a resumed run
+may change, here; plain data → Config (and the shipped files of configs/cell_system/) in
+config_parse.py; the rules a Config must keep in config_check.py. :func:`from_dict` runs
+the one, then the other; those modules import this one, so it imports them on first use.
 
 Defaults follow §4.1 of the paper (population 200, tournament 2, σ = 0.2, p = 0.5,
 500 generations, 60 s episodes at 0.01 s); robot dimensions are ours (the paper gives
@@ -18,17 +24,13 @@ none) and are documented in README.md.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import json
-import math
-import re
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping, get_args, get_origin, get_type_hints
 
-from mjxevo import fitness
-from mjxevo.errors import ConfigError
+from mjxevo.errors import ConfigError as ConfigError  # config.ConfigError, as before
 
 # ---------------------------------------------------------------------------- schema
 
@@ -92,6 +94,12 @@ def choices(cls, name: str) -> tuple:
 def allowed(cls, name: str) -> str:
   """ "allowed: 'a', 'b'": the one-line text of :func:`choices`."""
   return 'allowed: ' + ', '.join(map(repr, choices(cls, name)))
+
+
+def short_repr(value: Any, limit: int = 60) -> str:
+  """repr of a user's value, on one line and short enough to read in an error."""
+  text = repr(value)
+  return text if len(text) <= limit else text[: limit - 3] + '...'
 
 
 # ---------------------------------------------------------------------------- sections
@@ -387,6 +395,14 @@ def _hash(d) -> str:
   return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _plain(x):
+  if isinstance(x, (list, tuple)):
+    return [_plain(v) for v in x]
+  if isinstance(x, dict):
+    return {k: _plain(v) for k, v in x.items()}
+  return x
+
+
 def flatten(cfg: Config) -> dict[str, Any]:
   """{'robot.legs': 4, …, 'run.seeds': [0]}: every setting under its dotted key."""
   out = {'experiment': cfg.experiment}
@@ -421,154 +437,13 @@ _SHORTHANDS = {
   'resume': ('run', 'resume'),
 }
 
-# ---------------------------------------------------------------------------- conversion
+STRATEGIES = choices(EvolutionConfig, 'strategy')
+LINSOLVES = choices(SimConfig, 'linsolve')
 
+# ---------------------------------------------------------------------------- in other modules
 
-def _plain(x):
-  if isinstance(x, (list, tuple)):
-    return [_plain(v) for v in x]
-  if isinstance(x, dict):
-    return {k: _plain(v) for k, v in x.items()}
-  return x
-
-
-def short_repr(value: Any, limit: int = 60) -> str:
-  """repr of a user's value, on one line and short enough to read in an error."""
-  text = repr(value)
-  return text if len(text) <= limit else text[: limit - 3] + '...'
-
-
-def _keys(names) -> str:
-  return ', '.join(sorted(str(n) for n in names))
-
-
-def _coerce(key: str, value: Any, default: Any) -> Any:
-  """Converts `value` to the type of `default`, or raises a one-line ConfigError."""
-  if isinstance(default, bool):
-    if isinstance(value, bool):
-      return value
-    raise ConfigError(f'{key}={short_repr(value)}: expected true or false')
-  if isinstance(default, int):
-    if isinstance(value, bool) or not isinstance(value, int):
-      if isinstance(value, float) and value.is_integer():
-        return int(value)
-      raise ConfigError(f'{key}={short_repr(value)}: expected an integer')
-    return value
-  if isinstance(default, float):
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-      raise ConfigError(f'{key}={short_repr(value)}: expected a number')
-    try:
-      value = float(value)
-    except OverflowError:  # an int beyond float range
-      raise ConfigError(f'{key}={short_repr(value)}: expected a finite number') from None
-    if not math.isfinite(value):
-      raise ConfigError(f'{key}={short_repr(value)}: expected a finite number')
-    return value
-  if isinstance(default, str):
-    if not isinstance(value, str):
-      raise ConfigError(f'{key}={short_repr(value)}: expected a string')
-    return value
-  return value  # tuples: checked by the section's own parser
-
-
-def _section(cls, key: str, raw: Any):
-  if raw is None:
-    return cls()
-  if isinstance(raw, cls):
-    return raw
-  if not isinstance(raw, Mapping):
-    raise ConfigError(f'{key}={short_repr(raw)}: expected a mapping of settings')
-  names = {f.name for f in fields(cls)}
-  unknown = sorted(str(k) for k in set(raw) - names)
-  if unknown:
-    raise ConfigError(f'{key}.{unknown[0]}: unknown key; allowed: {_keys(names)}')
-  default = cls()
-  kw = {}
-  for f in fields(cls):
-    if f.name not in raw:
-      continue
-    full = f'{key}.{f.name}'
-    kw[f.name] = _coerce(full, raw[f.name], getattr(default, f.name))
-  if cls is RunConfig and 'seeds' in kw:
-    kw['seeds'] = _seeds(raw['seeds'])
-  if cls is CellSystemConfig:
-    kw = _cell_system_fields(kw, raw)
-  return cls(**kw)
-
-
-def _seeds(raw) -> tuple[int, ...]:
-  if isinstance(raw, int) and not isinstance(raw, bool):
-    raw = [raw]
-  if not isinstance(raw, (list, tuple)) or not raw:
-    raise ConfigError(
-      f'run.seeds={short_repr(raw)}: expected a non-empty list of integers, e.g. [0,1,2]'
-    )
-  out = []
-  for s in raw:
-    if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**31:
-      raise ConfigError(
-        f'run.seeds={short_repr(list(raw))}: each seed must be an integer in [0, 2^31)'
-      )
-    out.append(s)
-  if len(set(out)) != len(out):
-    raise ConfigError(f'run.seeds={short_repr(list(raw))}: seeds must be distinct')
-  if len(out) > 100_000:
-    raise ConfigError(f'run.seeds: {len(out)} seeds; at most 100000')
-  return tuple(out)
-
-
-def _str_tuple(key, raw) -> tuple[str, ...]:
-  if not isinstance(raw, (list, tuple)) or not all(isinstance(v, str) and v for v in raw):
-    raise ConfigError(f'{key}={short_repr(raw)}: expected a list of names')
-  return tuple(raw)
-
-
-def _pairs(key, raw, what: str) -> list[tuple[str, Any]]:
-  """A mapping name → value, given as a mapping or as a list of [name, value] pairs."""
-  if isinstance(raw, Mapping):
-    raw = list(raw.items())
-  if not isinstance(raw, (list, tuple)) or not all(
-    isinstance(p, (list, tuple)) and len(p) == 2 for p in raw
-  ):
-    raise ConfigError(f'{key}={short_repr(raw)}: expected a mapping {what}')
-  for name, _ in raw:  # a name is printed in keys and errors: one printable word
-    if not isinstance(name, str) or not name or not name.isprintable() or name != name.strip():
-      raise ConfigError(f'{key}: {short_repr(name)} is not a name; expected a mapping {what}')
-  return list(raw)
-
-
-def _phases(key, v) -> tuple[float, ...]:
-  if not isinstance(v, (list, tuple)) or not all(
-    isinstance(x, (int, float)) and not isinstance(x, bool) for x in v
-  ):
-    raise ConfigError(f'{key}={short_repr(v)}: expected a list of phases (fractions of a period)')
-  try:
-    out = tuple(float(x) for x in v)
-  except OverflowError:
-    out = (math.inf,)
-  if not all(math.isfinite(x) for x in out):
-    raise ConfigError(f'{key}={short_repr(v)}: phases must be finite numbers')
-  return out
-
-
-def _cell_system_fields(kw, raw):
-  if 'cells' in raw:
-    kw['cells'] = _str_tuple('cell_system.cells', raw['cells'])
-    # A user's own system (a new file in configs/cell_system/) inherits nothing of the
-    # quadruped's: cells name their legs unless `legs` says otherwise, there are no
-    # patterns unless given, and missing arrows are reported by symmetry.from_config.
-    kw.setdefault('legs', kw['cells'])
-    kw.setdefault('patterns', ())
-    kw.setdefault('arrows', ())
-  if 'legs' in raw:
-    kw['legs'] = _str_tuple('cell_system.legs', raw['legs'])
-  if 'arrows' in raw:
-    arrows = _pairs('cell_system.arrows', raw['arrows'], 'arrow type → source cells')
-    kw['arrows'] = tuple((k, _str_tuple(f'cell_system.arrows.{k}', v)) for k, v in arrows)
-  if 'patterns' in raw:
-    pats = _pairs('cell_system.patterns', raw['patterns'], 'pattern → phases')
-    kw['patterns'] = tuple((k, _phases(f'cell_system.patterns.{k}', v)) for k, v in pats)
-  return kw
+# Conversion (config_parse.py) and validation (config_check.py) import this module; these
+# names, which callers know as config.X, import them on first use.
 
 
 def from_dict(raw: Mapping[str, Any] | None) -> Config:
@@ -576,275 +451,36 @@ def from_dict(raw: Mapping[str, Any] | None) -> Config:
   config.yaml, or a dict of sections and shorthands (``population``, ``seeds``, …) over the
   defaults. ``experiment`` and ``preset`` are recorded as names only: the groups' files
   (configs/experiment/, configs/preset/) are applied by ``mjxevo.compose``, not here."""
-  if raw is not None and not isinstance(raw, Mapping):
-    raise ConfigError(f'config={short_repr(raw)}: expected a mapping of settings')
-  raw = dict(raw or {})
-  raw.pop('hydra', None)
-  allowed = {'experiment', 'preset', *_SHORTHANDS, *_SECTIONS}
-  unknown = sorted(str(k) for k in set(raw) - allowed)
-  if unknown:
-    raise ConfigError(f'{unknown[0]}: unknown key; allowed: {_keys(allowed)}')
-  preset = raw.pop('preset', None)
-  if preset is not None and not isinstance(preset, str):
-    raise ConfigError(f'preset={short_repr(preset)}: expected a preset name')
-  for short, (section, key) in _SHORTHANDS.items():
-    value = raw.pop(short, None)
-    if value is not None:
-      sec = raw.get(section)
-      if sec is not None and not isinstance(sec, Mapping):
-        raise ConfigError(f'{section}={short_repr(sec)}: expected a mapping of settings')
-      raw[section] = {**(sec or {}), key: value}
-  experiment = raw.pop('experiment', 'flat')
-  if not isinstance(experiment, str) or not _NAME.fullmatch(experiment):
-    raise ConfigError(
-      f"experiment={short_repr(experiment)}: expected a name (letters, digits, '_', '-', '.')"
-    )
-  kw = {k: _section(cls, k, raw.get(k)) for k, cls in _SECTIONS.items()}
-  cfg = Config(experiment=experiment, **kw)
-  validate(cfg)
-  return cfg
+  from mjxevo import config_check, config_parse
 
-
-_NAME = re.compile(r'[A-Za-z0-9_.-]{1,64}')
-
-# ---------------------------------------------------------------------------- stock files
-
-
-def configs_dir() -> Path:
-  """The repository's configs/ in a checkout (editable install), else the packaged copy."""
-  here = Path(__file__).resolve().parent
-  repo = here.parent / 'configs'
-  return repo if (repo / 'config.yaml').is_file() else here / 'configs'
-
-
-@functools.cache
-def stock_cell_system(name: str) -> CellSystemConfig:
-  """configs/cell_system/<name>.yaml, the shipped system ``name``: the one statement of its
-  cells, arrows, legs and gait patterns, read by CellSystemConfig's defaults and the gait
-  analysis (analysis/gait.py)."""
-  import yaml
-
-  raw = yaml.safe_load((configs_dir() / 'cell_system' / f'{name}.yaml').read_text())
-  kw = _cell_system_fields({'name': _coerce('cell_system.name', raw['name'], '')}, raw)
-  missing = {f.name for f in fields(CellSystemConfig)} - set(kw)
-  if missing:  # our file, not the user's: its fields would default to this very file
-    raise ValueError(f'configs/cell_system/{name}.yaml lacks {", ".join(sorted(missing))}')
-  return CellSystemConfig(**kw)
-
-
-# ---------------------------------------------------------------------------- validation
-
-
-_HOST_PORT = re.compile(r'(\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):([0-9]{1,5})')
-
-
-def check_coordinator(key: str, value: str):
-  """'' or host:port (an IPv6 host in brackets), the port 1..65535."""
-  m = _HOST_PORT.fullmatch(value)
-  if value and not (m and 1 <= int(m.group(2)) <= 65535):
-    raise ConfigError(
-      f'{key}={short_repr(value)}: expected host:port, e.g. node001:12345 (port 1..65535)'
-    )
-
-
-def _check(ok: bool, key: str, value: Any, allowed: str):
-  if not ok:
-    raise ConfigError(f'{key}={short_repr(value)}: {allowed}')
-
-
-def _check_types(cfg: Config):
-  """A Config built in code (not by from_dict) gets the same type checks as one from YAML."""
-  _check(
-    isinstance(cfg.experiment, str) and bool(_NAME.fullmatch(cfg.experiment)),
-    'experiment',
-    cfg.experiment,
-    "expected a name (letters, digits, '_', '-', '.')",
-  )
-  for name, cls in _SECTIONS.items():
-    section = getattr(cfg, name)
-    if not isinstance(section, cls):
-      raise ConfigError(f'{name}={short_repr(section)}: expected a {cls.__name__}')
-    default = cls()
-    for f in fields(cls):
-      value, ref = getattr(section, f.name), getattr(default, f.name)
-      if isinstance(ref, tuple):
-        _check(isinstance(value, tuple), f'{name}.{f.name}', value, 'expected a tuple')
-      elif isinstance(ref, float):
-        _check(
-          isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value),
-          f'{name}.{f.name}',
-          value,
-          'expected a finite number',
-        )
-      else:
-        _coerce(f'{name}.{f.name}', value, ref)
-        _check(
-          type(value) is type(ref), f'{name}.{f.name}', value, f'expected a {type(ref).__name__}'
-        )
-
-
-@functools.cache
-def _schema(cls) -> tuple[tuple[str, tuple | None, Range | None, bool, str], ...]:
-  """(name, Literal choices or None, Range or None, integer, note) of each field of ``cls``."""
-  hints = get_type_hints(cls)
-  return tuple(
-    (
-      f.name,
-      get_args(hints[f.name]) if get_origin(hints[f.name]) is Literal else None,
-      f.metadata.get('range'),
-      hints[f.name] is int,
-      f.metadata.get('note', ''),
-    )
-    for f in fields(cls)
-  )
-
-
-def _check_fields(name: str, section):
-  """Every field's own allowed values, as its annotation and metadata state them."""
-  for key, options, interval, integer, note in _schema(type(section)):
-    value, tail = getattr(section, key), f' {note}' if note else ''
-    if options is not None:
-      _check(value in options, f'{name}.{key}', value, allowed(type(section), key) + tail)
-    if interval is not None:
-      _check(value in interval, f'{name}.{key}', value, interval.describe(integer) + tail)
-
-
-def _check_sim(s: SimConfig):
-  _check(s.episode_s >= s.dt, 'sim.episode_s', s.episode_s, f'must be >= sim.dt ({s.dt})')
-  _check(s.steps <= 1_000_000, 'sim.episode_s', s.episode_s, 'at most 10^6 steps')
-  try:  # a registry users extend (fitness.register, module:Class): no Literal
-    fitness.get(s.fitness)
-  except ValueError as e:
-    raise ConfigError(str(e)) from None
-  if s.backend == 'mjx' and s.linesearch == 'exact':  # its cost is piecewise quadratic only so
-    for key, value, needs in (('solver', s.solver, 'newton'), ('cone', s.cone, 'pyramidal')):
-      _check(
-        value == needs,
-        f'sim.{key}',
-        value,
-        f"sim.linesearch=exact needs '{needs}' (or set sim.linesearch=mjx)",
-      )
-
-
-def _check_controller(cfg: Config):
-  c, s, u = cfg.controller, cfg.sim, cfg.run
-  _check(
-    not c.paired or c.kind in PAIR,
-    'controller.paired',
-    c.paired,
-    f'marks a run ({", ".join(PAIR)}) of a batch of several; it is not set by hand',
-  )
-  _check(
-    bool(c.hand_pattern),
-    'controller.hand_pattern',
-    c.hand_pattern,
-    'expected the name of a pattern of the cell system',
-  )
-  if c.kind != 'pair':
-    return
-  # batch.expand: both controllers as one batch (train.make_step)
-  _check(
-    s.backend == 'mjx',
-    'sim.backend',
-    s.backend,
-    "controller=pair evaluates both populations in one MJX batch: needs 'mjx' (train "
-    'the two controllers one after the other on CPU MuJoCo)',
-  )
-  _check(
-    u.devices == 'one', 'run.devices', u.devices, "controller=pair runs on one device: needs 'one'"
-  )
-  _check(
-    u.eval_chunks in (0, 1) or u.eval_chunks % 2 == 0,
-    'run.eval_chunks',
-    u.eval_chunks,
-    'controller=pair cuts each of its two runs into half of the chunks: needs 0, 1 or '
-    'an even number',
-  )
-
-
-def _check_evolution(e: EvolutionConfig):
-  _check(
-    1 <= e.tournament <= e.population,
-    'evolution.tournament',
-    e.tournament,
-    f'allowed: 1..population ({e.population})',
-  )
-  _check(
-    0 <= e.elitism < e.population,
-    'evolution.elitism',
-    e.elitism,
-    f'allowed: 0..population-1 ({e.population - 1})',
-  )
-  _check(
-    e.strategy == 'paper' or e.sigma > 0,
-    'evolution.sigma',
-    e.sigma,
-    f'evolution.strategy={e.strategy} needs an initial search std > 0',
-  )
-  _check(
-    e.strategy not in ('openes', 'pgpe') or e.population % 2 == 0,
-    'evolution.population',
-    e.population,
-    f'evolution.strategy={e.strategy} draws antithetic pairs: must be even',
-  )
-
-
-def _check_run(u: RunConfig, population: int):
-  robots = len(u.seeds) * population
-  _check(
-    u.eval_chunks == 0 or robots % u.eval_chunks == 0,
-    'run.eval_chunks',
-    u.eval_chunks,
-    f'must divide the {len(u.seeds)} × {population} = {robots} robots of a generation',
-  )
-  _check(
-    u.shard != 'population' or u.eval_chunks == 0 or population % u.eval_chunks == 0,
-    'run.eval_chunks',
-    u.eval_chunks,
-    f'with run.shard=population must divide evolution.population ({population})',
-  )
-  check_coordinator('run.coordinator', u.coordinator)
-  top = u.num_processes - 1 if u.num_processes else MAX_PROCESSES - 1
-  _check(
-    -1 <= u.process_id <= top,
-    'run.process_id',
-    u.process_id,
-    f'allowed: -1 (from the environment) or 0..{top}'
-    + (f' (run.num_processes={u.num_processes})' if u.num_processes else ''),
-  )
-  _seeds(list(u.seeds))
-
-
-def _check_cell_system(cs: CellSystemConfig):
-  """The shapes of its fields; its structure and its fit to the robot are
-  symmetry.from_config's."""
-  _check(bool(cs.name), 'cell_system.name', cs.name, 'expected a name')
-  _str_tuple('cell_system.cells', cs.cells)
-  _str_tuple('cell_system.legs', cs.legs)
-  for k, v in _pairs('cell_system.arrows', cs.arrows, 'arrow type → source cells'):
-    _str_tuple(f'cell_system.arrows.{k}', v)
-  for k, v in _pairs('cell_system.patterns', cs.patterns, 'pattern → phases'):
-    _phases(f'cell_system.patterns.{k}', v)
+  return config_check.validate(config_parse.parse(raw))
 
 
 def validate(cfg: Config) -> Config:
-  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise.
+  """Raises ConfigError for the first invalid value; returns cfg unchanged otherwise
+  (:func:`mjxevo.config_check.validate`)."""
+  from mjxevo import config_check
 
-  First every field's type and its own allowed values (the schema), then the rules between
-  keys, section by section. The cell system's structure and its fit to the robot are
-  checked by ``symmetry.from_config`` (it needs the robot's leg names), which
-  ``make_experiment`` calls before anything is compiled.
-  """
-  _check_types(cfg)
-  for name in _SECTIONS:
-    _check_fields(name, getattr(cfg, name))
-  _check_sim(cfg.sim)
-  _check_controller(cfg)
-  _check_evolution(cfg.evolution)
-  _check_run(cfg.run, cfg.evolution.population)
-  _check_cell_system(cfg.cell_system)
-  return cfg
+  return config_check.validate(cfg)
 
 
-STRATEGIES = choices(EvolutionConfig, 'strategy')
-LINSOLVES = choices(SimConfig, 'linsolve')
+def check_coordinator(key: str, value: str):
+  """'' or host:port (:func:`mjxevo.config_check.check_coordinator`)."""
+  from mjxevo import config_check
+
+  return config_check.check_coordinator(key, value)
+
+
+def configs_dir() -> Path:
+  """The configs/ directory (:func:`mjxevo.config_parse.configs_dir`)."""
+  from mjxevo import config_parse
+
+  return config_parse.configs_dir()
+
+
+def stock_cell_system(name: str) -> CellSystemConfig:
+  """configs/cell_system/<name>.yaml as a CellSystemConfig, read once
+  (:func:`mjxevo.config_parse.stock_cell_system`)."""
+  from mjxevo import config_parse
+
+  return config_parse.stock_cell_system(name)
