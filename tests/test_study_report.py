@@ -23,7 +23,7 @@ from planted import append_metrics
 from mjxevo import config, runio
 from mjxevo.analysis import study_claims as sc
 from mjxevo.analysis import study_data as sd
-from mjxevo.analysis import study_figures, study_report, study_tables
+from mjxevo.analysis import study_figures, study_provenance, study_report, study_tables
 from mjxevo.analysis import study_gaits as sg
 from mjxevo.analysis import study_stats as ss
 from mjxevo.analysis import study_verdicts as sv
@@ -616,7 +616,7 @@ def test_checks_section_renders_the_study_folders_account(tmp_path, study, repor
   claims = [{'id': i, 'verdict': v} for i, v in [('1', 'not reproduced'), ('2', 'reversed'),
             ('3a', 'reversed'), ('4b', 'reproduced'), ('5', 'not measured')]]  # fmt: skip
   doc = study_tables.Doc('t')
-  text = study_report._checks_section(doc, SimpleNamespace(root=tmp_path), claims)
+  text = study_provenance.checks_section(doc, SimpleNamespace(root=tmp_path), claims)
   md = doc.markdown()
   assert text.startswith('### Physics') and '## 7. What was checked' in md
   assert '### Physics (1, 3a)\n\nMJX against the C engine.\n\n- one step: 1e-13 in qvel\n' in md
@@ -624,7 +624,7 @@ def test_checks_section_renders_the_study_folders_account(tmp_path, study, repor
   assert 'no heading above names: 2.' in md  # reversed and unchecked; 1 and 3a are headed
   page = doc.page()
   assert '<h3>Physics (1, 3a)</h3>' in page and '<li>&lt;b&gt;x&lt;/b&gt;</li>' in page
-  assert study_report._checks_section(study_tables.Doc('t'), study, claims) is None  # no file
+  assert study_provenance.checks_section(study_tables.Doc('t'), study, claims) is None  # no file
   assert '7. What was checked' not in (report_dir / 'REPORT.md').read_text()
 
 
