@@ -1,21 +1,30 @@
-"""Does the census's sampling resolve the gaits it names? (benchmarks/NOTES.md §4h)
+"""Does the census read what the champions do? Two checks of study_gaits' census
+(benchmarks/NOTES.md §4h), on CPU MuJoCo (float64), from a study's champions of GENERATION.
 
-A study records start 0 every ``record_every`` control steps (0.05 s: Nyquist 10 Hz), and
-gait.analyze caps its harmonic fit at that limit. For each champion of STUDY's robust file
-of GENERATION this re-simulates start 0 on CPU MuJoCo (float64; a chaotic episode leaves
-the GPU's float32 one, so its gait is compared with itself) sampled after every step, and
-prints the census gait (study_gaits.steady_gait) of that one trajectory read at every step
-and at every ``record_every``-th, beside the dominant leg frequency and the GPU census's
-label.
+The recording's rate. A study records start 0 every ``record_every`` control steps (0.05 s:
+Nyquist 10 Hz), and gait.analyze caps its harmonic fit at that limit. This re-simulates each
+champion's start 0 sampled after every step and prints the census gait
+(study_gaits.steady_gait) of that one trajectory read at every step and at the recording's
+rate, beside the dominant leg frequency and the GPU census's label (a chaotic episode leaves
+the GPU's float32 one, so the trajectory is compared with itself).
+
+The start (``--starts N``). The census reads one start; a symmetric controller may settle in
+another gait from another. This reads the census gait of each champion from the study's
+first N starts (study_robust.starts_noise: start 0 and N - 1 perturbed by 1e-6), sampled as
+recorded, and prints how many are named and which gaits; on the bumps also how many starts
+switch between named gaits at the first wall (study_gaits.switch_at_wall, claim 12's rule).
 
   python -m benchmarks.census_sampling STUDY EXPERIMENT GENERATION [--controller modular]
+  python -m benchmarks.census_sampling STUDY EXPERIMENT GENERATION --starts 8
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import dataclasses
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -27,22 +36,68 @@ def dominant_hz(angles: np.ndarray, dt: float) -> float:
 
   power = 0.0
   for leg in range(angles.shape[1]):
-    x, _ = gait._leg_signal(angles[:, leg, 0])
-    power = (
-      power + np.abs(np.fft.fft(x * np.hanning(len(x)))[: len(x) // 2 + 1]) ** 2
-    )  # x may be complex
+    x, _ = gait._leg_signal(angles[:, leg, 0])  # complex for a leg turning full circles
+    power = power + np.abs(np.fft.fft(x * np.hanning(len(x)))[: len(x) // 2 + 1]) ** 2
   f = np.fft.rfftfreq(len(angles), dt)
   return float(f[1 + int(np.argmax(power[1:]))])
 
 
-def run(root: Path, experiment: str, generation: int, controllers: list[str]):
-  from mjxevo import runio, study, train
+def _robust_file(root: Path, experiment: str, generation: int) -> dict:
+  from mjxevo import study
   from mjxevo.analysis import study_gaits
-  from mjxevo.sim import mujoco_cpu
 
   rob = dict(np.load(study.robust_path(root, experiment, generation)))
   if not study_gaits.recorded(rob):
     raise SystemExit(f'{experiment} generation {generation}: its robust file keeps no recording')
+  return rob
+
+
+class Episodes(NamedTuple):
+  """The champions of one controller from the study's first starts, sampled after every step."""
+
+  seeds: np.ndarray  # (n,)
+  dt: float
+  time: np.ndarray  # (T,) s
+  angles: np.ndarray  # (n, starts, T, legs, joints)
+  xy: np.ndarray  # (n, starts, T, 2) the body's position
+  wall: tuple[float, float] | None  # study_gaits.wall_rule of the job; None on flat ground
+
+
+def _on_cpu(root: Path, experiment: str, generation: int, controller: str, starts: int):
+  """Episodes of the controller's champions of ``generation`` from the study's first
+  ``starts`` starts."""
+  from mjxevo import runio, study, study_robust, train
+  from mjxevo.analysis import study_gaits
+  from mjxevo.sim import mujoco_cpu
+
+  folder = study.job_dir(root, experiment) / controller
+  cfg = runio.read_config(folder)
+  cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, backend='mujoco'))
+  exp = train.make_experiment(cfg)
+  with np.load(study.history_path(root, experiment, controller, generation)) as z:
+    genomes, seeds = z['genomes'], z['seeds']
+  noise = study_robust.starts_noise(study.from_dict({}), exp.sim.model.nv)[:starts]
+  n = len(genomes)
+  tr = mujoco_cpu.record(
+    exp.sim, np.repeat(genomes, starts, axis=0), every=1, dqvel=np.tile(noise, (n, 1))
+  )
+  angles, xy = np.asarray(tr.angles), np.asarray(tr.qpos[..., :2])
+  wall = study_gaits.wall_rule(runio.read_json(folder / 'config.json')['config'])
+  return Episodes(
+    seeds,
+    float(exp.cfg.sim.dt),
+    np.asarray(tr.time)[0],
+    angles.reshape(n, starts, *angles.shape[1:]),
+    xy.reshape(n, starts, *xy.shape[1:]),
+    wall,
+  )
+
+
+def run(root: Path, experiment: str, generation: int, controllers: list[str]):
+  """The recording's rate: start 0 read at every step and at the recording's rate."""
+  from mjxevo.analysis import study_gaits
+
+  rob = _robust_file(root, experiment, generation)
   gpu = {(str(g.controller), g.seed): g.label for g in study_gaits.gaits_of_file(rob)}
   names = [str(n) for n in rob['leg_names']]
   dt_record = float(rob['dt_record'])
@@ -50,17 +105,10 @@ def run(root: Path, experiment: str, generation: int, controllers: list[str]):
   print(f'every {dt_record:g} s as recorded; GPU: the census of the study robust file')
   print(f'controller seed | Hz | every step | every {dt_record:g} s | GPU census')
   for c in controllers:
-    folder = study.job_dir(root, experiment) / c
-    cfg = runio.read_config(folder)
-    cfg = dataclasses.replace(cfg, sim=dataclasses.replace(cfg.sim, backend='mujoco'))
-    exp = train.make_experiment(cfg)
-    with np.load(study.history_path(root, experiment, c, generation)) as z:
-      genomes, seeds = z['genomes'], z['seeds']
-    tr = mujoco_cpu.record(exp.sim, genomes, every=1)
-    dt = float(exp.cfg.sim.dt)
-    every = int(round(dt_record / dt))
-    for i, seed in enumerate(seeds):
-      a = np.asarray(tr.angles[i])
+    ep = _on_cpu(root, experiment, generation, c, 1)
+    dt, every = ep.dt, int(round(dt_record / ep.dt))
+    for i, seed in enumerate(ep.seeds):
+      a = ep.angles[i, 0]
       full = study_gaits.steady_gait(a, dt, names).label
       coarse = study_gaits.steady_gait(a[every - 1 :: every], dt * every, names).label
       half = a[len(a) // 2 :]
@@ -70,14 +118,69 @@ def run(root: Path, experiment: str, generation: int, controllers: list[str]):
       )
 
 
+def run_starts(root: Path, experiment: str, generation: int, controllers: list[str], n: int):
+  """The start: each champion's census gait from the study's first ``n`` starts."""
+  from mjxevo.analysis import study_gaits
+
+  rob = _robust_file(root, experiment, generation)
+  gpu = {(str(g.controller), g.seed): g for g in study_gaits.gaits_of_file(rob)}
+  names = [str(n) for n in rob['leg_names']]
+  dt_record = float(rob['dt_record'])
+  print(f'{experiment}, generation {generation}: the census gait from {n} starts on CPU MuJoCo')
+  print('controller seed | named starts | gaits (starts) | GPU census (start 0)')
+  for c in controllers:
+    ep = _on_cpu(root, experiment, generation, c, n)
+    every = int(round(dt_record / ep.dt))
+    dt, time = ep.dt * every, ep.time[every - 1 :: every]
+    named, switched = [], []
+    for i, seed in enumerate(ep.seeds):
+      angles = ep.angles[i, :, every - 1 :: every]
+      rows = [study_gaits.steady_gait(a, dt, names) for a in angles]
+      k = sum(r.named and not r.locked for r in rows)
+      named.append(k)
+      gaits = collections.Counter(r.label for r in rows).most_common()
+      g0 = gpu.get((c, int(seed)))
+      line = f'{c} {int(seed)} | {k}/{n} | ' + ', '.join(f'{g} {m}' for g, m in gaits)
+      line += f' | {g0.label if g0 else "-"}'
+      if ep.wall is not None:  # §4.3, Fig. 8: the gait switch at the first wall, each start
+        walls = [
+          study_gaits.switch_at_wall(
+            time,
+            ep.xy[i, j, every - 1 :: every],
+            study_gaits.gait_of(a, dt, names, window_s=study_gaits.SWITCH_WINDOW_S).rep,
+            ep.wall[1],
+          )
+          for j, a in enumerate(angles)
+        ]
+        at = [f'{w["before"]}→{w["after"]}' for w in walls if w['status'] == 'switch']
+        switched.append(len(at))
+        line += f' | at the wall: {len(at)}/{n} switch' + (f' ({", ".join(at)})' if at else '')
+      print(line)
+    print(
+      f'{c}: {sum(k > n / 2 for k in named)} of {len(named)} champions named on most starts; '
+      f'{sum(named)} of {n * len(named)} starts named'
+      + (
+        f'; {sum(s > 0 for s in switched)} champions switch gait at the first wall from some '
+        f'start, {sum(switched)} of {n * len(switched)} starts'
+        if switched
+        else ''
+      )
+    )
+
+
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument('study', type=Path)
   p.add_argument('experiment')
   p.add_argument('generation', type=int)
   p.add_argument('--controller', action='append', choices=('modular', 'nonmodular'))
+  p.add_argument('--starts', type=int, default=0, help='the census from this many starts')
   a = p.parse_args(argv)
-  run(a.study, a.experiment, a.generation, a.controller or ['modular', 'nonmodular'])
+  controllers = a.controller or ['modular', 'nonmodular']
+  if a.starts:
+    run_starts(a.study, a.experiment, a.generation, controllers, a.starts)
+  else:
+    run(a.study, a.experiment, a.generation, controllers)
 
 
 if __name__ == '__main__':
