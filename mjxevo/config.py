@@ -176,7 +176,7 @@ class SimConfig:
   linesearch: Literal['exact', 'mjx'] = 'exact'
   # sim.linsolve (sim/solver.spd_solve): Gauss–Jordan elimination one column per update, or
   # by blocks of 2–4 columns (one fused GPU kernel per block); 'cholesky' is jax.scipy's;
-  # 'auto' (sim/mjx_rollout.solvers) is block4 on a GPU and elimination elsewhere (NOTES §2e).
+  # 'auto' (sim/mjx_step.solvers) is block4 on a GPU and elimination elsewhere (NOTES §2e).
   linsolve: Literal['auto', 'elimination', 'block2', 'block3', 'block4', 'cholesky'] = 'auto'
   # Which wall segments (§4.3 bumps) are collided: 'walls' picks each geom's few by arithmetic
   # (sim/walls.py), 'mjx' MJX's sort over all of them; the same contacts, flat ground unaffected.

@@ -26,7 +26,7 @@ from mujoco import mjx
 
 from mjxevo import evaluate, train
 from mjxevo.robots import table
-from mjxevo.sim import mjx_rollout, mujoco_cpu
+from mjxevo.sim import mjx_rollout, mjx_step, mujoco_cpu
 
 REF_ITERATIONS, REF_LS_ITERATIONS = 100, 50
 
@@ -86,7 +86,7 @@ def test_physics_step_matches_c_engine_with_clamped_servos():
 
 
 def test_fwd_velocity_is_mjx_s():
-  """mjx_rollout.fwd_velocity only adds a barrier before rne: MJX's results, on a moving
+  """mjx_step.fwd_velocity only adds a barrier before rne: MJX's results, on a moving
   robot (body turning, legs swinging)."""
   from mujoco.mjx._src import forward as mjx_forward
   from mujoco.mjx._src import smooth
@@ -96,7 +96,7 @@ def test_fwd_velocity_is_mjx_s():
   mx, dx = mjx.put_model(m), mjx.put_data(m, d)
   dx = smooth.com_pos(mx, smooth.kinematics(mx, dx))
   dx = smooth.transmission(mx, smooth.crb(mx, dx))
-  ours = jax.jit(mjx_rollout.fwd_velocity)(mx, dx)
+  ours = jax.jit(mjx_step.fwd_velocity)(mx, dx)
   theirs = jax.jit(mjx_forward.fwd_velocity)(mx, dx)
   assert np.abs(np.asarray(theirs.qfrc_bias)).max() > 1.0  # Coriolis and gravity act
   for f in ('qfrc_bias', 'qfrc_passive', 'cvel', 'cdof_dot'):
@@ -135,7 +135,7 @@ def _sliding_state():
 def test_contact_frames_are_the_c_engine_s():
   """Capsule–plane tangents along the capsule axis' projection, as mjc_PlaneCapsule."""
   exp, m, d = _sliding_state()
-  ours = jax.jit(mjx_rollout.forward)(mjx.put_model(m), mjx.put_data(m, d))
+  ours = jax.jit(mjx_step.forward)(mjx.put_model(m), mjx.put_data(m, d))
   c = ours._impl.contact
   active = np.flatnonzero(np.asarray(c.dist) < 0)
   assert len(active) == d.ncon

@@ -19,7 +19,7 @@ from mujoco.mjx import warp as mjxw
 from benchmarks import scatter_census
 from mjxevo import config, train
 from mjxevo.robots import table
-from mjxevo.sim import deterministic, mjx_rollout
+from mjxevo.sim import deterministic, mjx_rollout, mjx_step
 
 # Config().results_hash() before sim.deterministic existed (main at fa72c6d): the default
 # 'off' must keep every recorded run's hashes.
@@ -116,7 +116,7 @@ def test_fixed_step_is_the_plain_step_to_round_off():
   round-off."""
   m, d = _moving_state()
   mx, dx = mjx.put_model(m), mjx.put_data(m, d)
-  new = {det: jax.jit(mjx_rollout.make_step(m, deterministic=det))(mx, dx) for det in (False, True)}
+  new = {det: jax.jit(mjx_step.make_step(m, deterministic=det))(mx, dx) for det in (False, True)}
   for field in ('subtree_com', 'qfrc_bias', 'qacc', 'qpos', 'qvel'):
     a, b = (np.asarray(getattr(new[k], field)) for k in (False, True))
     np.testing.assert_allclose(b, a, rtol=2e-5, atol=2e-5 * np.abs(a).max(), err_msg=field)

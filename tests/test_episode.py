@@ -13,7 +13,7 @@ import pytest
 from conftest import small_config
 
 from mjxevo import config, fitness
-from mjxevo.sim import deterministic, episode, mjx_rollout, solver
+from mjxevo.sim import deterministic, episode, mjx_step, solver
 
 SIM = Path(episode.__file__).parent
 
@@ -69,13 +69,13 @@ def test_linsolve_methods_are_the_configs_less_auto():
 def test_the_rollout_takes_the_configs_solver_choices():
   """sim/ cannot read the config's Literal fields (above): its dispatch is tied to them here."""
   for name in config.choices(config.SimConfig, 'linesearch'):
-    assert mjx_rollout.solvers(name, 'elimination')[0] is not None
-  assert mjx_rollout.collider(None, 'mjx') is None
+    assert mjx_step.solvers(name, 'elimination')[0] is not None
+  assert mjx_step.collider(None, 'mjx') is None
   for name in config.choices(config.SimConfig, 'deterministic'):
     assert deterministic.resolve(name, 'cpu') in (True, False)
   for call, key in (
-    (lambda: mjx_rollout.solvers('x'), 'linesearch'),
-    (lambda: mjx_rollout.collider(None, 'x'), 'broadphase'),
+    (lambda: mjx_step.solvers('x'), 'linesearch'),
+    (lambda: mjx_step.collider(None, 'x'), 'broadphase'),
     (lambda: deterministic.resolve('x', 'cpu'), 'deterministic'),
   ):
     with pytest.raises(ValueError) as e:

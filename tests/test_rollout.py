@@ -60,7 +60,7 @@ def test_record_agrees_with_episode(exp, genomes, outcomes):
   here). A robot stepped alone or in a batch of another size rounds otherwise, and a
   chaotic episode amplifies it: for genome 0, 12% apart at 1.5 s with the C engine's
   capsule–plane frames, which a near-vertical leg's float32 axis sets poorly
-  (mjx_rollout.plane_capsule_frames; benchmarks/NOTES.md §1)."""
+  (mjx_step.plane_capsule_frames; benchmarks/NOTES.md §1)."""
   f = jax.jit(lambda g, lane: mjx_rollout.record(exp.sim, g, lane, 10))
   o = outcomes
   for lane in (0, 2, 3):

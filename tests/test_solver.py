@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from mujoco import mjx
 
-from mjxevo.sim import mjx_rollout, solver
+from mjxevo.sim import mjx_step, solver
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_backends import _sliding_state  # noqa: E402
@@ -70,7 +70,7 @@ def test_supports_refuses_elliptic_cones():
   m.opt.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
   assert 'pyramidal' in solver.supports(m)
   with pytest.raises(ValueError, match='pyramidal'):
-    mjx_rollout.make_step(m, 'exact')
+    mjx_step.make_step(m, 'exact')
 
 
 def test_converged_solves_agree_with_mjx_s():
@@ -86,7 +86,7 @@ def test_converged_solves_agree_with_mjx_s():
     mx, dx = mjx.put_model(m), mjx.put_data(m, d)
     # block3 (nv = 10: blocks of 3, 3, 3, 1) also solves M⁻¹·qfrc_smooth itself.
     out = {
-      ls: np.asarray(jax.jit(mjx_rollout.make_step(m, *ls.split('-')))(mx, dx).qvel)
+      ls: np.asarray(jax.jit(mjx_step.make_step(m, *ls.split('-')))(mx, dx).qvel)
       for ls in ('exact', 'mjx', 'exact-block3')
     }
   assert np.max(np.abs(out['exact'] - out['mjx'])) < 1e-10

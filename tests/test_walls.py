@@ -19,7 +19,7 @@ from mujoco.mjx._src import collision_driver, smooth
 
 from mjxevo import cli, config
 from mjxevo.robots import table
-from mjxevo.sim import mjx_rollout, walls
+from mjxevo.sim import mjx_step, walls
 
 # The shipped robots and the bumps of configs/ (robot/*.yaml, terrain/bumps.yaml), not copies.
 ROBOTS = {r: cli.compose([f'robot={r}']).robot for r in ('quadruped', 'hexapod', 'universal')}
@@ -142,7 +142,7 @@ def test_four_candidates_per_geom_for_the_shipped_robots(robot, foot):
 
 def test_flat_ground_keeps_mjx_collision():
   m = model(terrain=config.TerrainConfig())
-  assert walls.make_collide(m) is None and mjx_rollout.collider(m, 'walls') is None
+  assert walls.make_collide(m) is None and mjx_step.collider(m, 'walls') is None
 
 
 @pytest.mark.parametrize(
@@ -189,7 +189,7 @@ def test_a_step_on_a_wall_is_mjx_s_in_float64():
     mx = mjx.put_model(m)
     q = np.array([10.5, 0.3, 0.53, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
     d = mjx.make_data(mx).replace(qpos=jnp.asarray(q), ctrl=jnp.full(m.nu, 3.0))
-    steps = [mjx_rollout.make_step(m, 'exact', broadphase=b) for b in ('mjx', 'walls')]
+    steps = [mjx_step.make_step(m, 'exact', broadphase=b) for b in ('mjx', 'walls')]
     a, b = jax.jit(lambda d: [s(mx, d) for s in steps])(d)
     active = np.sum(np.asarray(a._impl.contact.dist) < 0)
     assert active >= 4, active

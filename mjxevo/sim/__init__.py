@@ -1,6 +1,6 @@
-"""Evaluators: MJX (mjx_rollout) and, as its peer, CPU MuJoCo.
+"""Evaluators: MJX (mjx_step, mjx_rollout) and, as its peer, CPU MuJoCo.
 
-mjx_rollout, solver and walls use MJX's private ``mujoco.mjx._src`` modules and inline its
+mjx_step, solver and walls use MJX's private ``mujoco.mjx._src`` modules and inline its
 forward pass as one release writes them, and the tests compare their step with ``mj_step``
 of the C engine of the same release. So the supported versions are one minor release of
 each, :data:`SUPPORTED` (pyproject.toml's bounds); importing this package with another

@@ -106,7 +106,7 @@ body_tree = _rebind(
 )
 _fixed_scan = _Rebound(_scan, body_tree=body_tree)
 
-# MJX's smooth module, its three child-to-parent sums in a fixed order; mjx_rollout.forward
+# MJX's smooth module, its three child-to-parent sums in a fixed order; mjx_step.forward
 # takes it in place of ``mujoco.mjx._src.smooth``.
 smooth = _Rebound(
   _smooth,

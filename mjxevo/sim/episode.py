@@ -26,7 +26,7 @@ class EpisodeSpec:
   diverge_speed: float  # a robot with |qvel| beyond this anywhere has diverged
   diverge_height: float  # a robot whose body is beyond this |z| has diverged
   linesearch: str  # MJX's constraint solve: 'exact' (sim/solver.py) or 'mjx'
-  linsolve: str  # sim/solver.spd_solve's method, or 'auto' (mjx_rollout.solvers)
+  linsolve: str  # sim/solver.spd_solve's method, or 'auto' (mjx_step.solvers)
   broadphase: str  # the bumps' collision: 'walls' (sim/walls.py) or 'mjx'
   unroll: int  # lax.scan unroll of the MJX step loop (speed only)
   threads: int  # CPU MuJoCo's worker threads (0: all cores)

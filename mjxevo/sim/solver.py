@@ -22,7 +22,7 @@ straight-line code:
   gradient below ``tolerance``) keeps its solution, as under MJX's vmapped ``while_loop``,
   which also computes every trip for every robot of the batch until the slowest converges.
 - **Small SPD solves by elimination** (``linsolve``, :func:`spd_solve`): the Newton
-  Hessians, and the implicit integrator's matrix in mjx_rollout.physics_step, without
+  Hessians, and the implicit integrator's matrix in mjx_step.physics_step, without
   cuSOLVER/cuBLAS calls and their pointer set-up; with the block eliminations (the GPU
   default 'block4') also MJX's own factorisation of M.
 
@@ -46,7 +46,7 @@ from mujoco.mjx._src import solver as _mjx
 from mujoco.mjx._src import support as _support
 from mujoco.mjx._src.types import DisableBit
 
-# The methods spd_solve takes: sim.linsolve's values less 'auto', which mjx_rollout.solvers
+# The methods spd_solve takes: sim.linsolve's values less 'auto', which mjx_step.solvers
 # resolves (tests/test_solver.py checks the two lists agree).
 METHODS = ('elimination', 'block2', 'block3', 'block4', 'cholesky')
 
@@ -119,7 +119,7 @@ def spd_solve(a, b, method: str = 'elimination'):
   [a | b] without pivoting (stable for SPD matrices), one fused rank-one update per column:
   nv kernels. 'blockK': the same elimination K columns at a time (:func:`_eliminate`),
   ⌈nv/K⌉ kernels, each heavier. All give x up to round-off; which is fastest depends on the
-  device and the batch (mjx_rollout.solvers picks for 'auto'). ValueError (one line) for
+  device and the batch (mjx_step.solvers picks for 'auto'). ValueError (one line) for
   another ``method``.
   """
   n = a.shape[-1]
