@@ -30,13 +30,13 @@ import numpy as np
 
 
 def dominant_hz(angles: np.ndarray, dt: float) -> float:
-  """The highest peak of joint 0's power summed over the legs (gait._leg_signal, Hann),
+  """The highest peak of joint 0's power summed over the legs (gait_fit.leg_signal, Hann),
   in Hz."""
-  from mjxevo.analysis import gait
+  from mjxevo.analysis import gait_fit
 
   power = 0.0
   for leg in range(angles.shape[1]):
-    x, _ = gait._leg_signal(angles[:, leg, 0])  # complex for a leg turning full circles
+    x, _ = gait_fit.leg_signal(angles[:, leg, 0])  # complex for a leg turning full circles
     power = power + np.abs(np.fft.fft(x * np.hanning(len(x)))[: len(x) // 2 + 1]) ** 2
   f = np.fft.rfftfreq(len(angles), dt)
   return float(f[1 + int(np.argmax(power[1:]))])

@@ -5,15 +5,8 @@ Here a gait is what §2.2 derives from the coupled cell system: one period T sha
 plus fixed phase shifts between them; a named gait is a row of per-leg phase shifts (§1 Fig. 1,
 §2.2 Table 1; §4.4 for six legs: mjxevo.analysis.gait_patterns). Pure numpy.
 
-Phase convention (§2.2, "x_3(t) = x_1(t + T/2)"): leg j has phase θ_j, a fraction of a period in
-[0, 1), when x_j(t) = x_ref(t + θ_j T), ref being the first leg that oscillates. It is measured
-as the angle of the fundamental Fourier coefficient at the common frequency. Signals per leg:
-  * a leg that rotates through full turns (the table robot's 360° hinge, §3.1; its unbounded
-    angle is a ramp, its angle mod 2π the sawtooth of Fig. 4) is read as exp(±i·angle), the sign
-    chosen so the leg turns forward; wrapped angles are unwrapped first, so both work;
-  * a leg that swings back and forth (the ±30° universal hips, §4.5) is read as its linearly
-    detrended angle. Legs are assumed to share one sign convention and one joint type: the
-    phase of a turning leg (angle 0) and of a swinging one (its peak) have no common reference.
+Each stretch (the whole series, each window) is fitted by mjxevo.analysis.gait_fit: its
+phase convention and per-leg signals are stated there; its thresholds are re-exported here.
 Switches (§4.3, Fig. 8) are found by labelling sliding windows, then placed by a change-point fit
 of the per-instant pattern costs over the windows around each change (`_refine_switch`).
 """
@@ -26,6 +19,16 @@ from typing import Mapping, NamedTuple, Sequence
 
 import numpy as np
 
+from mjxevo.analysis.gait_fit import (  # noqa: F401  (re-exported: gait.MIN_AMPLITUDE, ...)
+  FREQ_TOL,
+  MIN_AMPLITUDE,
+  MIN_CONCENTRATION,
+  MIN_CYCLES,
+  N_HARMONICS,
+  TINY,
+  leg_signal,
+  segment,
+)
 from mjxevo.analysis.gait_patterns import (
   HEXAPOD_LEGS,
   IRREGULAR,
@@ -34,15 +37,8 @@ from mjxevo.analysis.gait_patterns import (
   check_patterns,
   patterns_for,
 )
-from mjxevo.analysis.gait_patterns import nearest as nearest_pattern
 
-MIN_AMPLITUDE = 0.05  # rad peak-to-peak; a leg moving less is locked
-MIN_CONCENTRATION = 0.3  # fraction of a leg's variance its periodic fit must explain
-FREQ_TOL = 0.05  # relative difference of a leg's own frequency from the common one
-MIN_CYCLES = 2.0  # a leg must complete this many cycles in the series (or window)
 MIN_SAMPLES = 16
-N_HARMONICS = 8  # Fourier harmonics fitted, so sawtooth-like swings count as periodic
-_TINY = 1e-12
 
 
 class TooShort(ValueError):
@@ -147,150 +143,6 @@ def offset(report: GaitReport, seconds: float) -> GaitReport:
   )
 
 
-class _Segment(NamedTuple):
-  label: str
-  period: float
-  phases: np.ndarray
-  amplitudes: np.ndarray
-  periods: np.ndarray
-  rotating: np.ndarray
-  active: np.ndarray
-  regularity: float
-  nearest: str
-  mismatch: float
-  only_slow: bool  # nothing oscillates, but some leg moves more slowly than MIN_CYCLES allows
-
-
-def _leg_signal(theta):
-  """(signal, rotating): exp(i·angle) of a leg turning full circles, else the detrended angle."""
-  theta = np.unwrap(theta)  # wrapped angles (mod 2π) of a rotating leg become a ramp again
-  t = np.arange(theta.size, dtype=float) - 0.5 * (theta.size - 1)
-  slope, intercept = np.dot(t, theta) / np.dot(t, t), theta.mean()  # least-squares line
-  if abs(slope) * theta.size >= math.pi:  # at least half a turn of net rotation
-    z = np.exp(1j * math.copysign(1.0, slope) * theta)
-    return z - z.mean(), True
-  return theta - (slope * t + intercept), False
-
-
-def _power(signal, m):
-  """Hann-windowed power spectrum, zero-padded to m, non-negative frequencies."""
-  spec = np.fft.fft(signal * np.hanning(signal.size), m)[: m // 2 + 1]
-  return np.abs(spec) ** 2
-
-
-def _peak(power, df, lo, hi):
-  """Frequency of the highest spectral peak in [lo, hi], refined by a log-parabola."""
-  k0 = max(1, int(math.ceil(lo / df)))
-  k1 = min(power.size - 2, int(hi / df))
-  k = k0 + int(np.argmax(power[k0 : k1 + 1]))
-  a, b, c = np.log(power[k - 1 : k + 2] + _TINY)
-  denom = a - 2 * b + c
-  delta = 0.5 * (a - c) / denom if denom < 0 else 0.0
-  return (k + float(np.clip(delta, -0.5, 0.5))) * df
-
-
-def _harmonic_fit(signals, f, dt):
-  """Least-squares Fourier series at f: (coefficients for k = -K..K, explained variance R²).
-
-  `signals` is (n, L) complex; the harmonics make sawtooth-like swings count as periodic.
-  """
-  n = signals.shape[0]
-  k_max = max(1, min(N_HARMONICS, int(0.5 / (f * dt) - 1e-9), (n // 4 - 1) // 2))
-  ks = np.arange(-k_max, k_max + 1)
-  step = 2 * np.pi * f * dt
-  cols = [np.ones(n, complex), np.exp(1j * step * np.arange(n))]
-  for _ in range(k_max - 1):  # powers of the carrier are cheaper than exp of every column
-    cols.append(cols[-1] * cols[1])
-  pos = np.stack(cols, axis=1)
-  basis = np.concatenate([pos[:, :0:-1].conj(), pos], axis=1)
-  # Normal equations; the Gram matrix is a geometric sum in closed form (k f dt < 1/2 keeps
-  # its denominators away from 0), and einsum avoids threaded BLAS on these small products.
-  d = ks[None, :] - ks[:, None]
-  z = np.exp(1j * step * d)
-  with np.errstate(invalid='ignore', divide='ignore'):
-    gram = np.where(d == 0, n, (1 - z**n) / (1 - z))
-  rhs = np.einsum('nk,nl->kl', basis.conj(), signals)
-  coef = np.linalg.solve(gram, rhs)
-  resid = np.sum(np.abs(signals) ** 2, axis=0) - np.einsum('kl,kl->l', rhs.conj(), coef).real
-  var = np.sum(np.abs(signals - signals.mean(axis=0)) ** 2, axis=0)
-  r2 = np.where(var > _TINY, 1.0 - resid / np.maximum(var, _TINY), 0.0)
-  return ks, coef, np.clip(r2, 0.0, 1.0)
-
-
-def _ptp(ks, coef):
-  """Peak-to-peak of the fitted periodic waveform over one cycle."""
-  grid = np.linspace(0.0, 1.0, 64, endpoint=False)
-  return float(np.ptp((np.exp(2j * np.pi * np.outer(grid, ks)) @ coef).real))
-
-
-def _segment(x, dt, patterns, tol):
-  """Period, phases, regularity and label of one stretch x (n, L) of leg angles."""
-  n, n_legs = x.shape
-  dur = n * dt
-  sigs, rotating = zip(*(_leg_signal(x[:, j]) for j in range(n_legs)))
-  sigs, rotating = np.stack(sigs, axis=1).astype(complex), np.array(rotating)
-  m = 1 << int(math.ceil(math.log2(8 * n)))  # zero-padding: peak to 1/8 of a bin, then refined
-  df, hi = 1.0 / (m * dt), 0.25 / dt
-  powers = [_power(sigs[:, j], m) for j in range(n_legs)]
-  own_f = np.array([_peak(p, df, 0.5 / dur, hi) for p in powers])
-  amps, own_r2 = np.zeros(n_legs), np.zeros(n_legs)
-  too_slow = own_f < MIN_CYCLES / dur
-  for j in range(n_legs):
-    ks, coef, r2 = _harmonic_fit(sigs[:, j : j + 1], own_f[j], dt)
-    # a series fitted over less than MIN_CYCLES of its period is ill-conditioned (its
-    # waveform can swing thousands of rad): a leg that slow moves through its raw range
-    if rotating[j]:
-      amps[j] = 2 * math.pi
-    else:
-      amps[j] = float(np.ptp(x[:, j])) if too_slow[j] else _ptp(ks, coef[:, 0])
-    own_r2[j] = r2[0]
-  moving = amps >= MIN_AMPLITUDE
-  slow = moving & too_slow
-  active = moving & ~slow & (own_r2 >= MIN_CONCENTRATION)
-  nan = np.full(n_legs, np.nan)
-  if not active.any():
-    return _Segment(
-      IRREGULAR,
-      math.nan,
-      nan,
-      amps,
-      nan,
-      rotating,
-      active,
-      0.0,
-      IRREGULAR,
-      math.nan,
-      bool(slow.any()),
-    )
-  # Common frequency: peak of the legs' spectra, each normalised so every leg counts alike.
-  total = sum(powers[j] / powers[j].sum() for j in np.flatnonzero(active))
-  f_c = _peak(total, df, MIN_CYCLES / dur, hi)
-  ks, coef, r2_c = _harmonic_fit(sigs, f_c, dt)
-  c1 = coef[list(ks).index(1)]
-  ref = int(np.flatnonzero(active)[0])
-  phases = np.mod(np.angle(c1 / c1[ref]) / (2 * np.pi), 1.0)
-  phases = np.where(active, np.where(phases >= 1.0, 0.0, phases), np.nan)
-  shared = (np.abs(own_f - f_c) <= FREQ_TOL * f_c) & (r2_c >= MIN_CONCENTRATION)
-  regularity = float(np.mean(np.where(active, r2_c, 0.0)))
-  nearest, mismatch = IRREGULAR, math.nan
-  if active.all():
-    nearest, mismatch = nearest_pattern(phases, patterns)
-  named = active.all() and shared.all() and mismatch <= tol
-  return _Segment(
-    nearest if named else IRREGULAR,
-    1.0 / f_c,
-    phases,
-    amps,
-    np.where(active, 1.0 / own_f, np.nan),
-    rotating,
-    active,
-    regularity,
-    nearest,
-    mismatch,
-    False,
-  )
-
-
 def _windows(x, dt, window_s, step_s, patterns, tol, whole):
   """Labels over sliding windows (one window of the whole series if it is shorter), and
   which legs oscillate in at least one window."""
@@ -301,7 +153,7 @@ def _windows(x, dt, window_s, step_s, patterns, tol, whole):
     return [whole_window], whole.active
   out, active = [], np.zeros_like(whole.active)
   for i0 in range(0, n - n_win + 1, n_step):
-    seg = _segment(x[i0 : i0 + n_win], dt, patterns, tol)
+    seg = segment(x[i0 : i0 + n_win], dt, patterns, tol)
     out.append(GaitWindow(i0 * dt, (i0 + n_win) * dt, seg.label, seg.period, seg.regularity))
     active |= seg.active
   return out, active
@@ -349,10 +201,10 @@ def _refine_switch(x, dt, before, after, pattern_a, pattern_b, not_before=None):
   carrier = np.exp(-2j * np.pi * np.arange(seg.shape[0]) / p)
   units = []
   for j in range(seg.shape[1]):
-    c = np.concatenate([[0.0], np.cumsum(_leg_signal(seg[:, j])[0] * carrier)])
+    c = np.concatenate([[0.0], np.cumsum(leg_signal(seg[:, j])[0] * carrier)])
     box = (c[p:] - c[:-p]) / p
     # Unit phasors, but a leg that stops (|box| far below its usual size) fades to 0.
-    scale = max(float(np.percentile(np.abs(box), 90)), _TINY)
+    scale = max(float(np.percentile(np.abs(box), 90)), TINY)
     units.append(box / np.maximum(np.abs(box), scale))
   units = np.stack(units, axis=1)
   curve = np.zeros(units.shape[0])
@@ -463,7 +315,7 @@ def analyze(
   if not 0 < tolerance < 0.5:
     raise ValueError(f'tolerance must lie in (0, 0.5) of a period; got {tolerance!r}')
   table = check_patterns(patterns_for(len(names)) if patterns is None else patterns, len(names))
-  whole = _segment(x, dt, table, tolerance)
+  whole = segment(x, dt, table, tolerance)
   has_period = math.isfinite(whole.period)
   if window_s is None:
     window_s = max(4 * whole.period, 5.0) if has_period else 5.0
