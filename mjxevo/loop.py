@@ -15,14 +15,14 @@ resume.py plans where each run begins and brings its folder in line.
 
 One loop for one run or many: :func:`run_batch` trains the runs of a batch (batch.py) in one
 compiled generation, each in its own ordinary run folder, checkpointed together and resumed
-together; :func:`run` is a batch of one (or controller=pair's batch of two).
+together; :func:`run` is a batch of one (or controller=pair's batch of two). What a run
+reports as it goes (metrics rows, progress, TensorBoard) is loop_report.py's.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-import sys
 from pathlib import Path
 from typing import Callable, NamedTuple, Sequence
 
@@ -30,59 +30,11 @@ import jax
 import numpy as np
 
 from mjxevo import batch as batch_lib
-from mjxevo import checkpoint, distributed, resume, runio, train
+from mjxevo import checkpoint, distributed, loop_report, resume, runio, train
 from mjxevo import config as config_lib
 from mjxevo.batch import Membership
 from mjxevo.config import Config, ConfigError
 from mjxevo.runio import RunError, WriteError
-
-
-def _champion(x) -> float | None:
-  """A seed's champion fitness, or None while it has none: every robot so far diverged,
-  and a diverged robot is never the champion (strategies/champion.py); None is JSON's null,
-  where -inf would make metrics.jsonl invalid JSON."""
-  x = float(x)
-  return x if np.isfinite(x) else None
-
-
-def _rows(cfg: Config, start: int, m: dict, seconds: float, robot_steps: float):
-  seeds = cfg.run.seeds
-  n_gen = m['best'].shape[1]
-  per_gen = seconds / n_gen
-  for g in range(n_gen):
-    for si, seed in enumerate(seeds):
-      yield {
-        'generation': start + g,
-        'seed': int(seed),
-        'best': float(m['best'][si, g]),
-        'champion': _champion(m['champion_fitness'][si, g]),
-        'mean': float(m['mean'][si, g]),
-        'std': float(m['std'][si, g]),
-        'diverged': int(m['diverged'][si, g]),
-        'seconds': per_gen,
-        'steps_per_s': robot_steps / seconds,
-      }
-
-
-def _progress(cfg: Config, total: int, start: int):
-  if not cfg.run.progress:
-    return None
-  from mjxevo import progress
-
-  return progress.bar(total=total, initial=start, unit='gen', stream=sys.stderr)
-
-
-def _tensorboard(cfg: Config, run_dir: Path, start: int):
-  if not cfg.run.tensorboard:
-    return None
-  from tensorboardX import SummaryWriter
-
-  # purge_step: a resumed run drops the events the checkpoint does not cover, as it does
-  # with metrics.jsonl, so the curves have no doubled stretch.
-  return SummaryWriter(str(run_dir / 'tensorboard'), purge_step=start or None)
-
-
-# ---------------------------------------------------------------------------- the loop
 
 
 def _due(prev: int, done: int, every: int, total: int) -> bool:
@@ -118,49 +70,6 @@ def _prepare_folder(run_dir: Path) -> Path:
   runio.clean_temporaries(run_dir)
   checkpoint.clean(run_dir)
   return run_dir
-
-
-class _Reporter:
-  """Progress bar, or a log line every run.log_every generations; TensorBoard if asked.
-
-  ``runs``: (cfg, run folder) of each run the call advances; ``labels``: their names in the
-  log (a run alone: none).
-  """
-
-  def __init__(
-    self, cfg: Config, runs: list[tuple[Config, Path]], labels: list[str], start: int, log
-  ):
-    self.cfg, self.log, total = cfg, log, cfg.evolution.generations
-    self.labels = labels
-    self.bar = _progress(cfg, total, start)
-    self.tbs = [_tensorboard(cfg, d, start) for _, d in runs]
-
-  def __call__(self, prev: int, done: int, rows: list[list[dict]], steps_per_s: float):
-    bests = []
-    for label, rs in zip(self.labels, rows):
-      found = [r['champion'] for r in rs if r['champion'] is not None]
-      bests.append(
-        (label + ' ' if label else '') + ('none yet' if not found else f'{max(found):.4f}')
-      )
-    best = ', '.join(bests)
-    diverged = sum(r['diverged'] for rs in rows for r in rs)
-    every, total = self.cfg.run.log_every, self.cfg.evolution.generations
-    if self.bar is not None:
-      self.bar.update(done - prev)
-      self.bar.set_postfix(best=best, steps_s=f'{steps_per_s:.3g}')
-    elif done // every > prev // every or done == total:
-      self.log(f'mjxevo: generation {done}/{total}: champion {best}, {diverged} diverged')
-    for tb, rs in zip(self.tbs, rows):
-      if tb is not None:
-        for r in rs:
-          for k in ('best', 'mean', 'std', 'diverged', 'champion'):
-            if r[k] is not None:
-              tb.add_scalar(f'seed{r["seed"]}/{k}', r[k], r['generation'])
-
-  def close(self):
-    for x in (self.bar, *self.tbs):
-      if x is not None:
-        x.close()
 
 
 def run(cfg: Config, run_dir: Path, log=print, stop=None, on_saved=None) -> dict:
@@ -424,7 +333,7 @@ def _call(b: _Batch, compiled: _Compiled, state, done: int, stop) -> _Call:
   n = min(per_call - done % per_call, total - done)
   res = train.run_call(compiled(n, state), state)
   rows = [
-    list(_rows(c, done, m, res.seconds, b.robot_steps * n))
+    list(loop_report.metrics_rows(c, done, m, res.seconds, b.robot_steps * n))
     for (c, _), m in zip(b.runs, res.metrics)
   ]
   stopping = stop is not None and done + n < total and bool(stop(done + n, res.seconds))
@@ -483,7 +392,7 @@ def _generations(b: _Batch, state, compiled: _Compiled, stop, on_saved):
   """
   total = b.cfg.evolution.generations
   done = saved_at = b.begin.generation
-  report, t_run = _Reporter(b.cfg, b.runs, b.labels, done, b.log), 0.0
+  report, t_run = loop_report.Reporter(b.cfg, b.runs, b.labels, done, b.log), 0.0
   try:
     while done < total:
       c = _call(b, compiled, state, done, stop)
@@ -549,7 +458,7 @@ def _summary(
     'generations': total,
     'reached': done,
     'resumed_from': b.begin.generation if cfg.run.resume else None,
-    'champion_fitness': [_champion(x) for x in np.asarray(champion_fitness)],
+    'champion_fitness': [loop_report.champion_or_none(x) for x in np.asarray(champion_fitness)],
     'seconds_per_generation': t_run / max(ran, 1),
     'robot_steps_per_s': b.robot_steps * ran / max(t_run, 1e-9),
   }

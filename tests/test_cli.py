@@ -217,15 +217,15 @@ def test_progress_on_a_terminal_is_tqdms_bar_and_disabled_is_silent():
 
 
 def test_the_packages_bars_are_made_by_the_progress_helper(monkeypatch):
-  from mjxevo import config, loop, progress
+  from mjxevo import config, loop_report, progress
   from mjxevo.analysis import record
 
   monkeypatch.setattr(sys, 'stderr', io.StringIO())
   cfg = config.from_dict({})
-  assert isinstance(loop._progress(cfg, 10, 2), progress.LogBar)
+  assert isinstance(loop_report.progress_bar(cfg, 10, 2), progress.LogBar)
   assert isinstance(record._progress(2, 'record run', True), progress.LogBar)
   monkeypatch.setattr(sys, 'stderr', _Terminal())
-  bar = loop._progress(cfg, 10, 2)
+  bar = loop_report.progress_bar(cfg, 10, 2)
   assert not isinstance(bar, progress.LogBar) and bar.n == 2
   bar.close()
 

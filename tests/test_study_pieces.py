@@ -35,3 +35,20 @@ def test_seconds_left_pools_each_job_s_pieces_on_the_device(tmp_path):
   # the last run's
   assert study_pieces.least_cost(tmp_path, 'flat', 'X') == pytest.approx(5.0 + 20.0 / 10)
   assert study_pieces.least_cost(tmp_path, 'flat', 'Y') == 0.0
+
+
+def test_the_ci_scripts_host_line_runs():
+  """.ci/run names the host CPU's class before the tests (CPU bits depend on it); its
+  `python -c` lines must run, or CI fails before its first test."""
+  import re
+  import subprocess
+  import sys
+  from pathlib import Path
+
+  script = (Path(__file__).parents[1] / '.ci' / 'run').read_text()
+  lines = re.findall(r"\.venv/bin/python -c '([^']*)'", script)
+  assert lines, 'no python -c line in .ci/run'
+  for code in lines:
+    out = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+  assert 'host CPU: ' + study_pieces.host_cpu() in out.stdout
