@@ -143,6 +143,17 @@ def small_cfg() -> config.Config:
   return small_config()
 
 
+@pytest.fixture(scope='session')
+def study(tmp_path_factory):
+  """The synthetic study folder of tests/planted_study.py, loaded (study_data.Study): the
+  study report's tests read it, none changes it."""
+  from planted_study import make_study
+
+  from mjxevo.analysis import study_data
+
+  return study_data.load_study(make_study(tmp_path_factory.mktemp('planted') / 'study'))
+
+
 @pytest.fixture(scope='module')
 def shared():
   """One compile per program for the module that asks for it (memoise_compiles)."""

@@ -25,11 +25,6 @@ from mjxevo.analysis import study_gaits as sg
 from mjxevo.analysis import study_verdicts as sv
 
 
-@pytest.fixture(scope='module')
-def study(tmp_path_factory):
-  return sd.load_study(make_study(tmp_path_factory.mktemp('s') / 'study'))
-
-
 def test_gait_census(study):
   flat = sg.census([r for r in sd.study_gaits(study, 'flat', 4) if r.controller == 'modular'])
   assert flat['n'] == 6 and flat['gaits']['trot'] == 6 and flat['named'] == 6

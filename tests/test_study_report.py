@@ -26,11 +26,6 @@ from mjxevo.analysis import study_verdicts as sv
 
 
 @pytest.fixture(scope='module')
-def study(tmp_path_factory):
-  return sd.load_study(make_study(tmp_path_factory.mktemp('s') / 'study'))
-
-
-@pytest.fixture(scope='module')
 def claims(study):
   return {c['id']: c for c in sv.evaluate_claims(study)}
 
