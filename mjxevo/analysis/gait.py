@@ -24,7 +24,6 @@ from mjxevo.analysis.gait_fit import (  # noqa: F401  (re-exported: gait.MIN_AMP
   MIN_AMPLITUDE,
   MIN_CONCENTRATION,
   MIN_CYCLES,
-  N_HARMONICS,
   TINY,
   leg_signal,
   segment,
