@@ -86,6 +86,24 @@ def test_claims_verdicts_from_numbers(claims):
   assert claims['12']['verdict'] == 'reproduced'  # 3 of 6: at least a third
 
 
+def test_a_pooled_gait_claim_is_provisional_until_every_experiment_reaches_it(tmp_path):
+  """Claims 8a/8b pool the experiments: at a milestone that bumps has not reached (it stops
+  at 3 of milestones 2 and 4) the cell is judged on flat alone, says so, and leaves the claim
+  provisional, while claim 1 (flat alone) is complete."""
+  study = sd.load_study(make_study(tmp_path / 'study', milestones=(2, 4)))
+  claims = {c['id']: c for c in sv.evaluate_claims(study)}
+  assert claims['1']['complete'] and claims['1']['judged_at'] == [2, 4]
+  cell = claims['8a']['cells']['4']
+  assert cell['verdict'] == 'reproduced' and cell['p'] == pytest.approx(2 / 924)
+  assert cell['values']['experiments'] == ['flat'] and cell['values']['missing'] == ['bumps']
+  assert cell['text'].endswith('; not yet reached by bumps')
+  assert 'missing' not in claims['8a']['cells']['2']['values']
+  assert claims['8a']['verdict'] == 'reproduced' and not claims['8a']['complete']
+  verdicts = {r[0]: r[-1] for r in study_report._claim_rows(list(claims.values()), [2, 4])}
+  assert verdicts['8a'] == 'reproduced at 4 (provisional: not every milestone measured)'
+  assert verdicts['1'] == 'reproduced over 2, 4'
+
+
 def test_reversed_data_reads_reversed(study):
   claims = {c['id']: c for c in sv.evaluate_claims(swapped(study, 'flat'))}
   assert claims['1']['verdict'] == 'reversed'

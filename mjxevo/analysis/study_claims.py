@@ -279,8 +279,9 @@ def stall(study, experiment='bumps') -> Cell:
 
 def _gait_pool(study, generation):
   """The gaits of the generation's champions over the experiments whose robust file has a
-  recording ('used'), and the experiments whose file has none."""
-  rows, used, bare = [], [], []
+  recording ('used'), the experiments whose file has none ('bare') and those that have not
+  reached the generation ('missing')."""
+  rows, used, bare, missing = [], [], [], []
   for e in study.spec['experiments']:
     rob = study.robust.get(e, {}).get(generation)
     if rob is not None and recorded(rob):
@@ -288,12 +289,17 @@ def _gait_pool(study, generation):
       used.append(e)
     elif rob is not None:
       bare.append(e)
-  return rows, used, bare
+    else:
+      missing.append(e)
+  return rows, used, bare, missing
 
 
 def gait_share(study, generation, attr, a, b, at_least=0.0) -> Cell:
-  """Share of controller a's champions with `attr` above b's (Fisher exact, pooled)."""
-  rows, used, bare = _gait_pool(study, generation)
+  """Share of controller a's champions with `attr` above b's (Fisher exact, pooled over the
+  experiments measured). Where some experiments have not reached the generation, the cell
+  is judged on the others and names them in ``values['missing']``: a claim with such a cell
+  is not complete (study_verdicts.evaluate_claims)."""
+  rows, used, bare, missing = _gait_pool(study, generation)
   if not used:
     return _unmeasured(
       f'generation {generation}: {UNRECORDED}' if bare else f'generation {generation} not reached'
@@ -313,8 +319,9 @@ def gait_share(study, generation, attr, a, b, at_least=0.0) -> Cell:
   return Cell(
     verdict,
     p,
-    {a: sa, b: sb, 'experiments': used},
-    f'{NAME[a]} {k[a]}/{n[a]} vs {NAME[b]} {k[b]}/{n[b]} ({", ".join(used)}), p={pfmt(p)}',
+    {a: sa, b: sb, 'experiments': used, **({'missing': missing} if missing else {})},
+    f'{NAME[a]} {k[a]}/{n[a]} vs {NAME[b]} {k[b]}/{n[b]} ({", ".join(used)}), p={pfmt(p)}'
+    + (f'; not yet reached by {", ".join(missing)}' if missing else ''),
   )
 
 

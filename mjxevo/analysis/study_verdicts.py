@@ -230,7 +230,8 @@ def overall(claim: Claim, cells: dict) -> tuple[str, list]:
 
 
 def evaluate_claims(study: Study) -> list[dict]:
-  """Every claim at every milestone, and its verdict (RULES)."""
+  """Every claim at every milestone, and its verdict (RULES); ``complete`` where every
+  milestone is measured, in every experiment of the study for the pooled gait claims."""
   out = []
   milestones = [int(g) for g in study.spec['milestones']]
   for claim in CLAIMS:
@@ -249,7 +250,10 @@ def evaluate_claims(study: Study) -> list[dict]:
         'rule': RULES[claim.rule],
         'verdict': verdict,
         'judged_at': at,
-        'complete': bool(at) and all(c.verdict != 'not measured' for c in cells.values()),
+        'complete': bool(at)
+        and all(
+          c.verdict != 'not measured' and not c.values.get('missing') for c in cells.values()
+        ),
         'cells': {
           ('hand' if claim.judge == 'once' else str(g)): c._asdict() for g, c in cells.items()
         },
