@@ -4,8 +4,10 @@ Two halves. Subprocesses of `mjxevo train` on the CPU MuJoCo backend (a few seco
 nothing to compile but selection) are SIGKILLed from outside after the first checkpoint
 appears, and from inside at named moments of a write (runio.crash_point), then resumed;
 champions, checkpoints and metrics.jsonl (less its wall-clock fields) must equal those of
-an uninterrupted run. On MJX the loop is driven in-process, with the experiment and the
-compiled step shared by the whole module, and a crash is an exception at the same points.
+an uninterrupted run. Commands whose process is not what is checked (the uninterrupted run,
+a resume, a refusal) run in the test's own process (mjxevo_here). On MJX the loop is driven
+in-process, with the experiment and the compiled step shared by the whole module, and a
+crash is an exception at the same points.
 """
 
 import dataclasses
@@ -84,6 +86,41 @@ def mjxevo(*args, crash=None, timeout=600, **environ):
   return p
 
 
+def mjxevo_here(mp: pytest.MonkeyPatch, *args):
+  """(exit status, stdout, stderr) of ``mjxevo ARGS`` run in this process (cli.main), for a
+  command whose own process is not what a test checks: in the environment :func:`env` gives
+  a subprocess (set through ``mp``, as are sys.argv and logging.raiseExceptions), the root
+  logger's handlers as they were before it (Hydra's, which write to the captured stdout and
+  the run's log, closed)."""
+  import contextlib
+  import io
+  import logging
+
+  from mjxevo import cli
+
+  mp.setenv('JAX_PLATFORMS', 'cpu')
+  mp.setenv('HYDRA_FULL_ERROR', '0')
+  mp.delenv('MJXEVO_CRASH_AT', raising=False)
+  mp.setattr(sys, 'argv', list(sys.argv))  # cmd_train sets it for Hydra
+  mp.setattr(logging, 'raiseExceptions', logging.raiseExceptions)  # train's app sets it
+  root = logging.getLogger()
+  handlers, level = list(root.handlers), root.level
+  out, err = io.StringIO(), io.StringIO()
+  try:
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+      cli.main(list(args))
+    code = 0
+  except SystemExit as e:
+    code = e.code or 0
+  finally:
+    for h in root.handlers:
+      if h not in handlers:
+        h.close()
+    root.handlers[:] = handlers
+    root.setLevel(level)
+  return code, out.getvalue(), err.getvalue()
+
+
 def train_args(run_dir, *extra, args=CPU_ARGS):
   return ['train', *args, f'hydra.run.dir={run_dir}', *extra]
 
@@ -108,14 +145,21 @@ def kill_after_first_checkpoint(run_dir, *extra, args=CPU_ARGS, **environ):
 
 @pytest.fixture(scope='module')
 def cpu_reference(tmp_path_factory):
+  """The run left alone, trained in this process (mjxevo_here): the runs it is compared
+  with are killed in processes of their own."""
   run_dir = tmp_path_factory.mktemp('cpu') / 'reference'
-  p = mjxevo(*train_args(run_dir))
-  assert p.returncode == 0, p.stderr
+  with pytest.MonkeyPatch.context() as mp:
+    code, _, err = mjxevo_here(mp, *train_args(run_dir))
+  assert code == 0, err
   assert len(runio.read_metrics(run_dir)) == 16  # 8 generations × 2 seeds
   return run_dir
 
 
-def test_sigkill_then_crashes_mid_write_then_resume_equals_uninterrupted(cpu_reference, tmp_path):
+def test_sigkill_then_crashes_mid_write_then_resume_equals_uninterrupted(
+  cpu_reference, tmp_path, monkeypatch
+):
+  """Killed three times in processes of its own, then resumed (in this process: it reads
+  only the folder)."""
   run_dir = tmp_path / 'run'
   assert kill_after_first_checkpoint(run_dir) == -signal.SIGKILL
   assert len(runio.read_metrics(run_dir)) < 16
@@ -130,25 +174,27 @@ def test_sigkill_then_crashes_mid_write_then_resume_equals_uninterrupted(cpu_ref
   assert p.returncode == -signal.SIGKILL, p.stderr
   assert list((run_dir / 'checkpoints').glob('.tmp-gen_*'))
 
-  p = mjxevo('resume', str(run_dir))
-  assert p.returncode == 0, p.stderr
-  assert 'resuming at generation' in p.stdout
+  code, out, err = mjxevo_here(monkeypatch, 'resume', str(run_dir))
+  assert code == 0, err
+  assert 'resuming at generation' in out
   assert_same_run(cpu_reference, run_dir)
   assert sorted(os.listdir(run_dir / 'checkpoints')) == ['gen_00000006', 'gen_00000008']
 
 
-def test_resume_refuses_a_changed_config_and_touches_nothing(cpu_reference, tmp_path):
+def test_resume_refuses_a_changed_config_and_touches_nothing(cpu_reference, tmp_path, monkeypatch):
+  """The commands in this process (mjxevo_here): a refusal is one line on stderr and exit
+  status 2, whatever process it runs in."""
   run_dir = tmp_path / 'run'
   shutil.copytree(cpu_reference, run_dir)
   before = tree(run_dir)
-  p = mjxevo('resume', str(run_dir), 'population=8', 'sim.dt=0.02')
-  err = p.stderr.strip()
-  assert p.returncode == 2 and err.count('\n') == 0 and 'Traceback' not in err, err
+  code, _, err = mjxevo_here(monkeypatch, 'resume', str(run_dir), 'population=8', 'sim.dt=0.02')
+  err = err.strip()
+  assert code == 2 and err.count('\n') == 0 and 'Traceback' not in err, err
   assert 'config differs in evolution.population, sim.dt' in err
   assert tree(run_dir) == before  # Hydra's .hydra/ record put back too
   # a fresh run into a used folder would overwrite it: refused
-  p = mjxevo(*train_args(run_dir))
-  assert p.returncode == 2 and 'already holds a run' in p.stderr
+  code, _, err = mjxevo_here(monkeypatch, *train_args(run_dir))
+  assert code == 2 and 'already holds a run' in err
   assert tree(run_dir) == before
 
 

@@ -7,16 +7,29 @@ from conftest import small_config
 
 from mjxevo import checkpoint, config, evaluate, loop, runio, train
 
+# The module's run (conftest.small_config) in one call of its three generations.
+CFG = small_config(run={'generations_per_call': 3})
+
 
 @pytest.fixture(scope='module')
-def exp(small_cfg):
-  return train.make_experiment(small_cfg)
+def exp(shared):
+  return train.make_experiment(CFG)
 
 
 @pytest.fixture(scope='module')
 def step(exp):
-  compiled, _ = train.compile_step(exp, train.init_states(exp), exp.cfg.evolution.generations)
-  return compiled
+  """The step of the module's run, compiled as loop.run compiles it (a batch of one, its own
+  host), so that test_run_loop_writes_the_run_folder's loop.run finds it in the module's
+  ``shared`` memo (conftest.memoise_compiles); called with one state, as a run alone's."""
+  compiled, _ = train.compile_step(
+    (exp,), (train.init_states(exp),), exp.cfg.evolution.generations, exp
+  )
+
+  def one(state):
+    (st,), (m,) = compiled((state,))
+    return st, m
+
+  return one
 
 
 @pytest.fixture(scope='module')
@@ -117,9 +130,9 @@ def test_eval_of_a_trained_run_reproduces_its_saved_fitness(exp, result, tmp_pat
 
 
 def test_run_loop_writes_the_run_folder(tmp_path, step):
-  """The module's run in one call of its three generations: the program of ``step``, loaded
-  from the compilation cache (conftest) instead of compiled again."""
-  cfg = small_config(run={'generations_per_call': 3})
+  """The module's run in one call of its three generations: the program of ``step``, taken
+  from the module's ``shared`` memo instead of compiled again."""
+  cfg = CFG
   summary = loop.run(cfg, tmp_path, log=lambda *_: None)
   rows = runio.read_metrics(tmp_path)
   assert len(rows) == 3 * 2  # generations × seeds
