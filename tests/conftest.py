@@ -139,11 +139,6 @@ def small_config(**sections) -> config.Config:
 
 
 @pytest.fixture(scope='session')
-def small_cfg() -> config.Config:
-  return small_config()
-
-
-@pytest.fixture(scope='session')
 def study(tmp_path_factory):
   """The synthetic study folder of tests/planted_study.py, loaded (study_data.Study): the
   study report's tests read it, none changes it."""

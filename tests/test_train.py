@@ -132,8 +132,7 @@ def test_eval_of_a_trained_run_reproduces_its_saved_fitness(exp, result, tmp_pat
 def test_run_loop_writes_the_run_folder(tmp_path, step):
   """The module's run in one call of its three generations: the program of ``step``, taken
   from the module's ``shared`` memo instead of compiled again."""
-  cfg = CFG
-  summary = loop.run(cfg, tmp_path, log=lambda *_: None)
+  summary = loop.run(CFG, tmp_path, log=lambda *_: None)
   rows = runio.read_metrics(tmp_path)
   assert len(rows) == 3 * 2  # generations × seeds
   for r in rows:
@@ -153,7 +152,7 @@ def test_run_loop_writes_the_run_folder(tmp_path, step):
   np.testing.assert_allclose(champs['fitness'], summary['champion_fitness'])
   saved = np.load(checkpoint.latest(tmp_path).path / 'state.npz')
   np.testing.assert_array_equal(champs['lanes'], saved['champion_lane'])
-  assert runio.read_config(tmp_path) == cfg
+  assert runio.read_config(tmp_path) == CFG
 
 
 def test_hand_controller_cannot_be_trained(tmp_path):
