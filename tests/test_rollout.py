@@ -54,6 +54,16 @@ def test_diverged_neighbour_does_not_change_others(evaluate, genomes, outcomes):
   np.testing.assert_allclose(o.fitness[:3], outcomes.fitness[[0, 1, 3]], rtol=1e-5)
 
 
+@pytest.mark.slow  # a program of its own; the pinned runs (test_strategies) hold evaluate's bits
+def test_evaluate_is_the_vmapped_episode_to_the_bit(exp, genomes, outcomes):
+  """evaluate scans the vmapped step (mjx_rollout._lockstep); a vmap of episode, the scan of
+  one robot, is batched by the scan's rule into the same numbers, NaN neighbour included."""
+  f = jax.jit(jax.vmap(lambda g: mjx_rollout.episode(exp.sim, g)))
+  o = jax.tree.map(np.asarray, f(jnp.asarray(genomes)))
+  for a, b in zip(o, outcomes):
+    np.testing.assert_array_equal(a, b)
+
+
 def test_record_agrees_with_episode(exp, genomes, outcomes):
   """record steps the batch as evaluate does and keeps one lane: that lane's episode, to the
   bit, whichever lane (traced: one compile) and whatever its neighbours (a diverged one

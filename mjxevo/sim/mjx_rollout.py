@@ -199,9 +199,37 @@ def _scan(sim: Simulator, body, init):
   return jax.lax.scan(body, init, jnp.arange(sim.episode.steps), unroll=sim.episode.unroll)
 
 
+def _broadcast(tree, n: int):
+  return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
+
+
+def _lockstep(sim: Simulator, genomes: jax.Array, init, sample):
+  """The robots of ``genomes`` (N, G) stepped in lockstep from the carry ``init`` (as
+  :func:`_start`, every leaf with a leading N axis): one scan of the vmapped step. Returns
+  (the last carry, the scan's stack of ``sample(carry, ctrl)`` after each step).
+
+  Every evaluation, recording and start of the study steps its batch so: the step is traced
+  once, batched as it is traced. (A vmap of the scan instead traced the step and then
+  batched its 5,200 equations three times, to find which carry the batch reaches: 2.5× the
+  trace for the same numbers; benchmarks/NOTES.md §11e.)
+  """
+  params = jax.vmap(sim.controller.prepare)(genomes)
+  step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
+
+  def body(carry, k):
+    carry, ctrl = step(params, carry, k)
+    return carry, sample(carry, ctrl)
+
+  return _scan(sim, body, init)
+
+
+def _outcomes(sim: Simulator, carry) -> Outcome:
+  return jax.vmap(lambda *c: _outcome(sim, *c))(*carry)
+
+
 def episode(sim: Simulator, genome: jax.Array) -> Outcome:
   """The Outcome of one genome's episode (§4.1: ``sim.episode.steps`` control steps from
-  ``sim.data0``); vmap it over a population."""
+  ``sim.data0``); :func:`evaluate` steps a population."""
   params = sim.controller.prepare(genome)
   step = _episode_step(sim, params)
 
@@ -214,10 +242,16 @@ def episode(sim: Simulator, genome: jax.Array) -> Outcome:
 
 
 def evaluate(sim: Simulator, genomes: jax.Array) -> Outcome:
-  """(N, G) genomes → Outcome of N robots stepped in lockstep (vmapped :func:`episode`)."""
+  """(N, G) genomes → Outcome of N robots stepped in lockstep from ``sim.data0``
+  (:func:`_lockstep`); each robot's numbers are those of its :func:`episode` under a vmap.
+  MuJoCo Warp's initial state is allocated for the whole batch (``batch_data0``): its
+  episodes are vmapped as they are."""
   if sim.batch_data0 is not None:
     sim = sim._replace(data0=sim.batch_data0(genomes.shape[0]))
-  return jax.vmap(lambda g: episode(sim, g))(genomes)
+    return jax.vmap(lambda g: episode(sim, g))(genomes)
+  init = _broadcast(_start(sim, sim.data0), genomes.shape[0])
+  carry, _ = _lockstep(sim, genomes, init, lambda carry, ctrl: None)
+  return _outcomes(sim, carry)
 
 
 def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> Trajectory:
@@ -228,23 +262,16 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
   float32 round-off differs between batch sizes and between lanes of one batch (vectorized
   and remainder code paths); episodes are chaotic and contacts amplify the difference.
   Stepped in the batch it was scored in, at its lane, a robot repeats that episode bit for
-  bit; alone it may walk elsewhere. So the batch is stepped as in :func:`evaluate` (one scan
-  of the vmapped step, unrolled alike) and only the lane's pose and commands leave the scan.
+  bit; alone it may walk elsewhere. So the batch is stepped as :func:`evaluate` steps it
+  (:func:`_lockstep`, unrolled alike) and only the lane's pose and commands leave the scan.
   ``lane`` may be traced: one compile per batch size serves every lane. The outcome is of
   the whole episode, also when ``record_every`` does not divide it.
   """
-  params = jax.vmap(sim.controller.prepare)(genomes)
-  step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
-
-  def body(carry, k):
-    carry, ctrl = step(params, carry, k)
-    return carry, (carry[0].qpos[lane], ctrl[lane])
-
-  n = genomes.shape[0]
-  init = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), _start(sim, sim.data0))
-  carry, (qpos, ctrl) = _scan(sim, body, init)
-  # The outcome as evaluate computes it, under the vmap, then the lane's.
-  out = jax.tree.map(lambda x: x[lane], jax.vmap(lambda *c: _outcome(sim, *c))(*carry))
+  init = _broadcast(_start(sim, sim.data0), genomes.shape[0])
+  carry, (qpos, ctrl) = _lockstep(
+    sim, genomes, init, lambda carry, ctrl: (carry[0].qpos[lane], ctrl[lane])
+  )
+  out = jax.tree.map(lambda x: x[lane], _outcomes(sim, carry))
   t = jnp.arange(1, qpos.shape[0] + 1) * sim.episode.dt
   return thin(Trajectory(t, qpos, qpos[:, sim.qpos_adr], ctrl, out), record_every)
 
@@ -262,18 +289,13 @@ def from_starts(
   controller does, whatever batch, lane or backend it runs in. Only ``qvel`` differs
   between the starts: mjx.step recomputes every derived quantity from the state.
   """
-  params = jax.vmap(sim.controller.prepare)(genomes)
-  step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
-  n = genomes.shape[0]
-  d0 = jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), sim.data0)
+  d0 = _broadcast(sim.data0, genomes.shape[0])
   d0 = d0.replace(qvel=d0.qvel + dqvel.astype(d0.qvel.dtype))
-
-  def body(carry, k):
-    carry, ctrl = step(params, carry, k)
-    return carry, (carry[0].qpos[keep], ctrl[keep])
-
-  carry, (qpos, ctrl) = _scan(sim, body, jax.vmap(lambda d: _start(sim, d))(d0))
-  out = jax.vmap(lambda *c: _outcome(sim, *c))(*carry)
+  init = jax.vmap(lambda d: _start(sim, d))(d0)
+  carry, (qpos, ctrl) = _lockstep(
+    sim, genomes, init, lambda carry, ctrl: (carry[0].qpos[keep], ctrl[keep])
+  )
+  out = _outcomes(sim, carry)
   t = jnp.arange(1, qpos.shape[0] + 1) * sim.episode.dt
   qpos, ctrl = jnp.swapaxes(qpos, 0, 1), jnp.swapaxes(ctrl, 0, 1)  # (K, T, ·)
   traj = Trajectory(t, qpos, qpos[:, :, sim.qpos_adr], ctrl, out)
