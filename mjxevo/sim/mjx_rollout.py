@@ -203,9 +203,10 @@ def _broadcast(tree, n: int):
   return jax.tree.map(lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x)), tree)
 
 
-def _lockstep(sim: Simulator, genomes: jax.Array, init, sample):
+def _lockstep(sim: Simulator, genomes: jax.Array, sample, init=None):
   """The robots of ``genomes`` (N, G) stepped in lockstep from the carry ``init`` (as
-  :func:`_start`, every leaf with a leading N axis): one scan of the vmapped step. Returns
+  :func:`_start`, every leaf with a leading N axis; default: each robot's start from
+  ``sim.data0``): one scan of the vmapped step. Returns
   (the last carry, the scan's stack of ``sample(carry, ctrl)`` after each step).
 
   Every evaluation, recording and start of the study steps its batch so: the step is traced
@@ -213,6 +214,8 @@ def _lockstep(sim: Simulator, genomes: jax.Array, init, sample):
   batched its 5,200 equations three times, to find which carry the batch reaches: 2.5× the
   trace for the same numbers; benchmarks/NOTES.md §11e.)
   """
+  if init is None:
+    init = _broadcast(_start(sim, sim.data0), genomes.shape[0])
   params = jax.vmap(sim.controller.prepare)(genomes)
   step = jax.vmap(lambda p, carry, k: _episode_step(sim, p)(carry, k), in_axes=(0, 0, None))
 
@@ -249,8 +252,7 @@ def evaluate(sim: Simulator, genomes: jax.Array) -> Outcome:
   if sim.batch_data0 is not None:
     sim = sim._replace(data0=sim.batch_data0(genomes.shape[0]))
     return jax.vmap(lambda g: episode(sim, g))(genomes)
-  init = _broadcast(_start(sim, sim.data0), genomes.shape[0])
-  carry, _ = _lockstep(sim, genomes, init, lambda carry, ctrl: None)
+  carry, _ = _lockstep(sim, genomes, lambda carry, ctrl: None)
   return _outcomes(sim, carry)
 
 
@@ -267,9 +269,8 @@ def record(sim: Simulator, genomes: jax.Array, lane, record_every: int = 1) -> T
   ``lane`` may be traced: one compile per batch size serves every lane. The outcome is of
   the whole episode, also when ``record_every`` does not divide it.
   """
-  init = _broadcast(_start(sim, sim.data0), genomes.shape[0])
   carry, (qpos, ctrl) = _lockstep(
-    sim, genomes, init, lambda carry, ctrl: (carry[0].qpos[lane], ctrl[lane])
+    sim, genomes, lambda carry, ctrl: (carry[0].qpos[lane], ctrl[lane])
   )
   out = jax.tree.map(lambda x: x[lane], _outcomes(sim, carry))
   t = jnp.arange(1, qpos.shape[0] + 1) * sim.episode.dt
@@ -291,9 +292,11 @@ def from_starts(
   """
   d0 = _broadcast(sim.data0, genomes.shape[0])
   d0 = d0.replace(qvel=d0.qvel + dqvel.astype(d0.qvel.dtype))
-  init = jax.vmap(lambda d: _start(sim, d))(d0)
   carry, (qpos, ctrl) = _lockstep(
-    sim, genomes, init, lambda carry, ctrl: (carry[0].qpos[keep], ctrl[keep])
+    sim,
+    genomes,
+    lambda carry, ctrl: (carry[0].qpos[keep], ctrl[keep]),
+    jax.vmap(lambda d: _start(sim, d))(d0),
   )
   out = _outcomes(sim, carry)
   t = jnp.arange(1, qpos.shape[0] + 1) * sim.episode.dt
