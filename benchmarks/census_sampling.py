@@ -14,8 +14,14 @@ first N starts (study_robust.starts_noise: start 0 and N - 1 perturbed by 1e-6),
 recorded, and prints how many are named and which gaits; on the bumps also how many starts
 switch between named gaits at the first wall (study_gaits.switch_at_wall, claim 12's rule).
 
+The changes (``--changes N``). Claim 12's rule reads the first wall only. This lists every
+change from one named gait to another within the census's part, from the first N starts,
+with the body's |xy|∞ then and, on the bumps, the nearest time the robot came within reach
+of a wall (each wall, not only the first): the same count on flat ground is the control.
+
   python -m benchmarks.census_sampling STUDY EXPERIMENT GENERATION [--controller modular]
   python -m benchmarks.census_sampling STUDY EXPERIMENT GENERATION --starts 8
+  python -m benchmarks.census_sampling STUDY EXPERIMENT GENERATION --changes 16
 """
 
 from __future__ import annotations
@@ -61,6 +67,7 @@ class Episodes(NamedTuple):
   angles: np.ndarray  # (n, starts, T, legs, joints)
   xy: np.ndarray  # (n, starts, T, 2) the body's position
   wall: tuple[float, float] | None  # study_gaits.wall_rule of the job; None on flat ground
+  walls: tuple[float, ...]  # every wall's reach threshold (|xy|∞, m); () on flat ground
 
 
 def _on_cpu(root: Path, experiment: str, generation: int, controller: str, starts: int):
@@ -82,7 +89,14 @@ def _on_cpu(root: Path, experiment: str, generation: int, controller: str, start
     exp.sim, np.repeat(genomes, starts, axis=0), every=1, dqvel=np.tile(noise, (n, 1))
   )
   angles, xy = np.asarray(tr.angles), np.asarray(tr.qpos[..., :2])
-  wall = study_gaits.wall_rule(runio.read_json(folder / 'config.json')['config'])
+  job = runio.read_json(folder / 'config.json')['config']
+  wall = study_gaits.wall_rule(job)
+  walls = ()
+  if wall is not None:
+    t = job['terrain']
+    reach = wall[0] - wall[1]
+    spacing, count = float(t.get('bump_spacing', 5.0)), int(t.get('bump_count', 5))
+    walls = tuple(wall[0] + k * spacing - reach for k in range(count))
   return Episodes(
     seeds,
     float(exp.cfg.sim.dt),
@@ -90,6 +104,7 @@ def _on_cpu(root: Path, experiment: str, generation: int, controller: str, start
     angles.reshape(n, starts, *angles.shape[1:]),
     xy.reshape(n, starts, *xy.shape[1:]),
     wall,
+    walls,
   )
 
 
@@ -168,6 +183,76 @@ def run_starts(root: Path, experiment: str, generation: int, controllers: list[s
     )
 
 
+class Change(NamedTuple):
+  """One change between named gaits: its time (s), labels, the body's |xy|∞ then (m), and
+  the wall reached nearest in time: its reach threshold (m) and when (s); None without one."""
+
+  time: float
+  from_label: str
+  to_label: str
+  cheb: float
+  wall: float | None
+  wall_time: float | None
+
+
+CHANGE_NEAR_S = 5.0  # one census window (study_gaits.SWITCH_WINDOW_S)
+
+
+def named_changes(time, xy, rep, walls) -> list[Change]:
+  """The changes of `rep` (a gait.GaitReport on `time`'s clock, or None) from one named gait
+  to another, with |xy|∞ at each and the wall (of the reach thresholds `walls`, m) that the
+  body first came within reach of nearest in time."""
+  from mjxevo.analysis import gait
+
+  time = np.asarray(time, float)
+  cheb = np.max(np.abs(np.asarray(xy, float)), axis=1)
+  reached = [(w, float(time[np.argmax(cheb >= w)])) for w in walls if (cheb >= w).any()]
+  rows = []
+  for ch in rep.changes if rep is not None else ():
+    if gait.IRREGULAR in (ch.from_label, ch.to_label):
+      continue
+    k = min(int(np.searchsorted(time, ch.time)), len(cheb) - 1)
+    w, t = min(reached, key=lambda r: abs(ch.time - r[1])) if reached else (None, None)
+    rows.append(Change(ch.time, ch.from_label, ch.to_label, float(cheb[k]), w, t))
+  return rows
+
+
+def run_changes(root: Path, experiment: str, generation: int, controllers: list[str], n: int):
+  """Every named-to-named gait change in the census part from the first ``n`` starts, with
+  |xy|∞ and, on the bumps, the nearest time the body came within reach of a wall."""
+  from mjxevo.analysis import study_gaits
+
+  rob = _robust_file(root, experiment, generation)
+  names = [str(n) for n in rob['leg_names']]
+  dt_record = float(rob['dt_record'])
+  print(f'{experiment}, generation {generation}: changes between named gaits in the census part')
+  part = f'{1 - study_gaits.CENSUS_FROM:.0%}'
+  print(f'(the last {part} of the episode) from {n} starts on CPU MuJoCo')
+  for c in controllers:
+    ep = _on_cpu(root, experiment, generation, c, n)
+    every = int(round(dt_record / ep.dt))
+    dt, time = ep.dt * every, ep.time[every - 1 :: every]
+    changes, near_wall, per_seed = 0, 0, collections.Counter()
+    for i, seed in enumerate(ep.seeds):
+      for j in range(n):
+        rep = study_gaits.steady_gait(ep.angles[i, j, every - 1 :: every], dt, names).rep
+        for ch in named_changes(time, ep.xy[i, j, every - 1 :: every], rep, ep.walls):
+          changes += 1
+          per_seed[int(seed)] += 1
+          line = f'{c} {int(seed)} start {j}: {ch.from_label}→{ch.to_label} at {ch.time:.1f} s, '
+          line += f'|xy|∞ {ch.cheb:.2f} m'
+          if ch.wall is not None:
+            near_wall += abs(ch.time - ch.wall_time) <= CHANGE_NEAR_S
+            line += f'; nearest wall reached at {ch.wall_time:.1f} s '
+            line += f'({ch.time - ch.wall_time:+.1f} s; reach {ch.wall:.2f} m)'
+          print(line)
+    print(
+      f'{c}: {changes} changes from {n * len(ep.seeds)} starts '
+      f'({", ".join(f"seed {s}: {m}" for s, m in sorted(per_seed.items())) or "none"})'
+      + (f'; {near_wall} within {CHANGE_NEAR_S:g} s of reaching a wall' if ep.walls else '')
+    )
+
+
 def main(argv=None):
   p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
   p.add_argument('study', type=Path)
@@ -175,9 +260,12 @@ def main(argv=None):
   p.add_argument('generation', type=int)
   p.add_argument('--controller', action='append', choices=('modular', 'nonmodular'))
   p.add_argument('--starts', type=int, default=0, help='the census from this many starts')
+  p.add_argument('--changes', type=int, default=0, help='gait changes from this many starts')
   a = p.parse_args(argv)
   controllers = a.controller or ['modular', 'nonmodular']
-  if a.starts:
+  if a.changes:
+    run_changes(a.study, a.experiment, a.generation, controllers, a.changes)
+  elif a.starts:
     run_starts(a.study, a.experiment, a.generation, controllers, a.starts)
   else:
     run(a.study, a.experiment, a.generation, controllers)

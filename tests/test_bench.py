@@ -6,6 +6,7 @@ Benchmarks, not timed tests: no speed is asserted here.
 import json
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -176,3 +177,29 @@ def test_census_sampling_finds_the_legs_frequency():
   swinging = np.stack([0.4 * np.sin(2 * np.pi * 3.0 * t + k) for k in range(4)], axis=1)[..., None]
   assert census_sampling.dominant_hz(turning, 0.01) == pytest.approx(2.0, abs=0.04)
   assert census_sampling.dominant_hz(swinging, 0.01) == pytest.approx(3.0, abs=0.04)
+
+
+def test_census_sampling_places_gait_changes_against_the_walls():
+  """benchmarks.census_sampling.named_changes: only changes between named gaits count, each
+  with the body's |xy|∞ then and the wall first reached nearest in time (reach thresholds 9,
+  14, 19 and 40 m; the body moves at 0.5 m/s along -y: it reaches the first three at 18, 28
+  and 38 s and never the last)."""
+  from benchmarks import census_sampling
+  from mjxevo.analysis import gait
+
+  t = np.arange(1, 601) * 0.1
+  xy = np.stack([np.zeros_like(t), -0.5 * t], axis=1)
+  changes = (
+    gait.GaitChange(20.0, 'walk', 'pace'),
+    gait.GaitChange(24.0, 'pace', gait.IRREGULAR),
+    gait.GaitChange(26.5, gait.IRREGULAR, 'trot'),
+    gait.GaitChange(40.0, 'trot', 'walk'),
+  )
+  rep = SimpleNamespace(changes=changes)
+  rows = census_sampling.named_changes(t, xy, rep, (9.0, 14.0, 19.0, 40.0))
+  assert [(r.from_label, r.to_label) for r in rows] == [('walk', 'pace'), ('trot', 'walk')]
+  assert [r.cheb for r in rows] == pytest.approx([10.0, 20.0], abs=0.06)
+  assert [r.wall for r in rows] == [9.0, 19.0]
+  assert [r.wall_time for r in rows] == pytest.approx([18.0, 38.0], abs=0.11)
+  assert census_sampling.named_changes(t, xy, rep, ())[0].wall is None
+  assert census_sampling.named_changes(t, xy, None, (9.0,)) == []
