@@ -215,6 +215,7 @@ def test_report_files(report_dir):
     'index.html',
     'claims.json',
     'figure6.png',
+    'gaps.png',
     'census.png',
     'switch_bumps.png',
   ):
@@ -251,10 +252,12 @@ def test_report_files(report_dir):
   page = index.read_text()
   assert 'src="figure6.png"' in page and 'src="switch_bumps.png"' in page
   assert 'src="census.png"' in page and '](census.png)' in md
+  assert 'src="gaps.png"' in page  # above the gap table it draws
+  assert md.index('](gaps.png)') < md.index('| experiment | generation |')
   assert '<script' not in page and 'http' not in page.replace('http-equiv', '')
 
 
-def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir):
+def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir, tmp_path):
   rows = study_tables.gap_table(study)
   assert [(r['experiment'], r['generation'], r['milestone']) for r in rows] == [
     ('flat', 2, True),
@@ -291,8 +294,9 @@ def test_gap_table_is_the_rule_at_every_robust_generation(study, report_dir):
     ('flat', 4, True),
   ]
   doc = study_tables.Doc('t')
-  study_report._gaps_block(doc, other)
-  assert '| flat | 2 | 12.50 | 4.50 |' in doc.markdown()
+  study_report._gaps_block(doc, other, tmp_path)
+  assert '| flat | 2 | 12.50 | 4.50 |' in doc.markdown() and '](gaps.png)' in doc.markdown()
+  assert (tmp_path / 'gaps.png').stat().st_size > 500
 
 
 def test_checks_section_renders_the_study_folders_account(tmp_path, study, report_dir):
@@ -323,7 +327,7 @@ def test_page_renders_in_chromium(report_dir, tmp_path):
     pytest.skip("no chromium on PATH (CI installs Debian's chromium)")
   result = check_page.check_page(report_dir / 'index.html', tmp_path / 'shots')
   assert result.ok, result.problems
-  assert result.images == 3 and len(result.sections) == 6
+  assert result.images == 4 and len(result.sections) == 6
   assert result.screenshot.stat().st_size > 10_000
 
 

@@ -1,5 +1,6 @@
 """The study report's figures, drawn from a study (study_data.load_study) without simulating
-anything, each saved as PNG: Figure 6 (a)-(d) in the paper's layout, the gait census as bars
+anything, each saved as PNG: Figure 6 (a)-(d) in the paper's layout, the modular lead at every
+robust generation (study_tables.gap_table's rows), the gait census as bars
 (study_tables.census_table's rows), and the leg angles of the clearest gait switch at the
 first wall (§4.3, Figure 8).
 """
@@ -74,6 +75,57 @@ def figure6(study: sd.Study, out: Path) -> Path:
     plots.fitness_axes(ax, f'({_letter(i, e)}) {e}')
   head = f'Figure 6 — study {study.spec.get("name", "")}: mean ± std over seeds'
   plots.finish_panels(fig, axes, len(exps), head, fontsize=11)
+  return plots.save(fig, out)
+
+
+EXPERIMENT_COLORS = {'flat': 'tab:gray', 'bumps': 'tab:brown', 'hexapod': 'tab:green'}
+EXPERIMENT_COLORS['universal'] = 'tab:purple'
+
+
+def gaps_figure(gt: list[dict], out: Path, alpha: float = 0.05) -> Path:
+  """Section 2's gap table drawn: per experiment, the ratio of the modular median to the
+  non-modular one (left) and the two-sided MWU p between their seeds (right, log scale, the
+  rules' `alpha` dashed) at every robust generation; filled markers at the milestones, where
+  the claims are judged, hollow ones between them."""
+  from matplotlib.figure import Figure
+
+  fig = Figure(figsize=(12.8, 4.6), dpi=plots.DPI)
+  left, right = fig.subplots(1, 2)
+  exps = list(dict.fromkeys(r['experiment'] for r in gt))
+  for i, e in enumerate(exps):
+    rows = [r for r in gt if r['experiment'] == e]
+    color = EXPERIMENT_COLORS.get(e, f'C{i}')
+    g = [r['generation'] for r in rows]
+    for ax, key in ((left, 'ratio'), (right, 'p')):
+      y = [np.nan if r[key] is None else r[key] for r in rows]
+      ax.plot(g, y, color=color, lw=1.5, label=e)
+      for milestone in (True, False):
+        sel = [k for k, r in enumerate(rows) if r['milestone'] == milestone]
+        ax.plot(
+          [g[k] for k in sel],
+          [y[k] for k in sel],
+          'o',
+          color=color,
+          mfc=color if milestone else 'white',
+          ms=6 if milestone else 4,
+          zorder=5,
+        )
+  left.axhline(1.0, color='black', lw=1)
+  left.set_ylabel('modular / non-modular (robust medians)')
+  left.set_title('The modular lead')
+  right.set_yscale('log')
+  right.axhline(alpha, color='black', lw=1, ls='--', label=f'p = {alpha:g}')
+  right.set_ylabel('p, two-sided Mann–Whitney U over the seeds')
+  right.set_title('Its significance (below the dashed line: p < 0.05)')
+  for ax in (left, right):
+    ax.set_xlabel('generation')
+    ax.grid(alpha=0.3)
+    ax.set_xlim(left=0)
+  right.legend(fontsize=8, loc='upper right', ncol=5)
+  head = 'Modular against non-modular at every robust generation (filled: the milestones)'
+  fig.suptitle(head, fontsize=11)
+  fig.tight_layout()
+  fig.mjxevo_title = head
   return plots.save(fig, out)
 
 

@@ -9,6 +9,8 @@ without simulating anything:
     DIR/index.html        the same page: one file plus the PNGs beside it, no JS, no CDN
     DIR/claims.json       the claims' numbers and verdicts, the tables below, for machines
     DIR/figure6.png       Fig. 6 (a)-(d) in the paper's layout
+    DIR/gaps.png          the modular lead and its p at every robust generation (section 2)
+    DIR/census.png        the gait census as bars (section 4)
     DIR/switch_<exp>.png  leg angles of the clearest gait switch at the first wall (Fig. 8)
 
 Sections: 1 Figure 6; 2 robust against saved fitness, and the gaps at every robust generation;
@@ -36,7 +38,7 @@ from mjxevo.analysis import study_data as sd
 from mjxevo.analysis import study_gaits as sg
 from mjxevo.analysis import study_verdicts as sv
 from mjxevo.analysis.study_claims import NAME, fmt, pfmt
-from mjxevo.analysis.study_figures import census_figure, figure6, switch_figure
+from mjxevo.analysis.study_figures import census_figure, figure6, gaps_figure, switch_figure
 from mjxevo.analysis.study_tables import Doc, census_table, gap_table, jobs_table, robust_table
 
 PAPER_GAITS = {  # what §4 says the champions' gaits are, for the census
@@ -122,7 +124,7 @@ def build_doc(study: sd.Study, claims, out: Path) -> tuple[Doc, dict]:
   sections = (
     _figure6_section(doc, study, out),
     _robust_section(doc, study),
-    _gaps_block(doc, study),
+    _gaps_block(doc, study, out),
     _claims_section(doc, study, claims),
     _census_section(doc, study, out),
     _switch_section(doc, study, out),
@@ -206,8 +208,8 @@ def _robust_section(doc: Doc, study: sd.Study):
   return rt
 
 
-def _gaps_block(doc: Doc, study: sd.Study):
-  """Section 2, continued: gap_table."""
+def _gaps_block(doc: Doc, study: sd.Study, out: Path):
+  """Section 2, continued: gap_table, drawn and tabled."""
   gt = gap_table(study)
   if not gt:
     return gt
@@ -216,6 +218,14 @@ def _gaps_block(doc: Doc, study: sd.Study):
     'generation (medians over seeds of the per-champion robust medians, m; p two-sided, as the '
     "rule 'greater' of section 3 computes it, the medians giving the direction). Between "
     'the milestones this is a description: the claims are judged at the milestones alone.'
+  )
+  path = gaps_figure(gt, out / 'gaps.png', sc.ALPHA)
+  doc.img(
+    path.name,
+    'The modular lead at every robust generation: the ratio of the medians over seeds of '
+    "the per-champion robust medians (left) and the two-sided Mann–Whitney U's p between "
+    f'the seeds (right; dashed: p = {sc.ALPHA:g}); filled markers at the milestones, where '
+    'the claims are judged; the table below gives the numbers.',
   )
   doc.table(
     [
