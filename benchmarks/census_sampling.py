@@ -67,7 +67,7 @@ class Episodes(NamedTuple):
   angles: np.ndarray  # (n, starts, T, legs, joints)
   xy: np.ndarray  # (n, starts, T, 2) the body's position
   wall: tuple[float, float] | None  # study_gaits.wall_rule of the job; None on flat ground
-  walls: tuple[float, ...]  # every wall's reach threshold (|xy|∞, m); () on flat ground
+  walls: tuple[float, ...]  # study_gaits.wall_reaches of the job: every wall; () on flat
 
 
 def _on_cpu(root: Path, experiment: str, generation: int, controller: str, starts: int):
@@ -90,21 +90,14 @@ def _on_cpu(root: Path, experiment: str, generation: int, controller: str, start
   )
   angles, xy = np.asarray(tr.angles), np.asarray(tr.qpos[..., :2])
   job = runio.read_json(folder / 'config.json')['config']
-  wall = study_gaits.wall_rule(job)
-  walls = ()
-  if wall is not None:
-    t = job['terrain']
-    reach = wall[0] - wall[1]
-    spacing, count = float(t.get('bump_spacing', 5.0)), int(t.get('bump_count', 5))
-    walls = tuple(wall[0] + k * spacing - reach for k in range(count))
   return Episodes(
     seeds,
     float(exp.cfg.sim.dt),
     np.asarray(tr.time)[0],
     angles.reshape(n, starts, *angles.shape[1:]),
     xy.reshape(n, starts, *xy.shape[1:]),
-    wall,
-    walls,
+    study_gaits.wall_rule(job),
+    study_gaits.wall_reaches(job),
   )
 
 
@@ -195,9 +188,6 @@ class Change(NamedTuple):
   wall_time: float | None
 
 
-CHANGE_NEAR_S = 5.0  # one census window (study_gaits.SWITCH_WINDOW_S)
-
-
 def named_changes(time, xy, rep, walls) -> list[Change]:
   """The changes of `rep` (a gait.GaitReport on `time`'s clock, or None) from one named gait
   to another, with |xy|∞ at each and the wall (of the reach thresholds `walls`, m) that the
@@ -232,6 +222,7 @@ def run_changes(root: Path, experiment: str, generation: int, controllers: list[
     ep = _on_cpu(root, experiment, generation, c, n)
     every = int(round(dt_record / ep.dt))
     dt, time = ep.dt * every, ep.time[every - 1 :: every]
+    near_s = study_gaits.SWITCH_WINDOW_S  # one window of the switch rule
     changes, near_wall, per_seed = 0, 0, collections.Counter()
     for i, seed in enumerate(ep.seeds):
       for j in range(n):
@@ -242,14 +233,14 @@ def run_changes(root: Path, experiment: str, generation: int, controllers: list[
           line = f'{c} {int(seed)} start {j}: {ch.from_label}→{ch.to_label} at {ch.time:.1f} s, '
           line += f'|xy|∞ {ch.cheb:.2f} m'
           if ch.wall is not None:
-            near_wall += abs(ch.time - ch.wall_time) <= CHANGE_NEAR_S
+            near_wall += abs(ch.time - ch.wall_time) <= near_s
             line += f'; nearest wall reached at {ch.wall_time:.1f} s '
             line += f'({ch.time - ch.wall_time:+.1f} s; reach {ch.wall:.2f} m)'
           print(line)
     print(
       f'{c}: {changes} changes from {n * len(ep.seeds)} starts '
       f'({", ".join(f"seed {s}: {m}" for s, m in sorted(per_seed.items())) or "none"})'
-      + (f'; {near_wall} within {CHANGE_NEAR_S:g} s of reaching a wall' if ep.walls else '')
+      + (f'; {near_wall} within {near_s:g} s of reaching a wall' if ep.walls else '')
     )
 
 

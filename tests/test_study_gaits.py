@@ -84,6 +84,18 @@ def test_unanalysable_recordings_are_left_out():
   assert c['n'] == 1 and c['unanalysed'] == 1 and c['crippled'] == 1 and c['fixed_joint'] == 1
 
 
+def test_every_wall_s_reach_threshold():
+  """wall_reaches: each wall's reach threshold as wall_rule gives the first's (half the body
+  and a leg short of the wall), the walls bump_spacing apart; none on flat ground."""
+  cfg = {
+    'terrain': {'kind': 'bumps', 'bump_first': 10.0, 'bump_spacing': 5.0, 'bump_count': 3},
+    'robot': {'body_length': 1.0, 'leg_length': 0.45},
+  }
+  assert sg.wall_rule(cfg) == pytest.approx((10.0, 9.05))
+  assert sg.wall_reaches(cfg) == pytest.approx((9.05, 14.05, 19.05))
+  assert sg.wall_reaches({'terrain': {'kind': 'flat'}}) == ()
+
+
 def test_gait_switch_at_the_first_wall(study):
   sw = sd.last_switching(study, 'bumps')
   assert sd.last_switching(study, 'flat') is None and list(study.switch) == [('bumps', 2)]

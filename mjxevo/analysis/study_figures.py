@@ -78,8 +78,12 @@ def figure6(study: sd.Study, out: Path) -> Path:
   return plots.save(fig, out)
 
 
-EXPERIMENT_COLORS = {'flat': 'tab:gray', 'bumps': 'tab:brown', 'hexapod': 'tab:green'}
-EXPERIMENT_COLORS['universal'] = 'tab:purple'
+EXPERIMENT_COLORS = {
+  'flat': 'tab:gray',
+  'bumps': 'tab:brown',
+  'hexapod': 'tab:green',
+  'universal': 'tab:purple',
+}
 
 
 def gaps_figure(gt: list[dict], out: Path, alpha: float = 0.05) -> Path:
@@ -116,7 +120,7 @@ def gaps_figure(gt: list[dict], out: Path, alpha: float = 0.05) -> Path:
   right.set_yscale('log')
   right.axhline(alpha, color='black', lw=1, ls='--', label=f'p = {alpha:g}')
   right.set_ylabel('p, two-sided Mann–Whitney U over the seeds')
-  right.set_title('Its significance (below the dashed line: p < 0.05)')
+  right.set_title(f'Its significance (below the dashed line: p < {alpha:g})')
   for ax in (left, right):
     ax.set_xlabel('generation')
     ax.grid(alpha=0.3)

@@ -152,6 +152,17 @@ def wall_rule(cfg: dict) -> tuple[float, float] | None:
   return first, first - margin
 
 
+def wall_reaches(cfg: dict) -> tuple[float, ...]:
+  """The reach threshold (|xy|∞, m) of every wall of a bumps config, as `wall_rule` gives the
+  first's; () for flat ground."""
+  rule = wall_rule(cfg)
+  if rule is None:
+    return ()
+  t = cfg['terrain']
+  spacing = float(t.get('bump_spacing', 5.0))
+  return tuple(rule[1] + k * spacing for k in range(int(t.get('bump_count', 5))))
+
+
 def switch_at_wall(time, xy, rep: gait.GaitReport | None, threshold: float) -> dict:
   """The gait before and after the robot first reaches the wall (§4.3, Fig. 8; RULES['wall']):
   t_wall (s), the two labels, the [start, end] (s) of the windows that give them
